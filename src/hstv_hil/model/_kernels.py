@@ -1,0 +1,465 @@
+"""numba kernels of the plant: derivatives, fixed-step integrator, batch simulation.
+
+Pure, allocation-free functions on float64 arrays; ``kp`` is a :class:`KernelParams`.
+docs/model.md maps each block below to the paper's equation it implements.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hstv_hil.model.state import A, N_DYN, N_STATE, S, U
+
+GRAVITY = 9.80665
+ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+#: Typical magnitude of each state: the floor of the finite-difference Jacobian's step.
+STATE_SCALE = np.array(
+    [1.0, 1.0, 0.1, 10.0, 10.0, 10.0, 1e6, 1e6, 0.01, 1.0, 1.0, 0.1], dtype=np.float64
+)
+FD_REL_STEP = 1e-7
+
+
+def work_size(n_wheels_per_side: int) -> int:
+    """Length of the scratch array ``wk`` that :func:`rhs` needs."""
+    return 4 * 2 * n_wheels_per_side
+
+
+@njit(cache=True, nogil=True)
+def _interp(xs, ys, x):  # type: ignore[no-untyped-def]
+    """Piecewise-linear table look-up, held constant beyond the ends."""
+    n = xs.shape[0]
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[n - 1]:
+        return ys[n - 1]
+    i = 1
+    while xs[i] < x:
+        i += 1
+    f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+    return ys[i - 1] + f * (ys[i] - ys[i - 1])
+
+
+@njit(cache=True, nogil=True)
+def _clip(x, lo, hi):  # type: ignore[no-untyped-def]
+    return lo if x < lo else (hi if x > hi else x)
+
+
+@njit(cache=True, nogil=True)
+def _relu(x):  # type: ignore[no-untyped-def]
+    return x if x > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def drive_wheel_speeds(w_car, w_m, kp):  # type: ignore[no-untyped-def]
+    """Willis equations of the two summing planetaries (Eq. 8) + final drives.
+
+    Left (lagging in a left turn) = sun wheel driven backwards by the motor.
+    """
+    a = (kp.k_sps + 1.0) / (kp.k_sps * kp.i_fd)
+    b = 1.0 / (kp.k_sps * kp.i_add * kp.i_fd)
+    return a * w_car - b * w_m, a * w_car + b * w_m
+
+
+@njit(cache=True, nogil=True)
+def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
+    """Time derivatives ``dx`` of state ``x`` under inputs ``u``.
+
+    ``aux`` (length N_AUX, or 0 to skip) receives sensor values, forces and power terms;
+    ``wk`` (length work_size) receives per-road-wheel data: friction coefficients cx, cy,
+    turning-moment coefficient and vertical load Rz, left wheels first, front to rear.
+    """
+    vx = x[S.VX]
+    vy = x[S.VY]
+    wz = x[S.WZ]
+    w_e = x[S.W_ICE]
+    w_c = x[S.W_CAR]
+    w_m = x[S.W_M]
+    p_pr = x[S.P_PR]
+    p_ret = x[S.P_RET]
+    e_p = x[S.E_P]
+    theta = x[S.THETA]
+
+    n = kp.wheel_x.shape[0]
+    nw = 2 * n
+    r = kp.r_dw
+    a_k = (kp.k_sps + 1.0) / (kp.k_sps * kp.i_fd)
+    b_k = 1.0 / (kp.k_sps * kp.i_add * kp.i_fd)
+    w_l, w_r = drive_wheel_speeds(w_c, w_m, kp)
+
+    # ---- contacts under every road wheel (Eqs. 6-7), load transfer solved exactly ----
+    ev2 = kp.eps_v * kp.eps_v
+    mux2 = kp.mu_x * kp.mu_x
+    muy2 = kp.mu_y * kp.mu_y
+    mu_mean = 0.5 * (kp.mu_x + kp.mu_y)
+    r0 = kp.m * GRAVITY / nw
+    sum_x2 = 0.0
+    for j in range(n):
+        sum_x2 += kp.wheel_x[j] * kp.wheel_x[j]
+    gx_k = -kp.m * kp.h_cg / (2.0 * sum_x2)
+    gy_mag = kp.m * kp.h_cg / (n * 2.0 * kp.half_gauge)
+    yaw_sign = math.tanh(wz / kp.eps_wz)
+    s_cx_r0 = 0.0
+    s_cx_gx = 0.0
+    s_cx_gy = 0.0
+    s_cy_r0 = 0.0
+    s_cy_gx = 0.0
+    s_cy_gy = 0.0
+    for i in range(nw):
+        left = i < n
+        y_i = kp.half_gauge if left else -kp.half_gauge
+        x_i = kp.wheel_x[i % n]
+        vt = (w_l if left else w_r) * r
+        vrx = vx - wz * y_i
+        vry = vy + wz * x_i
+        sx = vrx - vt
+        sy = vry
+        vr2 = vrx * vrx + vry * vry
+        vref = math.sqrt(max(vr2, vt * vt) + ev2)
+        vs2 = sx * sx + sy * sy
+        slip = math.sqrt(vs2) / vref
+        z = slip / kp.s0
+        # (1 - exp(-S/S0)) / S, finite at S = 0
+        g = (1.0 - 0.5 * z) / kp.s0 if z < 1e-6 else -math.expm1(-z) / slip
+        mu_ell = (
+            kp.mu_x
+            * kp.mu_y
+            * math.sqrt((vs2 + ev2) / (mux2 * sy * sy + muy2 * sx * sx + ev2 * 0.5 * (mux2 + muy2)))
+        )
+        c = mu_ell * g / vref
+        cx = -c * sx
+        cy = -c * sy
+        kb = abs(wz) / math.sqrt(vr2 + ev2) * kp.track_width
+        mpc = -0.0375 * mu_mean * kp.sqrt_s_act * kb / (0.925 * kb + 0.15) * yaw_sign
+        wk[i] = cx
+        wk[nw + i] = cy
+        wk[2 * nw + i] = mpc
+        gx = gx_k * x_i
+        gy = -gy_mag if left else gy_mag
+        s_cx_r0 += cx * r0
+        s_cx_gx += cx * gx
+        s_cx_gy += cx * gy
+        s_cy_r0 += cy * r0
+        s_cy_gx += cy * gx
+        s_cy_gy += cy * gy
+    drag = kp.drag_coef * vx * math.sqrt(vx * vx + ev2)
+    a11 = kp.m - s_cx_gx
+    a12 = -s_cx_gy
+    a21 = -s_cy_gx
+    a22 = kp.m - s_cy_gy
+    b1 = s_cx_r0 - drag
+    b2 = s_cy_r0
+    det = a11 * a22 - a12 * a21
+    ax_est = (b1 * a22 - a12 * b2) / det
+    ay_est = (a11 * b2 - a21 * b1) / det
+
+    fx = 0.0
+    fy = 0.0
+    mz = 0.0
+    fx_l = 0.0
+    fx_r = 0.0
+    rz_l = 0.0
+    rz_r = 0.0
+    p_slide = 0.0
+    p_turn = 0.0
+    for i in range(nw):
+        left = i < n
+        y_i = kp.half_gauge if left else -kp.half_gauge
+        x_i = kp.wheel_x[i % n]
+        gy = -gy_mag if left else gy_mag
+        rz = _relu(r0 + gx_k * x_i * ax_est + gy * ay_est)
+        wk[3 * nw + i] = rz
+        rx = wk[i] * rz
+        ry = wk[nw + i] * rz
+        m_pc = wk[2 * nw + i] * rz
+        fx += rx
+        fy += ry
+        mz += x_i * ry - y_i * rx + m_pc
+        if left:
+            fx_l += rx
+            rz_l += rz
+        else:
+            fx_r += rx
+            rz_r += rz
+        vt = (w_l if left else w_r) * r
+        p_slide += rx * (vx - wz * y_i - vt) + ry * (vy + wz * x_i)
+        p_turn += m_pc * wz
+
+    # ---- body (Eq. 5) ----
+    dx[S.VX] = (fx - drag) / kp.m + wz * vy
+    dx[S.VY] = fy / kp.m - wz * vx
+    dx[S.WZ] = mz / kp.jz
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    dx[S.X] = vx * ct - vy * st
+    dx[S.Y] = vx * st + vy * ct
+    dx[S.THETA] = wz
+
+    # ---- drive wheels: ground reaction, rolling resistance, brakes, final-drive losses ----
+    brake = _clip(u[U.BRAKE], 0.0, 1.0)
+    sl = math.tanh(w_l / kp.eps_w)
+    sr = math.tanh(w_r / kp.eps_w)
+    tg_l = -fx_l * r
+    tg_r = -fx_r * r
+    trr_l = -kp.f_roll * rz_l * r * sl
+    trr_r = -kp.f_roll * rz_r * r * sr
+    tsb_l = -brake * kp.brake_torque * sl
+    tsb_r = -brake * kp.brake_torque * sr
+    tfd_l = -(1.0 - kp.eta_fd) * abs(tg_l) * sl
+    tfd_r = -(1.0 - kp.eta_fd) * abs(tg_r) * sr
+    t_l = tg_l + trr_l + tsb_l + tfd_l
+    t_r = tg_r + trr_r + tsb_r + tfd_r
+
+    # ---- engine with all-speed governor ----
+    pedal = _clip(u[U.ACCEL], 0.0, 1.0)
+    w_set = kp.w_idle + pedal * kp.w_gov_span
+    fuel = _clip((w_set - w_e) / kp.w_droop, 0.0, 1.0)
+    t_fric = (kp.fric0 + kp.fric1 * abs(w_e)) * math.tanh(w_e / kp.eps_w)
+    t_eng = fuel * (_interp(kp.eng_w, kp.eng_t, w_e) + t_fric) - t_fric
+
+    # ---- launch clutch, gearbox, gearbox brake ----
+    i_g = u[U.GEAR_RATIO]
+    t_cl = 0.0
+    slip_cl = 0.0
+    if i_g != 0.0:
+        slip_cl = w_e - i_g * w_c
+        zc = _clip((w_e - kp.w_clutch0) / (kp.w_clutch1 - kp.w_clutch0), 0.0, 1.0)
+        t_cl = kp.clutch_cap * zc * zc * (3.0 - 2.0 * zc) * math.tanh(slip_cl / kp.eps_clutch)
+    sc = math.tanh(w_c / kp.eps_w)
+    t_gb_loss = -(1.0 - kp.eta_gb) * abs(i_g * t_cl) * sc
+    t_gbb = -_clip(u[U.GB_BRAKE], 0.0, 1.0) * kp.gb_brake_torque * sc
+
+    # ---- hydrostatic steering mechanism (Eqs. 3, 9-11) ----
+    w_p = w_e / kp.i_pto
+    dp = p_pr - p_ret
+    sp = math.tanh(dp / kp.eps_p)
+    q_p = kp.d_p * e_p * w_p
+    q_m = kp.d_m * w_m
+    q_leak = sp * (kp.nv_p * abs(q_p) + kp.nv_m / (1.0 - kp.nv_m) * abs(q_m)) + kp.c_leak * dp
+    q_r1 = kp.k_valve * _relu(p_pr - kp.p_relief)
+    q_r2 = kp.k_valve * _relu(p_ret - kp.p_relief)
+    # Make-up check valves from the charge circuit into whichever line falls below charge
+    # pressure; case-drain leakage (linear in line pressure) bleeds trapped pressure off.
+    q_c1 = kp.k_valve * _relu(kp.p_charge - p_pr)
+    q_c2 = kp.k_valve * _relu(kp.p_charge - p_ret)
+    q_d1 = kp.c_case * p_pr
+    q_d2 = kp.c_case * p_ret
+    q_net = q_p - q_m - q_leak - q_r1 + q_r2
+    dx[S.P_PR] = kp.e_over_v * (q_net + q_c1 - q_d1)
+    dx[S.P_RET] = kp.e_over_v * (-q_net + q_c2 - q_d2)
+    m_p_loss = kp.nm_p * kp.d_p * abs(e_p) * abs(dp) * math.tanh(w_p / kp.eps_w)
+    m_p = kp.d_p * e_p * dp + m_p_loss
+    m_m_loss = kp.nm_m * kp.d_m * abs(dp) * math.tanh(w_m / kp.eps_w)
+    m_m = kp.d_m * dp - m_m_loss
+
+    # ---- shafts: engine, carriers, motor (mass matrix diagonal for the symmetric layout) ----
+    j_car = kp.j_c + 2.0 * a_k * a_k * kp.j_dw
+    j_mot = kp.j_m + 2.0 * b_k * b_k * kp.j_dw
+    dx[S.W_ICE] = (t_eng - t_cl - m_p / kp.i_pto) / kp.j_e
+    dx[S.W_CAR] = (i_g * t_cl + t_gb_loss + t_gbb + a_k * (t_l + t_r)) / j_car
+    dx[S.W_M] = (m_m + b_k * (t_r - t_l)) / j_mot
+
+    # ---- swashplate actuator: first-order lag, rate-limited ----
+    h = _clip(u[U.PUMP_H], -1.0, 1.0)
+    dx[S.E_P] = _clip((h - e_p) / kp.act_tau, -kp.act_rate, kp.act_rate)
+
+    if aux.shape[0] > 0:
+        aux[A.W_DW_L] = w_l
+        aux[A.W_DW_R] = w_r
+        aux[A.AX] = (fx - drag) / kp.m
+        aux[A.AY] = fy / kp.m
+        aux[A.FX_SUM] = fx
+        aux[A.FY_SUM] = fy
+        aux[A.MZ_CONTACT] = mz
+        aux[A.FX_LEFT] = fx_l
+        aux[A.FX_RIGHT] = fx_r
+        aux[A.RZ_LEFT] = rz_l
+        aux[A.RZ_RIGHT] = rz_r
+        aux[A.T_ENGINE] = t_eng
+        aux[A.T_CLUTCH] = t_cl
+        aux[A.T_PUMP] = m_p
+        aux[A.T_MOTOR] = m_m
+        aux[A.DRAG] = drag
+        aux[A.P_ENGINE] = t_eng * w_e
+        aux[A.P_DISSIPATED] = (
+            -p_slide
+            - p_turn
+            + drag * vx
+            - (trr_l + tsb_l + tfd_l) * w_l
+            - (trr_r + tsb_r + tfd_r) * w_r
+            + t_cl * slip_cl
+            - (t_gb_loss + t_gbb) * w_c
+            + m_p_loss * w_p
+            + m_m_loss * w_m
+            + q_leak * dp
+            + (q_r1 - q_r2) * dp
+            + q_d1 * p_pr
+            + q_d2 * p_ret
+        )
+        aux[A.P_CHARGE_NET] = p_pr * q_c1 + p_ret * q_c2
+        aux[A.E_KINETIC] = 0.5 * (
+            kp.m * (vx * vx + vy * vy)
+            + kp.jz * wz * wz
+            + kp.j_e * w_e * w_e
+            + kp.j_c * w_c * w_c
+            + kp.j_m * w_m * w_m
+            + kp.j_dw * (w_l * w_l + w_r * w_r)
+        )
+        aux[A.E_FLUID] = 0.5 * kp.line_capacitance * (p_pr * p_pr + p_ret * p_ret)
+        aux[A.FUEL] = fuel
+
+
+# ------------------------------------------------------------------------------------------
+# Fixed-step integrator: ROS2, the two-stage L-stable Rosenbrock-W method of Verwer et al.
+# (1999). Second order for any Jacobian approximation, so the finite-difference Jacobian of
+# the dynamic states is enough; cost per step is fixed: N_DYN + 2 derivative evaluations, one
+# LU factorisation of a 12 x 12 matrix, two triangular solves. No allocation.
+# ------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True)
+def _lu_factor(a, piv):  # type: ignore[no-untyped-def]
+    n = a.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > big:
+                big = abs(a[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                t = a[k, j]
+                a[k, j] = a[p, j]
+                a[p, j] = t
+        inv = 1.0 / a[k, k]
+        for i in range(k + 1, n):
+            a[i, k] *= inv
+            f = a[i, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    a[i, j] -= f * a[k, j]
+
+
+@njit(cache=True, nogil=True)
+def _lu_solve(a, piv, b):  # type: ignore[no-untyped-def]
+    n = a.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            t = b[k]
+            b[k] = b[p]
+            b[p] = t
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s -= a[i, j] * b[j]
+        b[i] = s
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= a[i, j] * b[j]
+        b[i] = s / a[i, i]
+
+
+@njit(cache=True, nogil=True)
+def jacobian(x, u, kp, f0, jac, xt, ft, wk):  # type: ignore[no-untyped-def]
+    """Forward-difference Jacobian; columns of the position states are zero (no feedback)."""
+    no_aux = wk[:0]
+    for i in range(N_STATE):
+        xt[i] = x[i]
+        for j in range(N_STATE):
+            jac[i, j] = 0.0
+    for j in range(N_DYN):
+        d = FD_REL_STEP * max(abs(x[j]), STATE_SCALE[j])
+        xt[j] = x[j] + d
+        rhs(xt, u, kp, ft, no_aux, wk)
+        for i in range(N_STATE):
+            jac[i, j] = (ft[i] - f0[i]) / d
+        xt[j] = x[j]
+
+
+def make_workspace(n_wheels_per_side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Scratch arrays of :func:`step`: (matrices, vectors, pivots), plus rhs scratch inside."""
+    mats = np.zeros((2, N_STATE, N_STATE))
+    vecs = np.zeros((6 + 1, max(N_STATE, work_size(n_wheels_per_side))))
+    piv = np.zeros(N_STATE, dtype=np.int64)
+    return mats, vecs, piv
+
+
+@njit(cache=True, nogil=True)
+def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
+    """One ROS2 step of length dt from x (inputs u held), result in x_out."""
+    no_aux = vecs[0, :0]
+    jac = mats[0]
+    w = mats[1]
+    f0 = vecs[0, :N_STATE]
+    k1 = vecs[1, :N_STATE]
+    k2 = vecs[2, :N_STATE]
+    xt = vecs[3, :N_STATE]
+    ft = vecs[4, :N_STATE]
+    xs = vecs[5, :N_STATE]
+    wk = vecs[6]
+    rhs(x, u, kp, f0, no_aux, wk)
+    jacobian(x, u, kp, f0, jac, xs, ft, wk)
+    gh = ROS2_GAMMA * dt
+    for i in range(N_STATE):
+        for j in range(N_STATE):
+            w[i, j] = -gh * jac[i, j]
+        w[i, i] += 1.0
+    _lu_factor(w, piv)
+    for i in range(N_STATE):
+        k1[i] = f0[i]
+    _lu_solve(w, piv, k1)
+    for i in range(N_STATE):
+        xt[i] = x[i] + dt * k1[i]
+    rhs(xt, u, kp, ft, no_aux, wk)
+    for i in range(N_STATE):
+        k2[i] = ft[i] - 2.0 * k1[i]
+    _lu_solve(w, piv, k2)
+    for i in range(N_STATE):
+        x_out[i] = x[i] + dt * (1.5 * k1[i] + 0.5 * k2[i])
+
+
+@njit(cache=True, nogil=True)
+def simulate(x0, inputs, kp, dt, states, auxs, mats, vecs, piv):  # type: ignore[no-untyped-def]
+    """Run len(inputs) steps from x0. states/auxs have one more row than inputs: row k is the
+    state at t = k*dt and the auxiliaries evaluated there with inputs[min(k, n-1)]."""
+    n = inputs.shape[0]
+    ft = np.empty(N_STATE)
+    wk = np.empty(vecs.shape[1])
+    for i in range(N_STATE):
+        states[0, i] = x0[i]
+    for k in range(n):
+        rhs(states[k], inputs[k], kp, ft, auxs[k], wk)
+        step(states[k], inputs[k], kp, dt, states[k + 1], mats, vecs, piv)
+    rhs(states[n], inputs[n - 1], kp, ft, auxs[n], wk)
+
+
+@njit(cache=True, nogil=True)
+def rhs_alloc(x, u, kp):  # type: ignore[no-untyped-def]
+    """Derivatives into a new array: for the scipy reference, not for the real-time path."""
+    dx = np.empty(N_STATE)
+    wk = np.empty(8 * kp.wheel_x.shape[0])
+    rhs(x, u, kp, dx, dx[:0], wk)
+    return dx
+
+
+@njit(cache=True, nogil=True)
+def jacobian_alloc(x, u, kp):  # type: ignore[no-untyped-def]
+    """Jacobian into a new array: for the scipy reference."""
+    f0 = rhs_alloc(x, u, kp)
+    jac = np.empty((N_STATE, N_STATE))
+    wk = np.empty(8 * kp.wheel_x.shape[0])
+    jacobian(x, u, kp, f0, jac, np.empty(N_STATE), np.empty(N_STATE), wk)
+    return jac
+
+
+@njit(cache=True, nogil=True)
+def tick(x, u, kp, dt, x_out, aux, mats, vecs, piv):  # type: ignore[no-untyped-def]
+    """One step from x into x_out, then the auxiliaries at x_out (per-wheel data in vecs[6])."""
+    step(x, u, kp, dt, x_out, mats, vecs, piv)
+    rhs(x_out, u, kp, vecs[4, :N_STATE], aux, vecs[6])
