@@ -11,6 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
+from hstv_hil.model.params import KernelParams
 from hstv_hil.model.state import A, N_DYN, N_STATE, S, U
 
 GRAVITY = 9.80665
@@ -25,6 +26,74 @@ FD_REL_STEP = 1e-7
 def work_size(n_wheels_per_side: int) -> int:
     """Length of the scratch array ``wk`` that :func:`rhs` needs."""
     return 4 * 2 * n_wheels_per_side
+
+
+@njit(cache=True, nogil=True)
+def unpack(pv):  # type: ignore[no-untyped-def]
+    """The inverse of params.pack (test_params checks the round trip)."""
+    nw = int(pv[0])
+    nc = int(pv[1])
+    wheel_x = pv[2 : 2 + nw]
+    eng_w = pv[2 + nw : 2 + nw + nc]
+    eng_t = pv[2 + nw + nc : 2 + nw + 2 * nc]
+    s = pv[2 + nw + 2 * nc :]
+    return KernelParams(
+        wheel_x,
+        eng_w,
+        eng_t,
+        s[0],
+        s[1],
+        s[2],
+        s[3],
+        s[4],
+        s[5],
+        s[6],
+        s[7],
+        s[8],
+        s[9],
+        s[10],
+        s[11],
+        s[12],
+        s[13],
+        s[14],
+        s[15],
+        s[16],
+        s[17],
+        s[18],
+        s[19],
+        s[20],
+        s[21],
+        s[22],
+        s[23],
+        s[24],
+        s[25],
+        s[26],
+        s[27],
+        s[28],
+        s[29],
+        s[30],
+        s[31],
+        s[32],
+        s[33],
+        s[34],
+        s[35],
+        s[36],
+        s[37],
+        s[38],
+        s[39],
+        s[40],
+        s[41],
+        s[42],
+        s[43],
+        s[44],
+        s[45],
+        s[46],
+        s[47],
+        s[48],
+        s[49],
+        s[50],
+        s[51],
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -391,20 +460,8 @@ def make_workspace(n_wheels_per_side: int) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 @njit(cache=True, nogil=True)
-def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
-    """One ROS2 step of length dt from x (inputs u held), result in x_out."""
-    no_aux = vecs[0, :0]
-    jac = mats[0]
-    w = mats[1]
-    f0 = vecs[0, :N_STATE]
-    k1 = vecs[1, :N_STATE]
-    k2 = vecs[2, :N_STATE]
-    xt = vecs[3, :N_STATE]
-    ft = vecs[4, :N_STATE]
-    xs = vecs[5, :N_STATE]
-    wk = vecs[6]
-    rhs(x, u, kp, f0, no_aux, wk)
-    jacobian(x, u, kp, f0, jac, xs, ft, wk)
+def _ros2_stages(x, dt, x_out, jac, w, piv, f0, k1, k2, xt, ft, u, kp, wk):  # type: ignore[no-untyped-def]
+    no_aux = wk[:0]
     gh = ROS2_GAMMA * dt
     for i in range(N_STATE):
         for j in range(N_STATE):
@@ -425,9 +482,26 @@ def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def simulate(x0, inputs, kp, dt, states, auxs, mats, vecs, piv):  # type: ignore[no-untyped-def]
-    """Run len(inputs) steps from x0. states/auxs have one more row than inputs: row k is the
-    state at t = k*dt and the auxiliaries evaluated there with inputs[min(k, n-1)]."""
+def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
+    """One ROS2 step of length dt from x (inputs u held), result in x_out. kp: KernelParams."""
+    no_aux = vecs[0, :0]
+    f0 = vecs[0, :N_STATE]
+    ft = vecs[4, :N_STATE]
+    wk = vecs[6]
+    rhs(x, u, kp, f0, no_aux, wk)
+    jacobian(x, u, kp, f0, mats[0], vecs[5, :N_STATE], ft, wk)
+    _ros2_stages(
+        x, dt, x_out, mats[0], mats[1], piv, f0, vecs[1, :N_STATE], vecs[2, :N_STATE],
+        vecs[3, :N_STATE], ft, u, kp, wk,
+    )
+
+
+@njit(cache=True, nogil=True)
+def simulate(x0, inputs, pv, dt, states, auxs, mats, vecs, piv):  # type: ignore[no-untyped-def]
+    """Run len(inputs) steps from x0 (pv: packed parameters). states/auxs have one more row
+    than inputs: row k is the state at t = k*dt and the auxiliaries evaluated there with
+    inputs[min(k, n-1)]."""
+    kp = unpack(pv)
     n = inputs.shape[0]
     ft = np.empty(N_STATE)
     wk = np.empty(vecs.shape[1])
@@ -440,8 +514,9 @@ def simulate(x0, inputs, kp, dt, states, auxs, mats, vecs, piv):  # type: ignore
 
 
 @njit(cache=True, nogil=True)
-def rhs_alloc(x, u, kp):  # type: ignore[no-untyped-def]
+def rhs_alloc(x, u, pv):  # type: ignore[no-untyped-def]
     """Derivatives into a new array: for the scipy reference, not for the real-time path."""
+    kp = unpack(pv)
     dx = np.empty(N_STATE)
     wk = np.empty(8 * kp.wheel_x.shape[0])
     rhs(x, u, kp, dx, dx[:0], wk)
@@ -449,9 +524,10 @@ def rhs_alloc(x, u, kp):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def jacobian_alloc(x, u, kp):  # type: ignore[no-untyped-def]
+def jacobian_alloc(x, u, pv):  # type: ignore[no-untyped-def]
     """Jacobian into a new array: for the scipy reference."""
-    f0 = rhs_alloc(x, u, kp)
+    kp = unpack(pv)
+    f0 = rhs_alloc(x, u, pv)
     jac = np.empty((N_STATE, N_STATE))
     wk = np.empty(8 * kp.wheel_x.shape[0])
     jacobian(x, u, kp, f0, jac, np.empty(N_STATE), np.empty(N_STATE), wk)
@@ -459,7 +535,15 @@ def jacobian_alloc(x, u, kp):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def tick(x, u, kp, dt, x_out, aux, mats, vecs, piv):  # type: ignore[no-untyped-def]
-    """One step from x into x_out, then the auxiliaries at x_out (per-wheel data in vecs[6])."""
+def tick(x, u, pv, dt, x_out, aux, mats, vecs, piv):  # type: ignore[no-untyped-def]
+    """One step from x into x_out, then the auxiliaries at x_out (per-wheel data in vecs[6]).
+    pv: packed parameters."""
+    kp = unpack(pv)
     step(x, u, kp, dt, x_out, mats, vecs, piv)
     rhs(x_out, u, kp, vecs[4, :N_STATE], aux, vecs[6])
+
+
+@njit(cache=True, nogil=True)
+def evaluate(x, u, pv, dx, aux, wk):  # type: ignore[no-untyped-def]
+    """rhs with packed parameters: derivatives, auxiliaries and per-wheel data at one state."""
+    rhs(x, u, unpack(pv), dx, aux, wk)

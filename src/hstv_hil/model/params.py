@@ -200,10 +200,12 @@ def load_vehicle(name_or_path: str = "hstv-18t") -> VehicleParams:
 class KernelParams(NamedTuple):
     """Flat SI parameters for the numba kernels (see _kernels.py for their use)."""
 
+    wheel_x: npt.NDArray[np.float64]  # road wheel x positions, front to rear, one side
+    eng_w: npt.NDArray[np.float64]  # torque curve abscissa, rad/s
+    eng_t: npt.NDArray[np.float64]  # full-load torque, N m
     m: float
     jz: float
     half_gauge: float
-    wheel_x: npt.NDArray[np.float64]  # road wheel x positions, front to rear, one side
     h_cg: float
     drag_coef: float  # 0.5 * rho * CdA
     r_dw: float
@@ -215,8 +217,6 @@ class KernelParams(NamedTuple):
     mu_x: float
     mu_y: float
     s0: float
-    eng_w: npt.NDArray[np.float64]  # torque curve abscissa, rad/s
-    eng_t: npt.NDArray[np.float64]  # full-load torque, N m
     w_idle: float
     w_gov_span: float  # governor set speed span above idle at full pedal
     w_droop: float
@@ -327,3 +327,24 @@ def to_kernel(p: VehicleParams) -> KernelParams:
         eps_wz=p.smoothing.yaw_rate_rad_s,
         eps_p=p.smoothing.pressure_pa,
     )
+
+
+N_ARRAY_FIELDS = 3  # wheel_x, eng_w, eng_t lead KernelParams; every other field is a float
+
+
+def pack(kp: KernelParams) -> npt.NDArray[np.float64]:
+    """KernelParams as one float64 array: [n_wheels, n_curve, wheel_x, eng_w, eng_t, scalars].
+
+    One array crosses into numba far faster than a NamedTuple (unboxing ~0.1 us, not ~5 us);
+    ``_kernels.unpack`` rebuilds the NamedTuple inside compiled code.
+    """
+    scalars = [float(v) for v in kp[N_ARRAY_FIELDS:]]
+    return np.concatenate(
+        (
+            [kp.wheel_x.shape[0], kp.eng_w.shape[0]],
+            kp.wheel_x,
+            kp.eng_w,
+            kp.eng_t,
+            scalars,
+        )
+    ).astype(np.float64)

@@ -1,0 +1,266 @@
+"""The plant: one vehicle, stepped at a fixed dt (real-time use) or run in batch."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+import numpy.typing as npt
+
+from hstv_hil.config import ConfigError
+from hstv_hil.model import _kernels
+from hstv_hil.model.params import VehicleParams, pack, to_kernel
+from hstv_hil.model.state import N_AUX, N_INPUT, N_STATE, A, S, U
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class DriverInput:
+    """What the driver does directly to the vehicle (not through the steering controller)."""
+
+    accelerator: float = 0.0  # 0..1
+    brake: float = 0.0  # 0..1, service brake
+    gear: str = "N"  # 'R', 'N', '1'..'n'
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """What the steering controller commands."""
+
+    pump_h: float = 0.0  # swashplate command h in [-1, 1]
+    gearbox_brake: float = 0.0  # 0..1, brake on the gearbox output shaft (pivot turn)
+
+
+@dataclass(frozen=True)
+class InitialState:
+    speed_m_s: float = 0.0
+    gear: str = "N"
+    x_m: float = 0.0
+    y_m: float = 0.0
+    heading_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlantOutputs:
+    """Everything a sensor, the recorder or the GUI reads after a step (SI units)."""
+
+    t_s: float
+    vx_m_s: float
+    vy_m_s: float
+    yaw_rate_rad_s: float
+    x_m: float
+    y_m: float
+    heading_rad: float
+    speed_m_s: float
+    ax_m_s2: float
+    ay_m_s2: float
+    engine_rad_s: float
+    carrier_rad_s: float
+    motor_rad_s: float
+    drive_wheel_left_rad_s: float
+    drive_wheel_right_rad_s: float
+    pressure_pr_pa: float
+    pressure_ret_pa: float
+    swashplate: float
+    curvature_actual_1_m: float
+    curvature_theoretical_1_m: float
+    engine_torque_nm: float
+    motor_torque_nm: float
+    fuel: float
+    contact_fx_n: tuple[float, ...]  # per road wheel, left front..rear then right front..rear
+    contact_fy_n: tuple[float, ...]
+    contact_fz_n: tuple[float, ...]
+
+
+def initial_state_vector(params: VehicleParams, initial: InitialState) -> FloatArray:
+    """A consistent state: tracks rolling without slip at the given speed, engine matched to
+    the gear (at least idle), pressures at charge pressure, swashplate centred."""
+    kp = to_kernel(params)
+    x = np.zeros(N_STATE)
+    x[S.VX] = initial.speed_m_s
+    a = (kp.k_sps + 1.0) / (kp.k_sps * kp.i_fd)
+    x[S.W_CAR] = initial.speed_m_s / (kp.r_dw * a)
+    i_g = params.gear_ratio(initial.gear)
+    x[S.W_ICE] = max(i_g * x[S.W_CAR], kp.w_idle) if i_g != 0.0 else kp.w_idle
+    x[S.P_PR] = x[S.P_RET] = kp.p_charge
+    x[S.X], x[S.Y], x[S.THETA] = initial.x_m, initial.y_m, initial.heading_rad
+    return x
+
+
+def theoretical_curvature(w_left: float, w_right: float, half_gauge: float) -> float:
+    """Eq. 1: 1/R_T from the drive-wheel speeds (regularised where both are near zero)."""
+    s = w_right + w_left
+    return (w_right - w_left) * s / (half_gauge * (s * s + 1e-6))
+
+
+class Plant:
+    """The vehicle model at a fixed step; ``step`` is allocation-free apart from its outputs."""
+
+    def __init__(self, params: VehicleParams, dt_s: float = 0.01) -> None:
+        if not (0.0 < dt_s <= 0.05):
+            raise ConfigError(f"dt = {dt_s}: must be > 0 and <= 0.05 s")
+        self.params = params
+        self.dt_s = dt_s
+        self._kp = to_kernel(params)
+        self._pv = pack(self._kp)
+        self._gear_ratio = {g: params.gear_ratio(g) for g in params.gear_names()}
+        self._mats, self._vecs, self._piv = _kernels.make_workspace(
+            params.body.road_wheels_per_side
+        )
+        self._x = np.zeros(N_STATE)
+        self._x_next = np.zeros(N_STATE)
+        self._u = np.zeros(N_INPUT)
+        self._aux = np.zeros(N_AUX)
+        self._t = 0.0
+        self.reset()
+
+    def reset(self, initial: InitialState | None = None) -> PlantOutputs:
+        self._x[:] = initial_state_vector(self.params, initial or InitialState())
+        self._t = 0.0
+        self._u[:] = 0.0
+        self._u[U.GEAR_RATIO] = self._gear_ratio[(initial or InitialState()).gear]
+        _kernels.evaluate(self._x, self._u, self._pv, self._x_next, self._aux, self._vecs[6])
+        return self.outputs()
+
+    @property
+    def state(self) -> FloatArray:
+        return self._x.copy()
+
+    def set_inputs(self, command: ActuatorCommand, driver: DriverInput) -> None:
+        try:
+            ratio = self._gear_ratio[driver.gear]
+        except KeyError:
+            allowed = ", ".join(self._gear_ratio)
+            raise ConfigError(f"gear {driver.gear!r}: unknown; allowed: {allowed}") from None
+        u = self._u
+        u[U.ACCEL] = driver.accelerator
+        u[U.BRAKE] = driver.brake
+        u[U.GB_BRAKE] = command.gearbox_brake
+        u[U.PUMP_H] = command.pump_h
+        u[U.GEAR_RATIO] = ratio
+
+    def step(self, command: ActuatorCommand, driver: DriverInput) -> PlantOutputs:
+        self.set_inputs(command, driver)
+        self.advance()
+        return self.outputs()
+
+    def advance(self) -> None:
+        """One step with the inputs last set (no output object built)."""
+        _kernels.tick(
+            self._x,
+            self._u,
+            self._pv,
+            self.dt_s,
+            self._x_next,
+            self._aux,
+            self._mats,
+            self._vecs,
+            self._piv,
+        )
+        self._x, self._x_next = self._x_next, self._x
+        self._t += self.dt_s
+
+    def outputs(self) -> PlantOutputs:
+        x, aux, kp = self._x, self._aux, self._kp
+        nw = 2 * kp.wheel_x.shape[0]
+        per_wheel = self._vecs[6]
+        rz = per_wheel[3 * nw : 4 * nw]
+        return PlantOutputs(
+            t_s=self._t,
+            vx_m_s=float(x[S.VX]),
+            vy_m_s=float(x[S.VY]),
+            yaw_rate_rad_s=float(x[S.WZ]),
+            x_m=float(x[S.X]),
+            y_m=float(x[S.Y]),
+            heading_rad=float(x[S.THETA]),
+            speed_m_s=math.hypot(x[S.VX], x[S.VY]),
+            ax_m_s2=float(aux[A.AX]),
+            ay_m_s2=float(aux[A.AY]),
+            engine_rad_s=float(x[S.W_ICE]),
+            carrier_rad_s=float(x[S.W_CAR]),
+            motor_rad_s=float(x[S.W_M]),
+            drive_wheel_left_rad_s=float(aux[A.W_DW_L]),
+            drive_wheel_right_rad_s=float(aux[A.W_DW_R]),
+            pressure_pr_pa=float(x[S.P_PR]),
+            pressure_ret_pa=float(x[S.P_RET]),
+            swashplate=float(x[S.E_P]),
+            curvature_actual_1_m=actual_curvature(x[S.VX], x[S.VY], x[S.WZ], kp.eps_v),
+            curvature_theoretical_1_m=theoretical_curvature(
+                aux[A.W_DW_L], aux[A.W_DW_R], kp.half_gauge
+            ),
+            engine_torque_nm=float(aux[A.T_ENGINE]),
+            motor_torque_nm=float(aux[A.T_MOTOR]),
+            fuel=float(aux[A.FUEL]),
+            contact_fx_n=tuple((per_wheel[:nw] * rz).tolist()),
+            contact_fy_n=tuple((per_wheel[nw : 2 * nw] * rz).tolist()),
+            contact_fz_n=tuple(rz.tolist()),
+        )
+
+
+def actual_curvature(vx: float, vy: float, wz: float, eps_v: float) -> float:
+    """Curvature of the centre of mass's path, signed by the direction of travel."""
+    return float(wz * vx / (vx * vx + vy * vy + eps_v * eps_v) * math.copysign(1.0, vx))
+
+
+OUTPUT_NAMES = tuple(f.name for f in fields(PlantOutputs))
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A batch run: states and auxiliaries at t = 0, dt, 2 dt, ..."""
+
+    t_s: FloatArray
+    states: FloatArray  # (n + 1, N_STATE)
+    aux: FloatArray  # (n + 1, N_AUX)
+    inputs: FloatArray  # (n, N_INPUT)
+    half_gauge_m: float
+    eps_v: float
+
+    def state(self, s: S) -> FloatArray:
+        return self.states[:, s]
+
+    def auxiliary(self, a: A) -> FloatArray:
+        return self.aux[:, a]
+
+    def curvature_actual(self) -> FloatArray:
+        vx, vy, wz = (self.states[:, s] for s in (S.VX, S.VY, S.WZ))
+        return np.asarray(wz * vx / (vx * vx + vy * vy + self.eps_v**2) * np.sign(vx))
+
+    def curvature_theoretical(self) -> FloatArray:
+        wl, wr = self.aux[:, A.W_DW_L], self.aux[:, A.W_DW_R]
+        s = wl + wr
+        return np.asarray((wr - wl) * s / (self.half_gauge_m * (s * s + 1e-6)))
+
+
+def simulate(
+    params: VehicleParams, x0: FloatArray, inputs: FloatArray, dt_s: float
+) -> Trajectory:
+    """Batch run inside numba: ``inputs`` has one row (N_INPUT values) per step."""
+    n = inputs.shape[0]
+    if inputs.ndim != 2 or inputs.shape[1] != N_INPUT or n == 0:
+        raise ValueError(f"inputs must have shape (n >= 1, {N_INPUT}), got {inputs.shape}")
+    kp = to_kernel(params)
+    states = np.zeros((n + 1, N_STATE))
+    aux = np.zeros((n + 1, N_AUX))
+    mats, vecs, piv = _kernels.make_workspace(params.body.road_wheels_per_side)
+    _kernels.simulate(
+        np.ascontiguousarray(x0, dtype=np.float64),
+        np.ascontiguousarray(inputs, dtype=np.float64),
+        pack(kp),
+        dt_s,
+        states,
+        aux,
+        mats,
+        vecs,
+        piv,
+    )
+    return Trajectory(
+        t_s=np.arange(n + 1) * dt_s,
+        states=states,
+        aux=aux,
+        inputs=inputs,
+        half_gauge_m=kp.half_gauge,
+        eps_v=kp.eps_v,
+    )

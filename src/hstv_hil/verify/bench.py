@@ -1,0 +1,78 @@
+"""Plant benchmark: per-step cost inside the process, and batch real-time factor."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numpy as np
+
+from hstv_hil.model.params import VehicleParams
+from hstv_hil.model.plant import (
+    ActuatorCommand,
+    DriverInput,
+    InitialState,
+    Plant,
+    initial_state_vector,
+    simulate,
+)
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, step_inputs
+
+
+def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
+    us = samples_ns / 1000.0
+    return float(np.median(us)), float(np.percentile(us, 99))
+
+
+def bench_plant(
+    params: VehicleParams, scenario: Scenario, steps: int = 20000, warmup: int = 2000
+) -> dict[str, float | int | str]:
+    """Time ``Plant.advance`` (the kernel step as the loop calls it) and ``Plant.step``
+    (with its outputs object) one call at a time, turning at 30 km/h in 3rd gear."""
+    plant = Plant(params, CONTROL_TICK_S)
+    driver = DriverInput(accelerator=0.52, gear="3")
+    command = ActuatorCommand(pump_h=0.25)
+    plant.reset(InitialState(speed_m_s=30 / 3.6, gear="3"))
+    plant.set_inputs(command, driver)
+    for _ in range(warmup):
+        plant.advance()
+    advance = np.empty(steps, dtype=np.int64)
+    clock = time.perf_counter_ns
+    for k in range(steps):
+        t0 = clock()
+        plant.advance()
+        advance[k] = clock() - t0
+    with_outputs = np.empty(steps // 4, dtype=np.int64)
+    for k in range(with_outputs.shape[0]):
+        t0 = clock()
+        plant.step(command, driver)
+        with_outputs[k] = clock() - t0
+
+    ticks = scenario.tick_inputs(params)
+    x0 = initial_state_vector(params, scenario.initial_state())
+    inputs = step_inputs(ticks, CONTROL_TICK_S)
+    simulate(params, x0, inputs[:10], CONTROL_TICK_S)  # compiled already; warm caches
+    t0 = time.perf_counter()
+    repeats = 5
+    for _ in range(repeats):
+        simulate(params, x0, inputs, CONTROL_TICK_S)
+    batch_wall = (time.perf_counter() - t0) / repeats
+
+    med, p99 = _percentiles_us(advance)
+    med_out, p99_out = _percentiles_us(with_outputs)
+    return {
+        "plant_step_us_median": round(med, 2),
+        "plant_step_us_p99": round(p99, 2),
+        "plant_step_us_max": round(float(advance.max()) / 1000.0, 2),
+        "plant_step_with_outputs_us_median": round(med_out, 2),
+        "plant_step_with_outputs_us_p99": round(p99_out, 2),
+        "realtime_factor": round(scenario.duration_s / batch_wall, 1),
+        "batch_scenario": scenario.name,
+        "batch_wall_s": round(batch_wall, 4),
+        "steps_timed": steps,
+        "dt_s": CONTROL_TICK_S,
+        "cpu_count": os.cpu_count() or 0,
+        "machine": platform.machine(),
+        "python": platform.python_version(),
+    }
