@@ -19,7 +19,7 @@ from hstv_hil.model.plant import Trajectory, initial_state_vector, simulate
 from hstv_hil.model.state import A, S, U
 from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
 
-CSV_COLUMNS: tuple[tuple[str, str, object], ...] = (
+CSV_COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("vx_m_s", "state", S.VX),
     ("vy_m_s", "state", S.VY),
     ("yaw_rate_rad_s", "state", S.WZ),
@@ -79,28 +79,38 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _column(traj: Trajectory, kind: str, index: object) -> np.ndarray:
+def _column(traj: Trajectory, kind: str, index: int) -> np.ndarray:
     if kind == "state":
-        return traj.states[:, index]  # type: ignore[call-overload,no-any-return]
+        return traj.states[:, index]
     if kind == "aux":
-        return traj.aux[:, index]  # type: ignore[call-overload,no-any-return]
-    inputs = traj.inputs[:, index]  # type: ignore[call-overload]
-    return np.append(inputs, inputs[-1])
+        return traj.aux[:, index]
+    inputs = traj.inputs[:, index]
+    return np.append(inputs, inputs[-1])  # inputs are per step: hold the last one
 
 
 def write_csv(traj: Trajectory, path: Path) -> int:
-    names = ["t_s", *(c[0] for c in CSV_COLUMNS), "curvature_actual_1_m",
-             "curvature_theoretical_1_m"]
-    cols = [traj.t_s, *(_column(traj, kind, idx) for _n, kind, idx in CSV_COLUMNS),
-            traj.curvature_actual(), traj.curvature_theoretical()]
+    names = [
+        "t_s",
+        *(c[0] for c in CSV_COLUMNS),
+        "curvature_actual_1_m",
+        "curvature_theoretical_1_m",
+    ]
+    cols = [
+        traj.t_s,
+        *(_column(traj, kind, idx) for _n, kind, idx in CSV_COLUMNS),
+        traj.curvature_actual(),
+        traj.curvature_theoretical(),
+    ]
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(names),
-               comments="", fmt="%.9g")
+    np.savetxt(
+        path, np.column_stack(cols), delimiter=",", header=",".join(names), comments="", fmt="%.9g"
+    )
     return len(names)
 
 
-def summary(vehicle: VehicleParams, scenario: Scenario, traj: Trajectory, wall_s: float,
-            dt: float) -> str:
+def summary(
+    vehicle: VehicleParams, scenario: Scenario, traj: Trajectory, wall_s: float, dt: float
+) -> str:
     st = traj.states
     speed = np.hypot(st[:, S.VX], st[:, S.VY]) * 3.6
     wz = np.abs(st[:, S.WZ])
@@ -161,8 +171,12 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
         pct = 100 * done // total
         if pct // 10 != last[0]:
             last[0] = pct // 10
-            print(f"\r  reference (Radau, rtol {args.rtol:g}): {pct:3d} %", end="",
-                  file=sys.stderr, flush=True)
+            print(
+                f"\r  reference (Radau, rtol {args.rtol:g}): {pct:3d} %",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
 
     result = run_stage1(vehicle, scenario, rtol=args.rtol, progress=progress)
     print(file=sys.stderr)
@@ -180,12 +194,16 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     print(f"Stage 1, {scenario.name} on {vehicle.name} (max |error| / max |reference|)")
-    print(f"  {'signal':8s} {'0.01 s vs Radau':>16s} {'0.01 s vs 0.005 s':>18s} "
-          f"{'0.005 s vs Radau':>17s}")
+    print(
+        f"  {'signal':8s} {'0.01 s vs Radau':>16s} {'0.01 s vs 0.005 s':>18s} "
+        f"{'0.005 s vs Radau':>17s}"
+    )
     for name in ("vx", "vy", "wz"):
-        print(f"  {name:8s} {100 * errors[f'{name}_rel_err']:15.4f}% "
-              f"{100 * errors[f'{name}_rel_err_vs_half_step']:17.4f}% "
-              f"{100 * errors[f'{name}_rel_err_half_step_vs_reference']:16.4f}%")
+        print(
+            f"  {name:8s} {100 * errors[f'{name}_rel_err']:15.4f}% "
+            f"{100 * errors[f'{name}_rel_err_vs_half_step']:17.4f}% "
+            f"{100 * errors[f'{name}_rel_err_half_step_vs_reference']:16.4f}%"
+        )
     print(f"  plot: {args.plot}")
     return 0
 

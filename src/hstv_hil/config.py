@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 import tomllib
 import types
 import typing
@@ -53,13 +54,8 @@ def _range_text(meta: Mapping[str, Any]) -> str:
 
 
 def _check_range(value: float, meta: Mapping[str, Any]) -> bool:
-    checks = (
-        ("gt", lambda v, b: v > b),
-        ("ge", lambda v, b: v >= b),
-        ("lt", lambda v, b: v < b),
-        ("le", lambda v, b: v <= b),
-    )
-    return all(meta.get(k) is None or ok(value, meta[k]) for k, ok in checks)
+    checks = (("gt", operator.gt), ("ge", operator.ge), ("lt", operator.lt), ("le", operator.le))
+    return all(meta.get(k) is None or bool(ok(value, meta[k])) for k, ok in checks)
 
 
 def _type_name(tp: Any) -> str:
@@ -84,7 +80,7 @@ def _convert(value: Any, tp: Any, where: str, meta: Mapping[str, Any]) -> Any:
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         return _convert(value, args[0], where, meta)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, Mapping):
             raise ConfigError(f"{where} = {value!r}: must be {_type_name(tp)}")
         return _build(tp, value, where)

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from hstv_hil.model.params import KernelParams
-from hstv_hil.model.state import A, N_DYN, N_STATE, S, U
+from hstv_hil.model.state import N_DYN, N_STATE, A, S, U
 
 GRAVITY = 9.80665
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
@@ -491,8 +491,20 @@ def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
     rhs(x, u, kp, f0, no_aux, wk)
     jacobian(x, u, kp, f0, mats[0], vecs[5, :N_STATE], ft, wk)
     _ros2_stages(
-        x, dt, x_out, mats[0], mats[1], piv, f0, vecs[1, :N_STATE], vecs[2, :N_STATE],
-        vecs[3, :N_STATE], ft, u, kp, wk,
+        x,
+        dt,
+        x_out,
+        mats[0],
+        mats[1],
+        piv,
+        f0,
+        vecs[1, :N_STATE],
+        vecs[2, :N_STATE],
+        vecs[3, :N_STATE],
+        ft,
+        u,
+        kp,
+        wk,
     )
 
 

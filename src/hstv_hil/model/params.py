@@ -6,6 +6,7 @@ the numba kernels take, doing every unit conversion once, outside the 10 ms loop
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -75,7 +76,7 @@ class Engine:
                 f"torque_curve_rpm / torque_curve_nm: need equal lengths >= 2, got "
                 f"{len(rpm)} and {len(nm)}"
             )
-        if any(b <= a for a, b in zip(rpm, rpm[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(rpm)):
             raise ConfigError(f"torque_curve_rpm = {list(rpm)}: must be strictly increasing")
         if not rpm[0] <= self.idle_rpm < self.rated_rpm <= rpm[-1]:
             raise ConfigError(
@@ -102,7 +103,7 @@ class Transmission:
         r = self.forward_ratios
         if not r:
             raise ConfigError("forward_ratios = []: need at least one forward gear")
-        if any(b >= a for a, b in zip(r, r[1:], strict=False)):
+        if any(b >= a for a, b in itertools.pairwise(r)):
             raise ConfigError(
                 f"forward_ratios = {list(r)}: must be strictly decreasing (gear 1 lowest)"
             )

@@ -234,9 +234,7 @@ class Trajectory:
         return np.asarray((wr - wl) * s / (self.half_gauge_m * (s * s + 1e-6)))
 
 
-def simulate(
-    params: VehicleParams, x0: FloatArray, inputs: FloatArray, dt_s: float
-) -> Trajectory:
+def simulate(params: VehicleParams, x0: FloatArray, inputs: FloatArray, dt_s: float) -> Trajectory:
     """Batch run inside numba: ``inputs`` has one row (N_INPUT values) per step."""
     n = inputs.shape[0]
     if inputs.ndim != 2 or inputs.shape[1] != N_INPUT or n == 0:

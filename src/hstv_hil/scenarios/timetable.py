@@ -19,6 +19,7 @@ would be: every integration step inside a tick sees the same inputs.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,7 @@ def _check_times(t_s: tuple[float, ...], n_values: int) -> None:
         raise ConfigError(
             f"t_s and value need the same, non-zero length; got {len(t_s)} and {n_values}"
         )
-    if any(b < a for a, b in zip(t_s, t_s[1:], strict=False)):
+    if any(b < a for a, b in itertools.pairwise(t_s)):
         raise ConfigError(f"t_s = {list(t_s)}: must be non-decreasing")
 
 
@@ -152,7 +153,8 @@ def step_inputs(tick_inputs: FloatArray, dt_s: float) -> FloatArray:
     tick_of_step = np.minimum(
         np.floor(np.arange(n_steps) * dt_s / CONTROL_TICK_S + 1e-9).astype(int), n_ticks - 1
     )
-    return tick_inputs[tick_of_step]
+    held: FloatArray = tick_inputs[tick_of_step]
+    return held
 
 
 def load_scenario(name_or_path: str) -> Scenario:

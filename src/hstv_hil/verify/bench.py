@@ -53,11 +53,11 @@ def bench_plant(
     x0 = initial_state_vector(params, scenario.initial_state())
     inputs = step_inputs(ticks, CONTROL_TICK_S)
     simulate(params, x0, inputs[:10], CONTROL_TICK_S)  # compiled already; warm caches
-    t0 = time.perf_counter()
+    start = time.perf_counter()
     repeats = 5
     for _ in range(repeats):
         simulate(params, x0, inputs, CONTROL_TICK_S)
-    batch_wall = (time.perf_counter() - t0) / repeats
+    batch_wall = (time.perf_counter() - start) / repeats
 
     med, p99 = _percentiles_us(advance)
     med_out, p99_out = _percentiles_us(with_outputs)

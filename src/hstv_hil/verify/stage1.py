@@ -109,10 +109,20 @@ def plot_stage1(result: Stage1Result, path: Path) -> None:
         ax.grid(alpha=0.3)
         err = axes[row, 1]
         scale = np.max(np.abs(result.reference[:, s])) or 1.0
-        err.plot(t, 100 * (result.real_time[:, s] - result.reference[:, s]) / scale, "r-",
-                 lw=0.9, label="0.01 s - reference")
-        err.plot(t, 100 * (result.half_step[:, s] - result.reference[:, s]) / scale, "b--",
-                 lw=0.9, label="0.005 s - reference")
+        err.plot(
+            t,
+            100 * (result.real_time[:, s] - result.reference[:, s]) / scale,
+            "r-",
+            lw=0.9,
+            label="0.01 s - reference",
+        )
+        err.plot(
+            t,
+            100 * (result.half_step[:, s] - result.reference[:, s]) / scale,
+            "b--",
+            lw=0.9,
+            label="0.005 s - reference",
+        )
         err.set_ylabel("error, % of max |ref|")
         err.grid(alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=8)
@@ -121,7 +131,8 @@ def plot_stage1(result: Stage1Result, path: Path) -> None:
     axes[2, 1].set_xlabel("t, s")
     e = result.errors()
     fig.suptitle(
-        f"Stage 1, {result.scenario}: real-time step against Radau (rtol {result.reference_rtol:g}); "
+        f"Stage 1, {result.scenario}: real-time step against Radau "
+        f"(rtol {result.reference_rtol:g}); "
         f"max error vx {100 * e['vx_rel_err']:.3f} %, vy {100 * e['vy_rel_err']:.3f} %, "
         f"wz {100 * e['wz_rel_err']:.3f} %"
     )

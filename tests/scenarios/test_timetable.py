@@ -1,0 +1,69 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hstv_hil.config import CONFIG_ROOTS, ConfigError
+from hstv_hil.model.params import VehicleParams
+from hstv_hil.model.state import U
+from hstv_hil.scenarios.timetable import load_scenario, step_inputs
+
+SHIPPED = sorted({p.stem for r in CONFIG_ROOTS for p in (r / "scenarios").glob("*.toml")})
+
+
+def test_required_scenarios_are_shipped() -> None:
+    assert {"s-manoeuvre", "step-steer", "pivot-turn", "straight-accel"} <= set(SHIPPED)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenarios_load_and_sample(vehicle: VehicleParams, name: str) -> None:
+    sc = load_scenario(name)
+    ticks = sc.tick_inputs(vehicle)
+    assert ticks.shape[0] == round(sc.duration_s / 0.01)
+    assert np.isfinite(ticks).all()
+
+
+def test_inputs_are_held_over_each_tick(vehicle: VehicleParams) -> None:
+    ticks = load_scenario("s-manoeuvre").tick_inputs(vehicle)
+    half = step_inputs(ticks, 0.005)
+    np.testing.assert_array_equal(half[0::2], ticks)
+    np.testing.assert_array_equal(half[1::2], ticks)
+    # the pump ramp of the S-manoeuvre: 0 at 2 s, 0.25 from 3 s, -0.25 from 8 s
+    assert ticks[200, U.PUMP_H] == 0.0
+    assert ticks[250, U.PUMP_H] == pytest.approx(0.125)
+    assert ticks[400, U.PUMP_H] == 0.25 and ticks[900, U.PUMP_H] == -0.25
+
+
+def test_gear_schedule_steps(vehicle: VehicleParams) -> None:
+    ticks = load_scenario("straight-accel").tick_inputs(vehicle)
+    assert ticks[0, U.GEAR_RATIO] == 4.8
+    assert ticks[299, U.GEAR_RATIO] == 4.8 and ticks[300, U.GEAR_RATIO] == 2.9
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("[channels.pump_h]\nt_s = [0.0, 1.0]\nvalue = [0.0, 2.0]", "each must be in [-1.0, 1.0]"),
+        ("[channels.pump_h]\nt_s = [1.0, 0.0]\nvalue = [0.0, 0.1]", "must be non-decreasing"),
+        ("[channels.pump_h]\nt_s = [0.0]\nvalue = [0.0, 0.1]", "same, non-zero length"),
+        ("[channels.steer]\nt_s = [0.0]\nvalue = [0.0]", "channels.steer: unknown key"),
+    ],
+)
+def test_bad_scenarios_are_rejected(tmp_path: Path, body: str, message: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(f'name = "bad"\nduration_s = 5.0\n{body}\n')
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(str(path))
+    assert message in str(exc.value)
+
+
+def test_unknown_gear_and_indivisible_dt(vehicle: VehicleParams, tmp_path: Path) -> None:
+    path = tmp_path / "gear.toml"
+    path.write_text('name = "g"\nduration_s = 1.0\n[initial]\ngear = "5"\n')
+    with pytest.raises(ConfigError, match="gear '5' unknown"):
+        load_scenario(str(path)).tick_inputs(vehicle)
+    ticks = load_scenario("step-steer").tick_inputs(vehicle)
+    with pytest.raises(ConfigError, match="must divide"):
+        step_inputs(ticks, 0.0033)
