@@ -181,8 +181,3 @@ def load(cls: type[T], kind: str, name_or_path: str) -> T:
     """Resolve, read and build one config file."""
     path = resolve(kind, name_or_path)
     return build(cls, read_toml(path), str(path))
-
-
-def as_table(obj: Any) -> dict[str, Any]:
-    """A dataclass back to plain TOML-like data (for run metadata)."""
-    return dataclasses.asdict(obj)

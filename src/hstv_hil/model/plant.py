@@ -90,7 +90,8 @@ def initial_state_vector(params: VehicleParams, initial: InitialState) -> FloatA
 
 
 def theoretical_curvature(w_left: float, w_right: float, half_gauge: float) -> float:
-    """Eq. 1: 1/R_T from the drive-wheel speeds (regularised where both are near zero)."""
+    """Eq. 1: 1/R_T from the drive-wheel speeds (regularised where both are near zero).
+    Plain arithmetic: works element-wise on arrays too."""
     s = w_right + w_left
     return (w_right - w_left) * s / (half_gauge * (s * s + 1e-6))
 
@@ -163,36 +164,36 @@ class Plant:
         self._t += self.dt_s
 
     def outputs(self) -> PlantOutputs:
-        x, aux, kp = self._x, self._aux, self._kp
+        x, aux, kp = self._x.tolist(), self._aux.tolist(), self._kp
         nw = 2 * kp.wheel_x.shape[0]
         per_wheel = self._vecs[6]
         rz = per_wheel[3 * nw : 4 * nw]
         return PlantOutputs(
             t_s=self._t,
-            vx_m_s=float(x[S.VX]),
-            vy_m_s=float(x[S.VY]),
-            yaw_rate_rad_s=float(x[S.WZ]),
-            x_m=float(x[S.X]),
-            y_m=float(x[S.Y]),
-            heading_rad=float(x[S.THETA]),
+            vx_m_s=x[S.VX],
+            vy_m_s=x[S.VY],
+            yaw_rate_rad_s=x[S.WZ],
+            x_m=x[S.X],
+            y_m=x[S.Y],
+            heading_rad=x[S.THETA],
             speed_m_s=math.hypot(x[S.VX], x[S.VY]),
-            ax_m_s2=float(aux[A.AX]),
-            ay_m_s2=float(aux[A.AY]),
-            engine_rad_s=float(x[S.W_ICE]),
-            carrier_rad_s=float(x[S.W_CAR]),
-            motor_rad_s=float(x[S.W_M]),
-            drive_wheel_left_rad_s=float(aux[A.W_DW_L]),
-            drive_wheel_right_rad_s=float(aux[A.W_DW_R]),
-            pressure_pr_pa=float(x[S.P_PR]),
-            pressure_ret_pa=float(x[S.P_RET]),
-            swashplate=float(x[S.E_P]),
+            ax_m_s2=aux[A.AX],
+            ay_m_s2=aux[A.AY],
+            engine_rad_s=x[S.W_ICE],
+            carrier_rad_s=x[S.W_CAR],
+            motor_rad_s=x[S.W_M],
+            drive_wheel_left_rad_s=aux[A.W_DW_L],
+            drive_wheel_right_rad_s=aux[A.W_DW_R],
+            pressure_pr_pa=x[S.P_PR],
+            pressure_ret_pa=x[S.P_RET],
+            swashplate=x[S.E_P],
             curvature_actual_1_m=actual_curvature(x[S.VX], x[S.VY], x[S.WZ], kp.eps_v),
             curvature_theoretical_1_m=theoretical_curvature(
                 aux[A.W_DW_L], aux[A.W_DW_R], kp.half_gauge
             ),
-            engine_torque_nm=float(aux[A.T_ENGINE]),
-            motor_torque_nm=float(aux[A.T_MOTOR]),
-            fuel=float(aux[A.FUEL]),
+            engine_torque_nm=aux[A.T_ENGINE],
+            motor_torque_nm=aux[A.T_MOTOR],
+            fuel=aux[A.FUEL],
             contact_fx_n=tuple((per_wheel[:nw] * rz).tolist()),
             contact_fy_n=tuple((per_wheel[nw : 2 * nw] * rz).tolist()),
             contact_fz_n=tuple(rz.tolist()),
@@ -218,20 +219,13 @@ class Trajectory:
     half_gauge_m: float
     eps_v: float
 
-    def state(self, s: S) -> FloatArray:
-        return self.states[:, s]
-
-    def auxiliary(self, a: A) -> FloatArray:
-        return self.aux[:, a]
-
     def curvature_actual(self) -> FloatArray:
         vx, vy, wz = (self.states[:, s] for s in (S.VX, S.VY, S.WZ))
         return np.asarray(wz * vx / (vx * vx + vy * vy + self.eps_v**2) * np.sign(vx))
 
     def curvature_theoretical(self) -> FloatArray:
         wl, wr = self.aux[:, A.W_DW_L], self.aux[:, A.W_DW_R]
-        s = wl + wr
-        return np.asarray((wr - wl) * s / (self.half_gauge_m * (s * s + 1e-6)))
+        return np.asarray(theoretical_curvature(wl, wr, self.half_gauge_m))  # type: ignore[arg-type]
 
 
 def simulate(params: VehicleParams, x0: FloatArray, inputs: FloatArray, dt_s: float) -> Trajectory:
