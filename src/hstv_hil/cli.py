@@ -123,7 +123,7 @@ def summary(
     duration = traj.t_s[-1]
     lines = [
         f"{scenario.name} on {vehicle.name}: {duration:.1f} s at dt {dt:g} s "
-        f"({traj.inputs.shape[0]} steps, {wall_s:.3f} s wall, {duration / wall_s:.0f}x real time)",
+        f"({traj.inputs.shape[0]} steps, {wall_s:.3f} s wall incl. any first-run compile)",
         f"  speed          min {speed.min():6.1f}  max {speed.max():6.1f}  final "
         f"{speed[-1]:6.1f} km/h",
         f"  yaw rate       max {wz.max():6.3f} rad/s; smallest turning radius above 3 km/h "
