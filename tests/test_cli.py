@@ -49,7 +49,7 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
     [
         (["simulate", "no-such-scenario"], "scenarios 'no-such-scenario': no such file"),
         (["simulate", "s-manoeuvre", "--dt", "0.003"], "must divide"),
-        (["simulate", "s-manoeuvre", "--dt", "0.5"], "--dt 0.5"),
+        (["simulate", "s-manoeuvre", "--dt", "0.5"], "dt = 0.5: must be > 0 and <= 0.05 s"),
         (["bench", "--steps", "3"], "--steps 3"),
     ],
 )

@@ -15,7 +15,7 @@ import numpy as np
 from hstv_hil import __version__
 from hstv_hil.config import ConfigError
 from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
-from hstv_hil.model.plant import Trajectory, initial_state_vector, simulate
+from hstv_hil.model.plant import Trajectory, check_dt, initial_state_vector, simulate
 from hstv_hil.model.state import A, S, U
 from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
 
@@ -139,12 +139,11 @@ def summary(
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    check_dt(args.dt)
     vehicle = load_vehicle(args.vehicle)
     scenario = load_scenario(args.scenario)
     inputs = step_inputs(scenario.tick_inputs(vehicle), args.dt)
     x0 = initial_state_vector(vehicle, scenario.initial_state())
-    if not (0.0 < args.dt <= 0.05):
-        raise ConfigError(f"--dt {args.dt}: must be > 0 and <= 0.05 s")
     t0 = time.perf_counter()
     traj = simulate(vehicle, x0, inputs, args.dt)
     wall = time.perf_counter() - t0

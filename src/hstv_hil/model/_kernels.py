@@ -23,6 +23,7 @@ STATE_SCALE = np.array(
 FD_REL_STEP = 1e-7
 
 
+@njit(cache=True)
 def work_size(n_wheels_per_side: int) -> int:
     """Length of the scratch array ``wk`` that :func:`rhs` needs."""
     return 4 * 2 * n_wheels_per_side
@@ -30,7 +31,7 @@ def work_size(n_wheels_per_side: int) -> int:
 
 @njit(cache=True, nogil=True)
 def unpack(pv):  # type: ignore[no-untyped-def]
-    """The inverse of params.pack (test_params checks the round trip)."""
+    """The inverse of params.pack (tests/model/test_plant.py checks the round trip)."""
     nw = int(pv[0])
     nc = int(pv[1])
     wheel_x = pv[2 : 2 + nw]
@@ -93,6 +94,8 @@ def unpack(pv):  # type: ignore[no-untyped-def]
         s[49],
         s[50],
         s[51],
+        s[52],
+        s[53],
     )
 
 
@@ -127,9 +130,9 @@ def drive_wheel_speeds(w_car, w_m, kp):  # type: ignore[no-untyped-def]
 
     Left (lagging in a left turn) = sun wheel driven backwards by the motor.
     """
-    a = (kp.k_sps + 1.0) / (kp.k_sps * kp.i_fd)
-    b = 1.0 / (kp.k_sps * kp.i_add * kp.i_fd)
-    return a * w_car - b * w_m, a * w_car + b * w_m
+    mean = kp.dw_per_car * w_car
+    half_diff = kp.dw_per_motor * w_m
+    return mean - half_diff, mean + half_diff
 
 
 @njit(cache=True, nogil=True)
@@ -154,8 +157,8 @@ def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
     n = kp.wheel_x.shape[0]
     nw = 2 * n
     r = kp.r_dw
-    a_k = (kp.k_sps + 1.0) / (kp.k_sps * kp.i_fd)
-    b_k = 1.0 / (kp.k_sps * kp.i_add * kp.i_fd)
+    a_k = kp.dw_per_car
+    b_k = kp.dw_per_motor
     w_l, w_r = drive_wheel_speeds(w_c, w_m, kp)
 
     # ---- contacts under every road wheel (Eqs. 6-7), load transfer solved exactly ----
@@ -460,8 +463,20 @@ def make_workspace(n_wheels_per_side: int) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 @njit(cache=True, nogil=True)
-def _ros2_stages(x, dt, x_out, jac, w, piv, f0, k1, k2, xt, ft, u, kp, wk):  # type: ignore[no-untyped-def]
-    no_aux = wk[:0]
+def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
+    """One ROS2 step of length dt from x (inputs u held), result in x_out. kp: KernelParams."""
+    no_aux = vecs[0, :0]
+    jac = mats[0]
+    w = mats[1]
+    f0 = vecs[0, :N_STATE]
+    k1 = vecs[1, :N_STATE]
+    k2 = vecs[2, :N_STATE]
+    xt = vecs[3, :N_STATE]
+    ft = vecs[4, :N_STATE]
+    xs = vecs[5, :N_STATE]
+    wk = vecs[6]
+    rhs(x, u, kp, f0, no_aux, wk)
+    jacobian(x, u, kp, f0, jac, xs, ft, wk)
     gh = ROS2_GAMMA * dt
     for i in range(N_STATE):
         for j in range(N_STATE):
@@ -479,33 +494,6 @@ def _ros2_stages(x, dt, x_out, jac, w, piv, f0, k1, k2, xt, ft, u, kp, wk):  # t
     _lu_solve(w, piv, k2)
     for i in range(N_STATE):
         x_out[i] = x[i] + dt * (1.5 * k1[i] + 0.5 * k2[i])
-
-
-@njit(cache=True, nogil=True)
-def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
-    """One ROS2 step of length dt from x (inputs u held), result in x_out. kp: KernelParams."""
-    no_aux = vecs[0, :0]
-    f0 = vecs[0, :N_STATE]
-    ft = vecs[4, :N_STATE]
-    wk = vecs[6]
-    rhs(x, u, kp, f0, no_aux, wk)
-    jacobian(x, u, kp, f0, mats[0], vecs[5, :N_STATE], ft, wk)
-    _ros2_stages(
-        x,
-        dt,
-        x_out,
-        mats[0],
-        mats[1],
-        piv,
-        f0,
-        vecs[1, :N_STATE],
-        vecs[2, :N_STATE],
-        vecs[3, :N_STATE],
-        ft,
-        u,
-        kp,
-        wk,
-    )
 
 
 @njit(cache=True, nogil=True)
@@ -530,7 +518,7 @@ def rhs_alloc(x, u, pv):  # type: ignore[no-untyped-def]
     """Derivatives into a new array: for the scipy reference, not for the real-time path."""
     kp = unpack(pv)
     dx = np.empty(N_STATE)
-    wk = np.empty(8 * kp.wheel_x.shape[0])
+    wk = np.empty(work_size(kp.wheel_x.shape[0]))
     rhs(x, u, kp, dx, dx[:0], wk)
     return dx
 
@@ -541,7 +529,7 @@ def jacobian_alloc(x, u, pv):  # type: ignore[no-untyped-def]
     kp = unpack(pv)
     f0 = rhs_alloc(x, u, pv)
     jac = np.empty((N_STATE, N_STATE))
-    wk = np.empty(8 * kp.wheel_x.shape[0])
+    wk = np.empty(work_size(kp.wheel_x.shape[0]))
     jacobian(x, u, kp, f0, jac, np.empty(N_STATE), np.empty(N_STATE), wk)
     return jac
 

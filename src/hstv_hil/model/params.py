@@ -226,6 +226,8 @@ class KernelParams(NamedTuple):
     j_e: float
     k_sps: float
     i_fd: float
+    dw_per_car: float  # drive-wheel speed per carrier speed, (k + 1) / (k i_FD)
+    dw_per_motor: float  # drive-wheel speed difference / 2 per motor speed, 1 / (k i_add i_FD)
     eta_gb: float
     eta_fd: float
     j_c: float
@@ -297,6 +299,8 @@ def to_kernel(p: VehicleParams) -> KernelParams:
         j_e=en.inertia_kg_m2,
         k_sps=tr.planetary_k,
         i_fd=tr.final_drive_ratio,
+        dw_per_car=(tr.planetary_k + 1.0) / (tr.planetary_k * tr.final_drive_ratio),
+        dw_per_motor=1.0 / (tr.planetary_k * p.hydrostatics.add_ratio * tr.final_drive_ratio),
         eta_gb=tr.gearbox_efficiency,
         eta_fd=tr.final_drive_efficiency,
         j_c=tr.carrier_inertia_kg_m2,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -80,8 +80,7 @@ def initial_state_vector(params: VehicleParams, initial: InitialState) -> FloatA
     kp = to_kernel(params)
     x = np.zeros(N_STATE)
     x[S.VX] = initial.speed_m_s
-    a = (kp.k_sps + 1.0) / (kp.k_sps * kp.i_fd)
-    x[S.W_CAR] = initial.speed_m_s / (kp.r_dw * a)
+    x[S.W_CAR] = initial.speed_m_s / (kp.r_dw * kp.dw_per_car)
     i_g = params.gear_ratio(initial.gear)
     x[S.W_ICE] = max(i_g * x[S.W_CAR], kp.w_idle) if i_g != 0.0 else kp.w_idle
     x[S.P_PR] = x[S.P_RET] = kp.p_charge
@@ -96,12 +95,19 @@ def theoretical_curvature(w_left: float, w_right: float, half_gauge: float) -> f
     return (w_right - w_left) * s / (half_gauge * (s * s + 1e-6))
 
 
+MAX_DT_S = 0.05  # beyond this the 10 ms actuator and pressure dynamics are not resolved
+
+
+def check_dt(dt_s: float) -> None:
+    if not (0.0 < dt_s <= MAX_DT_S):
+        raise ConfigError(f"dt = {dt_s}: must be > 0 and <= {MAX_DT_S} s")
+
+
 class Plant:
     """The vehicle model at a fixed step; ``step`` is allocation-free apart from its outputs."""
 
     def __init__(self, params: VehicleParams, dt_s: float = 0.01) -> None:
-        if not (0.0 < dt_s <= 0.05):
-            raise ConfigError(f"dt = {dt_s}: must be > 0 and <= 0.05 s")
+        check_dt(dt_s)
         self.params = params
         self.dt_s = dt_s
         self._kp = to_kernel(params)
@@ -118,10 +124,11 @@ class Plant:
         self.reset()
 
     def reset(self, initial: InitialState | None = None) -> PlantOutputs:
-        self._x[:] = initial_state_vector(self.params, initial or InitialState())
+        initial = initial or InitialState()
+        self._x[:] = initial_state_vector(self.params, initial)
         self._t = 0.0
         self._u[:] = 0.0
-        self._u[U.GEAR_RATIO] = self._gear_ratio[(initial or InitialState()).gear]
+        self._u[U.GEAR_RATIO] = self._gear_ratio[initial.gear]
         _kernels.evaluate(self._x, self._u, self._pv, self._x_next, self._aux, self._vecs[6])
         return self.outputs()
 
@@ -203,9 +210,6 @@ class Plant:
 def actual_curvature(vx: float, vy: float, wz: float, eps_v: float) -> float:
     """Curvature of the centre of mass's path, signed by the direction of travel."""
     return float(wz * vx / (vx * vx + vy * vy + eps_v * eps_v) * math.copysign(1.0, vx))
-
-
-OUTPUT_NAMES = tuple(f.name for f in fields(PlantOutputs))
 
 
 @dataclass(frozen=True)
