@@ -40,8 +40,41 @@ def test_verify_stage1_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "--json", "--steps", "500"]) == 0
     out = json.loads(capsys.readouterr().out)
-    for key in ("plant_step_us_median", "plant_step_us_p99", "realtime_factor"):
+    for key in (
+        "plant_step_us_median",
+        "plant_step_us_p99",
+        "controller_step_us_median",
+        "realtime_factor",
+    ):
         assert out[key] > 0
+
+
+def test_simulate_with_the_controller_in_process(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "closed.csv"
+    argv = ["simulate", "s-manoeuvre-steering", "--controller", "in-process", "--out", str(out)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "modes: straight" in text and "trn_default" in text and "faults: none" in text
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    assert data.shape[0] == 1601
+    assert set(np.unique(data["mode"])) == {0.0, 1.0}
+    assert data["pump_h_cmd"].max() > 0.2 and data["pump_h_cmd"].min() < -0.2
+    np.testing.assert_allclose(data["pump_h"][:-1], data["pump_h_cmd"][:-1])
+
+
+def test_simulate_warns_about_a_mismatched_calibration(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cal = tmp_path / "cal.toml"
+    shipped = Path(__file__).parents[1] / "configs" / "calibration" / "hstv-18t.toml"
+    cal.write_text(shipped.read_text().replace("add_ratio = 3.0", "add_ratio = 3.3"))
+    ctrl = tmp_path / "ctrl.toml"
+    ctrl.write_text(f'calibration = "{cal}"\n')
+    argv = ["simulate", "s-manoeuvre-steering", "--controller", "in-process"]
+    assert main([*argv, "--controller-config", str(ctrl)]) == 0
+    assert "warning: controller calibration differs: add_ratio" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -51,9 +84,48 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
         (["simulate", "s-manoeuvre", "--dt", "0.003"], "must divide"),
         (["simulate", "s-manoeuvre", "--dt", "0.5"], "dt = 0.5: must be > 0 and <= 0.05 s"),
         (["bench", "--steps", "3"], "--steps 3"),
+        (["simulate", "s-manoeuvre", "--controller", "in-process"], "scripts the pump"),
+        (["simulate", "s-manoeuvre-steering"], "run it with a controller"),
+        (
+            [
+                "simulate",
+                "s-manoeuvre-steering",
+                "--controller",
+                "in-process",
+                "--controller-config",
+                "x",
+            ],
+            "controller 'x': no such file",
+        ),
     ],
 )
 def test_cli_user_errors(argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_fsm_prints_mermaid_and_draws_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    png = tmp_path / "fsm.png"
+    assert main(["fsm", "--png", str(png)]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("stateDiagram-v2") and "trn_b2 --> trn_default" in text
+    assert png.stat().st_size > 10_000
+
+
+def test_docs_show_the_current_state_machine(capsys: pytest.CaptureFixture[str]) -> None:
+    """docs/control.md embeds the Mermaid text of the transition table: regenerate it with
+    `hstv-hil fsm --png docs/fsm.png` when the table changes."""
+    assert main(["fsm"]) == 0
+    current = capsys.readouterr().out.strip()
+    doc = (Path(__file__).parents[1] / "docs" / "control.md").read_text()
+    assert f"```mermaid\n{current}\n```" in doc
+
+
+def test_simulate_plot(tmp_path: Path) -> None:
+    png = tmp_path / "run.png"
+    argv = ["simulate", "pivot-turn-steering", "--controller", "in-process", "--plot", str(png)]
+    assert main(argv) == 0
+    assert png.stat().st_size > 20_000

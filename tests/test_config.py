@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 from hstv_hil.cli import main
-from hstv_hil.config import ConfigError, resolve
+from hstv_hil.config import CONFIG_ROOTS, ConfigError, resolve
+from hstv_hil.control.controller import load_controller
 from hstv_hil.model.params import load_vehicle
 
 SHIPPED = resolve("vehicle", "hstv-18t")
@@ -90,3 +91,28 @@ def test_shipped_vehicle_matches_design_parameter_set() -> None:
     rated_torque = dict(zip(v.engine.torque_curve_rpm, v.engine.torque_curve_nm, strict=True))
     power_kw = rated_torque[2600.0] * 2600 * 2 * 3.141592653589793 / 60 / 1000
     assert power_kw == pytest.approx(368.0, rel=0.01)
+
+
+SHIPPED_CONTROLLERS = sorted(
+    {p.stem for r in CONFIG_ROOTS for p in (r / "controller").glob("*.toml")}
+)
+
+
+@pytest.mark.parametrize("name", SHIPPED_CONTROLLERS)
+def test_shipped_controller_configs_load(name: str) -> None:
+    config, cal = load_controller(name)
+    assert config.name == name
+    assert cal.gear_ratios["N"] == 0.0
+
+
+def test_controller_config_errors_are_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "c.toml"
+    bad.write_text('[law]\nname = "bicycle"\n')
+    with pytest.raises(ConfigError, match=r"c.toml: law.name = 'bicycle': must be one of"):
+        load_controller(str(bad))
+    bad.write_text('calibration = "nope"\n')
+    with pytest.raises(ConfigError, match="calibration 'nope': no such file"):
+        load_controller(str(bad))
+    bad.write_text("[feedback]\ninitial_correction = 3.0\n")
+    with pytest.raises(ConfigError, match=r"feedback\.initial_correction = 3\.0: must be within"):
+        load_controller(str(bad))

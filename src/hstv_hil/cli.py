@@ -1,4 +1,4 @@
-"""`hstv-hil` command line: simulate, verify, bench."""
+"""`hstv-hil` command line: simulate, verify (stage1, curvature), bench."""
 
 from __future__ import annotations
 
@@ -7,17 +7,21 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from hstv_hil import __version__
+from hstv_hil.closedloop import calibration_mismatches, run_scenario
 from hstv_hil.config import ConfigError
+from hstv_hil.control.controller import Controller, load_controller
+from hstv_hil.control.fsm import mermaid
 from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
 from hstv_hil.model.plant import Trajectory, check_dt, initial_state_vector, simulate
 from hstv_hil.model.state import A, S, U
 from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
+from hstv_hil.signals import Fault, Mode
 
 CSV_COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("vx_m_s", "state", S.VX),
@@ -62,6 +66,16 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--vehicle", default="hstv-18t", help="vehicle name or .toml path")
     sim.add_argument("--dt", type=float, default=0.01, help="integration step, s (0.01)")
     sim.add_argument("--out", type=Path, help="write the time series as CSV")
+    sim.add_argument("--plot", type=Path, help="write a PNG of path, inputs and curvature")
+    sim.add_argument(
+        "--controller",
+        choices=("none", "in-process"),
+        default="none",
+        help="none: the scenario scripts the pump (open loop); in-process: the controller "
+        "turns the scenario's steering angle into the pump command (lock-step, 10 ms)",
+    )
+    _controller_options(sim)
+    sim.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
 
     ver = sub.add_parser("verify", help="verification against references (paper stage 1)")
     ver_sub = ver.add_subparsers(dest="stage", required=True, metavar="STAGE")
@@ -72,11 +86,30 @@ def _parser() -> argparse.ArgumentParser:
     s1.add_argument("--plot", type=Path, default=Path("stage1.png"), help="PNG (stage1.png)")
     s1.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
+    cv = ver_sub.add_parser(
+        "curvature", help="steady turns per gear: hard link vs paper's law vs feedback"
+    )
+    cv.add_argument("--vehicle", default="hstv-18t")
+    _controller_options(cv)
+    cv.add_argument("--plot", type=Path, default=Path("curvature.png"), help="PNG")
+    cv.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    fsm = sub.add_parser("fsm", help="print the controller's state machine (Mermaid text)")
+    fsm.add_argument("--png", type=Path, help="also draw it to this PNG")
+
     bench = sub.add_parser("bench", help="time the plant step and the batch real-time factor")
     bench.add_argument("--vehicle", default="hstv-18t")
     bench.add_argument("--steps", type=int, default=20000, help="steps timed (20000)")
     bench.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return p
+
+
+def _controller_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--controller-config",
+        default="paper",
+        help="controller name (configs/controller) or a .toml path (paper)",
+    )
 
 
 def _column(traj: Trajectory, kind: str, index: int) -> np.ndarray:
@@ -88,18 +121,22 @@ def _column(traj: Trajectory, kind: str, index: int) -> np.ndarray:
     return np.append(inputs, inputs[-1])  # inputs are per step: hold the last one
 
 
-def write_csv(traj: Trajectory, path: Path) -> int:
+def write_csv(traj: Trajectory, path: Path, per_tick: dict[str, np.ndarray] | None = None) -> int:
+    """The run as CSV; ``per_tick`` adds channels with one value per input row (held)."""
+    extra = per_tick or {}
     names = [
         "t_s",
         *(c[0] for c in CSV_COLUMNS),
         "curvature_actual_1_m",
         "curvature_theoretical_1_m",
+        *extra,
     ]
     cols = [
         traj.t_s,
         *(_column(traj, kind, idx) for _n, kind, idx in CSV_COLUMNS),
         traj.curvature_actual(),
         traj.curvature_theoretical(),
+        *(np.append(v, v[-1]) for v in extra.values()),
     ]
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(
@@ -138,22 +175,89 @@ def summary(
     return "\n".join(lines)
 
 
+def _load_controller(args: argparse.Namespace, vehicle: VehicleParams) -> Controller:
+    config, cal = load_controller(args.controller_config)
+    for line in calibration_mismatches(vehicle, cal):
+        print(f"hstv-hil: warning: controller calibration differs: {line}", file=sys.stderr)
+    return Controller(config, cal)
+
+
+def controller_summary(channels: dict[str, np.ndarray]) -> list[str]:
+    modes = channels["mode"].astype(int)
+    shares = ", ".join(
+        f"{m.label} {100 * np.mean(modes == m):.0f} %" for m in Mode if np.any(modes == m)
+    )
+    faults = sorted({Fault(int(f)).label for f in channels["fault"] if f})
+    h = channels["pump_h_cmd"]
+    return [
+        f"  controller     modes: {shares}; faults: {', '.join(faults) or 'none'}",
+        f"  pump command   {h.min():6.3f} .. {h.max():6.3f}; required curvature "
+        f"{channels['curvature_req_1_m'].min():.4f} .. {channels['curvature_req_1_m'].max():.4f}"
+        " 1/m",
+    ]
+
+
+def _percent_printer(what: str) -> Callable[[int, int], None]:
+    """A progress callback that prints every 10 % to stderr."""
+    last = [-1]
+
+    def progress(done: int, total: int) -> None:
+        tenth = 10 * done // total
+        if tenth != last[0]:
+            last[0] = tenth
+            end = "\n" if done == total else ""
+            print(f"\r  {what}: {10 * tenth:3d} %", end=end, file=sys.stderr, flush=True)
+
+    return progress
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     check_dt(args.dt)
     vehicle = load_vehicle(args.vehicle)
     scenario = load_scenario(args.scenario)
-    inputs = step_inputs(scenario.tick_inputs(vehicle), args.dt)
-    x0 = initial_state_vector(vehicle, scenario.initial_state())
+    per_tick: dict[str, np.ndarray] | None = None
     t0 = time.perf_counter()
-    traj = simulate(vehicle, x0, inputs, args.dt)
+    if args.controller == "in-process":
+        if not scenario.needs_controller:
+            raise ConfigError(
+                f"scenario {scenario.name!r} scripts the pump (pump_h): run it without "
+                "--controller, or give it a steering_deg channel"
+            )
+        controller = _load_controller(args, vehicle)
+        progress = _percent_printer("closed loop") if scenario.duration_s >= 60.0 else None
+        run = run_scenario(
+            vehicle, controller, scenario, args.dt, gyro=not args.no_gyro, progress=progress
+        )
+        traj, per_tick = run.trajectory, run.channels
+    else:
+        inputs = step_inputs(scenario.tick_inputs(vehicle), args.dt)
+        x0 = initial_state_vector(vehicle, scenario.initial_state())
+        traj = simulate(vehicle, x0, inputs, args.dt)
     wall = time.perf_counter() - t0
     if not np.isfinite(traj.states).all():
         print("hstv-hil: error: the simulation produced non-finite values", file=sys.stderr)
         return 1
     print(summary(vehicle, scenario, traj, wall, args.dt))
+    if per_tick is not None:
+        print("\n".join(controller_summary(per_tick)))
     if args.out:
-        n_cols = write_csv(traj, args.out)
+        n_cols = write_csv(traj, args.out, per_tick)
         print(f"  wrote {args.out} ({traj.t_s.shape[0]} rows, {n_cols} columns)")
+    if args.plot:
+        from hstv_hil.verify.plots import plot_run
+
+        plot_run(f"{scenario.name} on {vehicle.name}", traj, args.plot, per_tick)
+        print(f"  wrote {args.plot}")
+    return 0
+
+
+def cmd_fsm(args: argparse.Namespace) -> int:
+    print(mermaid())
+    if args.png:
+        from hstv_hil.verify.plots import plot_fsm
+
+        plot_fsm(args.png)
+        print(f"wrote {args.png}", file=sys.stderr)
     return 0
 
 
@@ -164,21 +268,8 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if not (0.0 < args.rtol < 1e-3):
         raise ConfigError(f"--rtol {args.rtol}: must be > 0 and < 1e-3")
-    last = [-1]
-
-    def progress(done: int, total: int) -> None:
-        pct = 100 * done // total
-        if pct // 10 != last[0]:
-            last[0] = pct // 10
-            print(
-                f"\r  reference (Radau, rtol {args.rtol:g}): {pct:3d} %",
-                end="",
-                file=sys.stderr,
-                flush=True,
-            )
-
+    progress = _percent_printer(f"reference (Radau, rtol {args.rtol:g})")
     result = run_stage1(vehicle, scenario, rtol=args.rtol, progress=progress)
-    print(file=sys.stderr)
     plot_stage1(result, args.plot)
     errors = result.errors()
     if args.json:
@@ -207,6 +298,33 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_verify_curvature(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.curvature import plot_curvature, run_curvature
+
+    vehicle = load_vehicle(args.vehicle)
+    config, cal = load_controller(args.controller_config)
+    result = run_curvature(vehicle, config, cal, progress=_percent_printer("steady turns"))
+    plot_curvature(result, args.plot)
+    if args.json:
+        print(json.dumps({**result.to_json(), "plot": str(args.plot)}))
+        return 0
+    print(f"Steady turns on {vehicle.name} (k in 1/m; k_theoretical from Eq. 1)")
+    print(
+        f"  {'gear':>4s} {'alpha':>6s} {'law':>15s} {'v m/s':>6s} {'k_req':>8s} "
+        f"{'k_theor':>8s} {'k_act':>8s} {'act/req':>7s}"
+    )
+    for r in result.rows:
+        print(
+            f"  {r.gear:>4s} {r.alpha_deg:6.2f} {r.law:>15s} {r.speed_mps:6.2f} {r.k_req:8.5f} "
+            f"{r.k_theoretical:8.5f} {r.k_actual:8.5f} {r.k_actual / r.k_req:7.3f}"
+            + ("" if r.steady else "  (not steady)")
+        )
+    for k, v in result.summary().items():
+        print(f"  {k:28s} {v:.4f}")
+    print(f"  plot: {args.plot}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from hstv_hil.verify.bench import bench_plant
 
@@ -228,7 +346,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "simulate":
             return cmd_simulate(args)
         if args.command == "verify":
+            if args.stage == "curvature":
+                return cmd_verify_curvature(args)
             return cmd_verify_stage1(args)
+        if args.command == "fsm":
+            return cmd_fsm(args)
         return cmd_bench(args)
     except ConfigError as exc:
         print(f"hstv-hil: error: {exc}", file=sys.stderr)

@@ -20,9 +20,26 @@ def test_required_scenarios_are_shipped() -> None:
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_scenarios_load_and_sample(vehicle: VehicleParams, name: str) -> None:
     sc = load_scenario(name)
-    ticks = sc.tick_inputs(vehicle)
-    assert ticks.shape[0] == round(sc.duration_s / 0.01)
-    assert np.isfinite(ticks).all()
+    n = round(sc.duration_s / 0.01)
+    if sc.needs_controller:
+        timeline = sc.driver_timeline(vehicle)
+        assert timeline.steering_deg.shape == (n,) and len(timeline.gear) == n
+        assert np.isfinite(timeline.steering_deg).all()
+        with pytest.raises(ConfigError, match="run it with a controller"):
+            sc.tick_inputs(vehicle)
+    else:
+        ticks = sc.tick_inputs(vehicle)
+        assert ticks.shape[0] == n
+        assert np.isfinite(ticks).all()
+
+
+def test_driver_timeline_of_a_steering_scenario(vehicle: VehicleParams) -> None:
+    tl = load_scenario("pivot-turn-steering").driver_timeline(vehicle)
+    assert not tl.turn_in_place[49] and tl.turn_in_place[50] and not tl.turn_in_place[1200]
+    assert tl.steering_deg[150] == pytest.approx(15.0) and tl.steering_deg[500] == 30.0
+    assert set(tl.gear) == {"N"}
+    gears = load_scenario("gear-change-steering").driver_timeline(vehicle).gear
+    assert (gears[999], gears[1000], gears[2000]) == ("2", "3", "4")
 
 
 def test_inputs_are_held_over_each_tick(vehicle: VehicleParams) -> None:
@@ -49,6 +66,12 @@ def test_gear_schedule_steps(vehicle: VehicleParams) -> None:
         ("[channels.pump_h]\nt_s = [1.0, 0.0]\nvalue = [0.0, 0.1]", "must be non-decreasing"),
         ("[channels.pump_h]\nt_s = [0.0]\nvalue = [0.0, 0.1]", "same, non-zero length"),
         ("[channels.steer]\nt_s = [0.0]\nvalue = [0.0]", "channels.steer: unknown key"),
+        ("[channels.steering_deg]\nt_s = [0.0]\nvalue = [800.0]", "in [-720.0, 720.0]"),
+        (
+            "[channels.steering_deg]\nt_s = [0.0]\nvalue = [5.0]\n"
+            "[channels.pump_h]\nt_s = [0.0]\nvalue = [0.1]",
+            "cannot be mixed",
+        ),
     ],
 )
 def test_bad_scenarios_are_rejected(tmp_path: Path, body: str, message: str) -> None:

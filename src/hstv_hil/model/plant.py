@@ -136,6 +136,29 @@ class Plant:
     def state(self) -> FloatArray:
         return self._x.copy()
 
+    @property
+    def aux(self) -> FloatArray:
+        return self._aux.copy()
+
+    @property
+    def inputs(self) -> FloatArray:
+        return self._u.copy()
+
+    @property
+    def t_s(self) -> float:
+        return self._t
+
+    def sensors(self) -> tuple[float, float, float, float]:
+        """What an ECU's sensors see, cheaply (no outputs object): left and right drive-wheel
+        speeds, engine speed (rad/s) and yaw rate (rad/s)."""
+        aux, x = self._aux, self._x
+        return (
+            float(aux[A.W_DW_L]),
+            float(aux[A.W_DW_R]),
+            float(x[S.W_ICE]),
+            float(x[S.WZ]),
+        )
+
     def set_inputs(self, command: ActuatorCommand, driver: DriverInput) -> None:
         try:
             ratio = self._gear_ratio[driver.gear]
@@ -194,7 +217,7 @@ class Plant:
             pressure_pr_pa=x[S.P_PR],
             pressure_ret_pa=x[S.P_RET],
             swashplate=x[S.E_P],
-            curvature_actual_1_m=actual_curvature(x[S.VX], x[S.VY], x[S.WZ], kp.eps_v),
+            curvature_actual_1_m=float(actual_curvature(x[S.VX], x[S.VY], x[S.WZ], kp.eps_v)),
             curvature_theoretical_1_m=theoretical_curvature(
                 aux[A.W_DW_L], aux[A.W_DW_R], kp.half_gauge
             ),
@@ -208,8 +231,10 @@ class Plant:
 
 
 def actual_curvature(vx: float, vy: float, wz: float, eps_v: float) -> float:
-    """Curvature of the centre of mass's path, signed by the direction of travel."""
-    return float(wz * vx / (vx * vx + vy * vy + eps_v * eps_v) * math.copysign(1.0, vx))
+    """Curvature of the centre of mass's path in the body frame, yaw rate / speed signed by
+    v_x: positive = the wheel's left, forwards and backwards (the sign Eq. 1 gives and the
+    controller's car convention). Plain arithmetic: works element-wise on arrays too."""
+    return wz * vx / (vx * vx + vy * vy + eps_v * eps_v)
 
 
 @dataclass(frozen=True)
@@ -225,7 +250,7 @@ class Trajectory:
 
     def curvature_actual(self) -> FloatArray:
         vx, vy, wz = (self.states[:, s] for s in (S.VX, S.VY, S.WZ))
-        return np.asarray(wz * vx / (vx * vx + vy * vy + self.eps_v**2) * np.sign(vx))
+        return np.asarray(actual_curvature(vx, vy, wz, self.eps_v))  # type: ignore[arg-type]
 
     def curvature_theoretical(self) -> FloatArray:
         wl, wr = self.aux[:, A.W_DW_L], self.aux[:, A.W_DW_R]

@@ -1,4 +1,5 @@
-"""Scripted scenarios: time-tabled driver inputs and an open-loop pump command (TOML).
+"""Scripted scenarios: time-tabled driver inputs, with either a scripted (open-loop) pump
+command or a steering-wheel angle for a controller to turn into one (TOML).
 
 A scenario file::
 
@@ -6,7 +7,8 @@ A scenario file::
     description = "..."
     duration_s = 16.0
     [initial]               # optional: speed_kmh, gear
-    [channels.pump_h]       # any of accelerator, brake, gearbox_brake, pump_h
+    [channels.pump_h]       # accelerator, brake, and either pump_h / gearbox_brake (open
+                            # loop) or steering_deg / turn_in_place (closed loop)
     t_s = [0.0, 2.0, 3.0]   # breakpoints, non-decreasing; linear in between, held outside
     value = [0.0, 0.0, 0.25]
     [channels.gear]         # gear changes at the given times (step, not interpolated)
@@ -74,6 +76,8 @@ class Channels:
     brake: Channel | None = spec(default=None)
     gearbox_brake: Channel | None = spec(default=None)
     pump_h: Channel | None = spec(default=None)
+    steering_deg: Channel | None = spec(default=None, doc="closed loop: steering-wheel angle")
+    turn_in_place: Channel | None = spec(default=None, doc="closed loop: button, > 0.5 = held")
     gear: GearChannel | None = spec(default=None)
 
 
@@ -88,7 +92,24 @@ _RANGES = {
     "brake": (0.0, 1.0),
     "gearbox_brake": (0.0, 1.0),
     "pump_h": (-1.0, 1.0),
+    "steering_deg": (-720.0, 720.0),
+    "turn_in_place": (0.0, 1.0),
 }
+# Channels only the open loop (a scripted pump) or only the closed loop (a controller) can use.
+OPEN_LOOP_CHANNELS = ("pump_h", "gearbox_brake")
+CLOSED_LOOP_CHANNELS = ("steering_deg", "turn_in_place")
+
+
+@dataclass(frozen=True)
+class DriverTimeline:
+    """The driver's inputs per 10 ms tick, for a run with a controller in the loop."""
+
+    t_s: FloatArray
+    accelerator: FloatArray
+    brake: FloatArray
+    steering_deg: FloatArray
+    turn_in_place: npt.NDArray[np.bool_]
+    gear: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -106,6 +127,18 @@ class Scenario:
                 raise ConfigError(
                     f"channels.{name}.value = {list(ch.value)}: each must be in [{lo}, {hi}]"
                 )
+        open_ = [n for n in OPEN_LOOP_CHANNELS if getattr(self.channels, n) is not None]
+        closed = [n for n in CLOSED_LOOP_CHANNELS if getattr(self.channels, n) is not None]
+        if open_ and closed:
+            raise ConfigError(
+                f"channels: {', '.join(open_)} (scripted pump) and {', '.join(closed)} (for a "
+                "controller) cannot be mixed: the controller commands the pump and gearbox brake"
+            )
+
+    @property
+    def needs_controller(self) -> bool:
+        """The scenario steers with the steering wheel, so a controller must close the loop."""
+        return any(getattr(self.channels, n) is not None for n in CLOSED_LOOP_CHANNELS)
 
     def initial_state(self) -> InitialState:
         return InitialState(speed_m_s=self.initial.speed_kmh / 3.6, gear=self.initial.gear)
@@ -119,11 +152,41 @@ class Scenario:
                     f"scenario {self.name!r}: gear {g!r} unknown; allowed: {', '.join(allowed)}"
                 )
 
-    def tick_inputs(self, params: VehicleParams) -> FloatArray:
-        """One input row per 10 ms control tick over the scenario's duration."""
-        self.check_gears(params)
+    def tick_times(self) -> FloatArray:
         n = round(self.duration_s / CONTROL_TICK_S)
-        t = np.arange(n) * CONTROL_TICK_S
+        return np.arange(n, dtype=np.float64) * CONTROL_TICK_S
+
+    def _sample(self, name: str, t: FloatArray) -> FloatArray:
+        ch = getattr(self.channels, name)
+        return np.zeros_like(t) if ch is None else ch.sample(t)
+
+    def _gears(self, t: FloatArray) -> list[str]:
+        gears = self.channels.gear
+        return [self.initial.gear if gears is None else gears.at(tk) for tk in t]
+
+    def driver_timeline(self, params: VehicleParams) -> DriverTimeline:
+        """The driver's inputs per tick (closed loop: the controller makes pump and brake)."""
+        self.check_gears(params)
+        t = self.tick_times()
+        return DriverTimeline(
+            t_s=t,
+            accelerator=self._sample("accelerator", t),
+            brake=self._sample("brake", t),
+            steering_deg=self._sample("steering_deg", t),
+            turn_in_place=self._sample("turn_in_place", t) > 0.5,
+            gear=tuple(self._gears(t)),
+        )
+
+    def tick_inputs(self, params: VehicleParams) -> FloatArray:
+        """One input row per 10 ms control tick over the scenario's duration (open loop)."""
+        if self.needs_controller:
+            raise ConfigError(
+                f"scenario {self.name!r} steers with steering_deg: run it with a controller "
+                "(--controller in-process)"
+            )
+        self.check_gears(params)
+        t = self.tick_times()
+        n = t.shape[0]
         u = np.zeros((n, N_INPUT))
         for name, idx in (
             ("accelerator", U.ACCEL),
@@ -131,14 +194,8 @@ class Scenario:
             ("gearbox_brake", U.GB_BRAKE),
             ("pump_h", U.PUMP_H),
         ):
-            ch = getattr(self.channels, name)
-            if ch is not None:
-                u[:, idx] = ch.sample(t)
-        gears = self.channels.gear
-        if gears is None:
-            u[:, U.GEAR_RATIO] = params.gear_ratio(self.initial.gear)
-        else:
-            u[:, U.GEAR_RATIO] = [params.gear_ratio(gears.at(tk)) for tk in t]
+            u[:, idx] = self._sample(name, t)
+        u[:, U.GEAR_RATIO] = [params.gear_ratio(g) for g in self._gears(t)]
         return u
 
 

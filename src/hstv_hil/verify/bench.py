@@ -1,4 +1,4 @@
-"""Plant benchmark: per-step cost inside the process, and batch real-time factor."""
+"""Benchmarks: plant step, controller step, batch real-time factor (``hstv-hil bench``)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import time
 
 import numpy as np
 
+from hstv_hil.closedloop import ClosedLoop, driver_at
+from hstv_hil.control.controller import Controller, load_controller
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import (
     ActuatorCommand,
@@ -17,12 +19,36 @@ from hstv_hil.model.plant import (
     initial_state_vector,
     simulate,
 )
-from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, step_inputs
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, load_scenario, step_inputs
 
 
 def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
     us = samples_ns / 1000.0
     return float(np.median(us)), float(np.percentile(us, 99))
+
+
+def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float]:
+    """Median and p99 of ``Controller.step`` (us), replaying the measurements of a closed-loop
+    S-manoeuvre (turning, straight and transitions, the paper's law with curvature feedback)."""
+    config, cal = load_controller("curvature-feedback")
+    scenario = load_scenario("s-manoeuvre-steering")
+    loop = ClosedLoop(params, Controller(config, cal))
+    loop.reset(scenario.initial_state())
+    timeline = scenario.driver_timeline(params)
+    recorded = [loop.tick(driver_at(timeline, i))[0] for i in range(timeline.t_s.shape[0])]
+    controller = Controller(config, cal)
+    samples = np.empty(steps, dtype=np.int64)
+    clock = time.perf_counter_ns
+    n = len(recorded)
+    for k in range(steps):
+        if k % n == 0:
+            controller.reset()
+        m = recorded[k % n]
+        t = (k % n) * CONTROL_TICK_S
+        t0 = clock()
+        controller.step(m, t)
+        samples[k] = clock() - t0
+    return _percentiles_us(samples)
 
 
 def bench_plant(
@@ -59,6 +85,7 @@ def bench_plant(
         simulate(params, x0, inputs, CONTROL_TICK_S)
     batch_wall = (time.perf_counter() - start) / repeats
 
+    ctrl_med, ctrl_p99 = bench_controller(params, steps)
     med, p99 = _percentiles_us(advance)
     med_out, p99_out = _percentiles_us(with_outputs)
     return {
@@ -67,6 +94,8 @@ def bench_plant(
         "plant_step_us_max": round(float(advance.max()) / 1000.0, 2),
         "plant_step_with_outputs_us_median": round(med_out, 2),
         "plant_step_with_outputs_us_p99": round(p99_out, 2),
+        "controller_step_us_median": round(ctrl_med, 2),
+        "controller_step_us_p99": round(ctrl_p99, 2),
         "realtime_factor": round(scenario.duration_s / batch_wall, 1),
         "batch_scenario": scenario.name,
         "batch_wall_s": round(batch_wall, 4),

@@ -1,0 +1,217 @@
+"""Does the steering angle mean one curvature whatever the gear? (``hstv-hil verify curvature``)
+
+For every forward gear, at a steady speed in that gear (the same accelerator, so about the same
+engine speed), and for three steering angles, the vehicle is driven to a steady turn with three
+controllers: the hard link (h a fixed function of alpha), the paper's law (Eqs. 12-16 + PI on
+the drive-wheel speed difference) and the paper's law with the curvature feedback (gyro).
+
+How the angles are chosen: every gear must reach them. The common reach is
+k_common = min over gears of min(0.6 * HSSM reach, 0.3 g / v^2): the HSSM reach is the largest
+required curvature at |h| = 1 (Eq. 4 with Eq. 13's L/B, from the calibration) with 40 % left
+for the PI, the slip correction and the gear-change transients; v is the gear's speed at the
+nominal engine speed. The k_req are 0.3, 0.6 and 0.9 x k_common, and the angles those the
+paper's law maps to them.
+
+Steady state: the last second of a 20 s run (steering ramped in from 0.5 s to 1.5 s); the run is
+flagged unsteady if yaw rate or speed still change by more than 0.5 % over its last 2 s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hstv_hil.closedloop import ClosedLoop, DriverControls
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.model.params import GRAVITY_M_S2, RPM, VehicleParams
+from hstv_hil.model.plant import InitialState, theoretical_curvature
+from hstv_hil.model.state import A, S
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S
+
+LAWS = ("hard-link", "paper", "paper+feedback")
+ACCELERATOR = 0.55
+NOMINAL_ENGINE_RPM = 1750.0  # what ACCELERATOR gives under the turning load
+LATERAL_ACCEL_MAX_M_S2 = 0.3 * GRAVITY_M_S2
+HSSM_RESERVE = 0.6
+FRACTIONS = (0.3, 0.6, 0.9)
+DURATION_S = 20.0
+AVERAGE_S = 1.0
+STEADY_WINDOW_S = 2.0
+STEADY_TOL = 0.005
+
+
+def _sig(v: float) -> float:
+    """Seven significant digits: enough for every figure, short JSON."""
+    return float(f"{v:.7g}")
+
+
+@dataclass(frozen=True)
+class Row:
+    gear: str
+    alpha_deg: float
+    law: str
+    speed_mps: float
+    k_req: float
+    k_theoretical: float
+    k_actual: float
+    steady: bool
+
+
+def law_configs(base: ControllerConfig) -> dict[str, ControllerConfig]:
+    linear = dataclasses.replace(base.law, name="linear")
+    paper = dataclasses.replace(
+        base, law=linear, feedback=dataclasses.replace(base.feedback, enabled=False)
+    )
+    return {
+        "hard-link": dataclasses.replace(paper, law=dataclasses.replace(linear, name="hard-link")),
+        "paper": paper,
+        "paper+feedback": dataclasses.replace(
+            paper, feedback=dataclasses.replace(base.feedback, enabled=True)
+        ),
+    }
+
+
+def gear_speed(cal: Calibration, gear: str) -> float:
+    """The vehicle speed in a gear at the nominal engine speed (rolling, no slip)."""
+    w_carrier = NOMINAL_ENGINE_RPM * RPM / cal.gear_ratios[gear]
+    return 0.5 * cal.wheel_speed_sum_per_carrier * w_carrier * cal.drive_wheel_radius_m
+
+
+def common_curvature(cal: Calibration, gears: tuple[str, ...]) -> float:
+    reach = []
+    for g in gears:
+        hssm = HSSM_RESERVE * cal.max_curvature_theoretical(g) / cal.slip_ratio
+        reach.append(min(hssm, LATERAL_ACCEL_MAX_M_S2 / gear_speed(cal, g) ** 2))
+    return min(reach)
+
+
+def steady_turn(
+    vehicle: VehicleParams, controller: Controller, gear: str, alpha_deg: float, speed0: float
+) -> tuple[float, float, float, bool]:
+    """(speed, k_theoretical, k_actual, steady) at the end of a run at a fixed angle."""
+    loop = ClosedLoop(vehicle, controller)
+    loop.reset(InitialState(speed_m_s=speed0, gear=gear))
+    n = round(DURATION_S / CONTROL_TICK_S)
+    n_avg = round(AVERAGE_S / CONTROL_TICK_S)
+    n_window = round(STEADY_WINDOW_S / CONTROL_TICK_S)
+    log = np.zeros((n, 4))  # speed, yaw rate, w_left, w_right
+    for i in range(n):
+        t = i * CONTROL_TICK_S
+        ramp = min(max((t - 0.5) / 1.0, 0.0), 1.0)
+        loop.tick(
+            DriverControls(steering_angle_deg=ramp * alpha_deg, accelerator=ACCELERATOR, gear=gear)
+        )
+        x, aux = loop.plant.state, loop.plant.aux
+        log[i] = (math.hypot(x[S.VX], x[S.VY]), x[S.WZ], aux[A.W_DW_L], aux[A.W_DW_R])
+    last = log[-n_avg:].mean(axis=0)
+    start = log[-n_window]
+    steady = bool(
+        abs(log[-1, 0] - start[0]) <= STEADY_TOL * abs(last[0])
+        and abs(log[-1, 1] - start[1]) <= STEADY_TOL * abs(last[1])
+    )
+    speed, yaw_rate, w_left, w_right = (float(v) for v in last)
+    k_theoretical = float(theoretical_curvature(w_left, w_right, 0.5 * vehicle.body.track_gauge_m))
+    return speed, k_theoretical, yaw_rate / speed, steady
+
+
+@dataclass(frozen=True)
+class CurvatureResult:
+    rows: tuple[Row, ...]
+    k_common: float
+    slip_ratio: float  # L/B
+
+    def _of(self, law: str) -> list[Row]:
+        return [r for r in self.rows if r.law == law]
+
+    def summary(self) -> dict[str, float]:
+        lb = self.slip_ratio
+        paper, fb = self._of("paper"), self._of("paper+feedback")
+        spreads = []
+        for alpha in sorted({r.alpha_deg for r in self.rows}):
+            ks = [r.k_actual for r in self._of("hard-link") if r.alpha_deg == alpha]
+            spreads.append(max(ks) / min(ks))
+        return {
+            "cs_max_rel_dev_theoretical": max(
+                abs(r.k_theoretical - lb * r.k_req) / (lb * r.k_req) for r in paper
+            ),
+            "cs_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in paper),
+            "fb_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in fb),
+            "hard_link_spread": min(spreads),
+        }
+
+    def to_json(self) -> dict[str, Any]:
+        rows = [
+            {k: (_sig(v) if isinstance(v, float) else v) for k, v in dataclasses.asdict(r).items()}
+            for r in self.rows
+        ]
+        return {
+            "rows": rows,
+            **{k: _sig(v) for k, v in self.summary().items()},
+            "k_common_1_m": _sig(self.k_common),
+            "angle_choice": (
+                f"k_req = {', '.join(str(f) for f in FRACTIONS)} x k_common; k_common = min over "
+                f"gears of min({HSSM_RESERVE} x HSSM reach, 0.3 g / v^2)"
+            ),
+            "all_steady": all(r.steady for r in self.rows),
+        }
+
+
+def run_curvature(
+    vehicle: VehicleParams,
+    base: ControllerConfig,
+    cal: Calibration,
+    progress: Callable[[int, int], None] | None = None,
+) -> CurvatureResult:
+    gears = tuple(str(i + 1) for i in range(len(cal.forward_ratios)))
+    configs = law_configs(base)
+    k_common = common_curvature(cal, gears)
+    paper_law = configs["paper"].law
+    targets = [(f * k_common, paper_law.inverse(f * k_common, 0.0)) for f in FRACTIONS]
+    rows = []
+    total, done = len(gears) * len(targets) * len(LAWS), 0
+    for gear in gears:
+        for k_req, alpha in targets:
+            for law in LAWS:
+                speed, k_t, k_a, steady = steady_turn(
+                    vehicle, Controller(configs[law], cal), gear, alpha, gear_speed(cal, gear)
+                )
+                rows.append(Row(gear, alpha, law, speed, k_req, k_t, k_a, steady))
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+    return CurvatureResult(rows=tuple(rows), k_common=k_common, slip_ratio=cal.slip_ratio)
+
+
+def plot_curvature(result: CurvatureResult, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    alphas = sorted({r.alpha_deg for r in result.rows})
+    fig, axes = plt.subplots(1, len(alphas), figsize=(4.2 * len(alphas), 4.0), sharey=False)
+    styles = {"hard-link": "s--", "paper": "o-", "paper+feedback": "^-"}
+    for ax, alpha in zip(np.atleast_1d(axes), alphas, strict=True):
+        rows = [r for r in result.rows if r.alpha_deg == alpha]
+        k_req = rows[0].k_req
+        for law in LAWS:
+            pts = [r for r in rows if r.law == law]
+            ax.plot([r.gear for r in pts], [r.k_actual for r in pts], styles[law], label=law)
+        ax.axhline(k_req, color="k", lw=0.8, ls=":", label="k_req")
+        ax.set_title(f"alpha = {alpha:.1f} deg, k_req = {k_req:.4f} 1/m")
+        ax.set_xlabel("gear")
+        ax.set_ylabel("actual curvature, 1/m")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend()
+    fig.suptitle("Steady turns: actual curvature (yaw rate / speed) per gear")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

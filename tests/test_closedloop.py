@@ -1,0 +1,154 @@
+"""Plant and controller together, lock-step: physics of the closed loop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hstv_hil.closedloop import ClosedLoopRun, calibration_mismatches, run_scenario
+from hstv_hil.config import CONFIG_ROOTS
+from hstv_hil.control.controller import Controller, load_controller
+from hstv_hil.model.params import VehicleParams
+from hstv_hil.model.state import S
+from hstv_hil.scenarios.timetable import load_scenario
+from hstv_hil.signals import Mode
+
+TICK = 0.01
+
+
+def closed(
+    vehicle: VehicleParams, scenario: str, controller: str = "paper", gyro: bool = True
+) -> ClosedLoopRun:
+    config, cal = load_controller(controller)
+    return run_scenario(vehicle, Controller(config, cal), load_scenario(scenario), gyro=gyro)
+
+
+def window(run: ClosedLoopRun, t0: float, t1: float) -> slice:
+    return slice(round(t0 / TICK), round(t1 / TICK))
+
+
+def test_shipped_calibration_matches_the_shipped_vehicle(vehicle: VehicleParams) -> None:
+    _, cal = load_controller("paper")
+    assert calibration_mismatches(vehicle, cal) == []
+    wrong = dataclasses.replace(cal, add_ratio=3.3, forward_ratios=(4.8, 2.9, 1.85))
+    found = calibration_mismatches(vehicle, wrong)
+    assert any(line.startswith("add_ratio: calibration 3.3, vehicle 3") for line in found)
+    assert any(line.startswith("forward_ratios") for line in found)
+
+
+def test_steering_angle_alone_drives_the_s_manoeuvre(vehicle: VehicleParams) -> None:
+    """No pump command in the scenario: the controller turns the wheel angle into h. Held
+    parts: theoretical curvature (L/B) k_req (Eq. 13), left then right, mirror images."""
+    run = closed(vehicle, "s-manoeuvre-steering")
+    st, ch = run.trajectory.states[1:], run.channels
+    _, cal = load_controller("paper")
+    k_t = run.trajectory.curvature_theoretical()[1:]
+    left, right = window(run, 4.0, 6.0), window(run, 9.0, 11.0)
+    k_req = ch["curvature_req_1_m"]
+    assert k_req[left].min() > 0 and k_req[right].max() < 0
+    np.testing.assert_allclose(k_t[left], cal.slip_ratio * k_req[left], rtol=0.01)
+    np.testing.assert_allclose(k_t[right], cal.slip_ratio * k_req[right], rtol=0.01)
+    assert st[left, S.WZ].min() > 0.15 and st[right, S.WZ].max() < -0.15
+    assert np.mean(st[left, S.WZ]) == pytest.approx(-np.mean(st[right, S.WZ]), rel=0.01)
+    modes = ch["mode"][window(run, 0.0, 16.0)]
+    assert set(modes[window(run, 0.0, 2.0)]) == {Mode.STRAIGHT}
+    assert set(modes[left]) == {Mode.TRN_DEFAULT}
+    assert set(modes[window(run, 13.0, 16.0)]) == {Mode.STRAIGHT}
+    assert abs(st[-1, S.THETA]) < 0.02 and abs(st[-1, S.WZ]) < 1e-3  # straight again
+
+
+def test_radius_does_not_change_with_the_gear(vehicle: VehicleParams) -> None:
+    """A held angle through 2 -> 3 -> 4: the controller keeps the theoretical curvature at
+    (L/B) k_req in every gear; the hard link's changes with i_GB (Eq. 2)."""
+    paper = closed(vehicle, "gear-change-steering")
+    hard = closed(vehicle, "gear-change-steering", "hard-link")
+    ends = [window(paper, t - 1.0, t) for t in (10.0, 20.0, 30.0)]  # end of each gear
+    k_req = paper.channels["curvature_req_1_m"][ends[0]].mean()
+    _, cal = load_controller("paper")
+    for w in ends:
+        k_t = paper.trajectory.curvature_theoretical()[1:][w].mean()
+        assert k_t == pytest.approx(cal.slip_ratio * k_req, rel=0.01)
+    k_hard = [hard.trajectory.curvature_theoretical()[1:][w].mean() for w in ends]
+    # same h, so k_t proportional to i_GB: 2.9 : 1.85 : 1.18
+    assert k_hard[0] / k_hard[2] == pytest.approx(2.9 / 1.18, rel=0.03)
+
+
+def test_reverse_steers_like_a_car(vehicle: VehicleParams) -> None:
+    """Wheel left while reversing: the nose swings right (yaw rate < 0) and the body-frame
+    curvature yaw rate / v_x is positive, as going forwards."""
+    run = closed(vehicle, "reverse-steering")
+    st = run.trajectory.states[1:]
+    held = window(run, 8.0, 12.0)
+    assert st[held, S.VX].max() < -1.0
+    assert st[held, S.WZ].max() < -0.02
+    assert run.trajectory.curvature_actual()[1:][held].min() > 0
+    _, cal = load_controller("paper")
+    k_req = run.channels["curvature_req_1_m"][held]
+    k_t = run.trajectory.curvature_theoretical()[1:][held]
+    np.testing.assert_allclose(k_t, cal.slip_ratio * k_req, rtol=0.01)
+
+
+def test_pivot_turn_through_the_controller(vehicle: VehicleParams) -> None:
+    run = closed(vehicle, "pivot-turn-steering", "curvature-feedback")
+    st, ch = run.trajectory.states[1:], run.channels
+    pivot = window(run, 5.0, 10.0)
+    assert set(ch["mode"][pivot]) == {Mode.TRN_B2}
+    assert ch["gearbox_brake_cmd"][pivot].all()
+    assert np.abs(st[pivot, S.VX]).max() < 0.01
+    # yaw-rate demand at 30 deg: deflection (28/58) x 0.5 rad/s; the gyro loop holds it
+    demand = (30.0 - 2.0) / 58.0 * 0.5
+    np.testing.assert_allclose(st[pivot, S.WZ], demand, rtol=0.02)
+    assert ch["mode"][-1] == Mode.STRAIGHT and not ch["gearbox_brake_cmd"][-1]
+
+
+def test_curvature_feedback_makes_the_angle_mean_the_actual_curvature(
+    vehicle: VehicleParams,
+) -> None:
+    paper = closed(vehicle, "s-manoeuvre-steering")
+    fb = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback")
+    no_gyro = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback", gyro=False)
+    held = window(paper, 5.0, 6.0)
+    k_req = paper.channels["curvature_req_1_m"][held]
+
+    def k_actual(run: ClosedLoopRun) -> np.ndarray:
+        return run.trajectory.curvature_actual()[1:][held]
+
+    np.testing.assert_allclose(k_actual(fb), k_req, rtol=0.02)
+    assert np.all(k_actual(paper) < 0.85 * k_req)  # Eq. 13's L/B underestimates the slip
+    # without a gyro nothing is observed: the correction keeps its initial value
+    assert set(no_gyro.channels["correction"]) == {1.0}
+    np.testing.assert_allclose(k_actual(no_gyro), k_actual(paper), rtol=1e-9)
+
+
+SCENARIOS = sorted({p.stem for r in CONFIG_ROOTS for p in (r / "scenarios").glob("*.toml")})
+
+
+@pytest.mark.parametrize("gyro", [True, False])
+@pytest.mark.parametrize("name", [n for n in SCENARIOS if not load_scenario(n).channels.pump_h])
+def test_healthy_runs_never_enter_emergency(vehicle: VehicleParams, name: str, gyro: bool) -> None:
+    """Every shipped scenario the controller can drive (steering, pivot, reverse, gear
+    changes, full braking): no false fault."""
+    run = closed(vehicle, name, "curvature-feedback", gyro=gyro)
+    assert Mode.TRN_EMERGENCY not in set(run.channels["mode"])
+    assert not run.channels["fault"].any()
+
+
+def test_closed_loop_is_deterministic(vehicle: VehicleParams) -> None:
+    a = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback")
+    b = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback")
+    np.testing.assert_array_equal(a.trajectory.states, b.trajectory.states)
+    for name in a.channels:
+        np.testing.assert_array_equal(a.channels[name], b.channels[name])
+
+
+def test_speed_difference_step_response(vehicle: VehicleParams) -> None:
+    """Wheel step 0 -> 30 deg: the drive-wheel speed difference reaches its demand with
+    little overshoot and settles quickly (tuning of docs/control.md: 3.9 %, 0.35 s)."""
+    run = closed(vehicle, "step-steer-wheel")
+    dw, req = run.channels["dw_meas_rad_s"][100:], run.channels["dw_req_rad_s"][100:]
+    final = req[-1]
+    assert dw.max() / final - 1 < 0.08
+    late = np.abs(dw / final - 1) > 0.02
+    assert (np.flatnonzero(late)[-1] + 1) * TICK < 0.5

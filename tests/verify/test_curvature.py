@@ -1,0 +1,70 @@
+"""`hstv-hil verify curvature`: one steering angle, one curvature, whatever the gear."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hstv_hil.cli import main
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    png = tmp_path_factory.mktemp("curvature") / "curvature.png"
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["verify", "curvature", "--json", "--plot", str(png)]) == 0
+    out: dict[str, Any] = json.loads(buf.getvalue())
+    out["_png"] = png
+    return out
+
+
+def test_rows_cover_every_gear_angle_and_law(report: dict[str, Any]) -> None:
+    rows = report["rows"]
+    keys = {"gear", "alpha_deg", "law", "speed_mps", "k_req", "k_theoretical", "k_actual"}
+    assert all(keys <= set(r) for r in rows)
+    assert {r["gear"] for r in rows} == {"1", "2", "3", "4"}
+    assert {r["law"] for r in rows} == {"hard-link", "paper", "paper+feedback"}
+    assert len({r["alpha_deg"] for r in rows}) >= 3
+    assert len(rows) == 4 * 3 * 3
+    assert report["all_steady"]
+    assert Path(report["_png"]).stat().st_size > 10_000
+
+
+def test_chosen_turns_are_within_0_3_g(report: dict[str, Any]) -> None:
+    for r in report["rows"]:
+        if r["law"] != "hard-link":
+            assert r["speed_mps"] ** 2 * r["k_req"] <= 0.3 * 9.81
+
+
+def test_the_controller_makes_the_curvature_independent_of_the_gear(
+    report: dict[str, Any],
+) -> None:
+    assert report["cs_max_rel_dev_theoretical"] <= 0.02  # Eq. 13: k_t = (L/B) k_req
+    assert report["fb_max_rel_dev"] <= 0.05  # with the gyro loop: k_actual = k_req
+    assert report["hard_link_spread"] >= 2.0  # the baseline: radius changes with the gear
+    # reported, not a target: the paper's L/B misjudges this soil's slip
+    assert 0.0 <= report["cs_max_rel_dev"] < 1.0
+
+
+def test_summary_keys_follow_from_the_rows(report: dict[str, Any]) -> None:
+    """The summary is recomputed from the rows here, independently of verify/curvature.py."""
+    rows = report["rows"]
+    paper = [r for r in rows if r["law"] == "paper"]
+    fb = [r for r in rows if r["law"] == "paper+feedback"]
+    lb = 3.80 / 2.70
+    dev_t = max(abs(r["k_theoretical"] - lb * r["k_req"]) / (lb * r["k_req"]) for r in paper)
+    dev_fb = max(abs(r["k_actual"] - r["k_req"]) / r["k_req"] for r in fb)
+    assert report["cs_max_rel_dev_theoretical"] == pytest.approx(dev_t, abs=1e-5)
+    assert report["fb_max_rel_dev"] == pytest.approx(dev_fb, abs=1e-5)
+    spreads = []
+    for a in {r["alpha_deg"] for r in rows}:
+        ks = [r["k_actual"] for r in rows if r["law"] == "hard-link" and r["alpha_deg"] == a]
+        spreads.append(max(ks) / min(ks))
+    assert report["hard_link_spread"] == pytest.approx(min(spreads), rel=1e-3)
