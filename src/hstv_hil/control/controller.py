@@ -126,21 +126,19 @@ class Controller:
         return self._s.last
 
     def step(self, m: Measurements, t: float) -> Command:
-        s = self._s
+        s, law = self._s, self.config.law
         fault = self._monitor.check(m, t)
         speed = wheel_speed_estimate(m, self.cal)
         mode = self._next_mode(m, t, fault, speed)
         k_est = actual_curvature(m, self.cal, self.config.feedback)
         dw_meas = m.wheel_right_rad_s - m.wheel_left_rad_s
         if mode is Mode.TRN_EMERGENCY:
-            demand = _Demand(
-                h_ff=self.config.law.deflection(m.steering_angle_deg)
-                * (self.config.emergency.h_at_lock)
-            )
+            h_at_lock = self.config.emergency.h_at_lock
+            demand = _Demand(h_ff=law.deflection(m.steering_angle_deg) * h_at_lock)
         elif mode is Mode.TRN_B2:
             demand = self._pivot(m, dw_meas)
-        elif self.config.law.is_hard_link:
-            demand = _Demand(h_ff=self.config.law.hard_link_pump(m.steering_angle_deg))
+        elif law.is_hard_link:
+            demand = _Demand(h_ff=law.hard_link_pump(m.steering_angle_deg))
         else:
             demand = self._curvature(m, speed, k_est, dw_meas)
 
