@@ -129,3 +129,45 @@ def test_simulate_plot(tmp_path: Path) -> None:
     argv = ["simulate", "pivot-turn-steering", "--controller", "in-process", "--plot", str(png)]
     assert main(argv) == 0
     assert png.stat().st_size > 20_000
+
+
+def test_run_lockstep_records_and_replay_summarises(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mf4 = tmp_path / "run.mf4"
+    assert main(["run", "s-manoeuvre-steering", "--record", str(mf4)]) == 0
+    out = capsys.readouterr().out
+    assert "1600 ticks (16.00 s simulated)" in out and "lock-step" in out
+    png = tmp_path / "replay.png"
+    assert main(["replay", str(mf4), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "1600 ticks, t 0.01 .. 16.00 s, 0 gaps" in out
+    assert "modes: straight 40 %, trn_default 60 %" in out
+    assert png.stat().st_size > 20_000
+
+
+def test_bench_realtime_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    """Keys only: the figures are for the reader (`hstv-hil bench --realtime`), not asserted."""
+    assert main(["bench", "--realtime", "--seconds", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("lateness_us_p50", "lateness_us_p99", "lateness_us_max", "tick_us_median"):
+        assert out[key] >= 0 and out[f"{key}_loaded"] >= 0
+    assert isinstance(out["overruns"], int) and isinstance(out["overruns_loaded"], int)
+    assert out["ticks"] >= 90 and out["sched_fifo"].startswith(("on", "off"))
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["replay", "nope.mf4"], "nope.mf4: file not found"),
+        (["run", "s-manoeuvre"], "scripts the pump"),
+        (["run", "s-manoeuvre-steering", "--record", "x.txt"], "unknown recording format"),
+        (["bench", "--realtime", "--seconds", "0.1"], "--seconds 0.1"),
+    ],
+)
+def test_runtime_user_errors(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

@@ -7,8 +7,9 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from hstv_hil.model.plant import Trajectory, check_dt, initial_state_vector, sim
 from hstv_hil.model.state import A, S, U
 from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
 from hstv_hil.signals import Fault, Mode
+
+if TYPE_CHECKING:
+    from hstv_hil.realtime.session import Session
 
 CSV_COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("vx_m_s", "state", S.VX),
@@ -94,6 +98,42 @@ def _parser() -> argparse.ArgumentParser:
     cv.add_argument("--plot", type=Path, default=Path("curvature.png"), help="PNG")
     cv.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
+    run = sub.add_parser(
+        "run", help="run a scenario through the real-time Session (paced or lock-step)"
+    )
+    run.add_argument("scenario", help="a scenario the controller can drive (steering_deg)")
+    run.add_argument("--vehicle", default="hstv-18t")
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the 10 ms ticks on the wall clock (default: lock-step, as fast as possible)",
+    )
+    run.add_argument(
+        "--controller",
+        choices=("in-process",),
+        default="in-process",
+        help="the controller link (in-process; the CAN link comes with the CAN layer)",
+    )
+    _controller_options(run)
+    run.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
+    run.add_argument(
+        "--record",
+        type=Path,
+        action="append",
+        default=[],
+        help="record to this .mf4 or .csv, flushed every 0.5 s (repeatable)",
+    )
+    run.add_argument(
+        "--overrun-policy",
+        choices=("skip", "catch-up"),
+        default="skip",
+        help="after a missed tick: skip to the next slot, or catch up (skip)",
+    )
+
+    rep = sub.add_parser("replay", help="summarise a recording (.mf4 / .csv) and plot it")
+    rep.add_argument("recording", type=Path)
+    rep.add_argument("--plot", type=Path, help="PNG (default: the recording's name + .png)")
+
     fsm = sub.add_parser("fsm", help="print the controller's state machine (Mermaid text)")
     fsm.add_argument("--png", type=Path, help="also draw it to this PNG")
 
@@ -101,6 +141,14 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--vehicle", default="hstv-18t")
     bench.add_argument("--steps", type=int, default=20000, help="steps timed (20000)")
     bench.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    bench.add_argument(
+        "--realtime",
+        action="store_true",
+        help="instead: the full tick at 100 Hz on the wall clock, quiet and with a CPU hog",
+    )
+    bench.add_argument(
+        "--seconds", type=float, default=20.0, help="--realtime: seconds per run (20)"
+    )
     return p
 
 
@@ -121,28 +169,28 @@ def _column(traj: Trajectory, kind: str, index: int) -> np.ndarray:
     return np.append(inputs, inputs[-1])  # inputs are per step: hold the last one
 
 
-def write_csv(traj: Trajectory, path: Path, per_tick: dict[str, np.ndarray] | None = None) -> int:
-    """The run as CSV; ``per_tick`` adds channels with one value per input row (held)."""
-    extra = per_tick or {}
-    names = [
-        "t_s",
-        *(c[0] for c in CSV_COLUMNS),
-        "curvature_actual_1_m",
-        "curvature_theoretical_1_m",
-        *extra,
-    ]
-    cols = [
-        traj.t_s,
-        *(_column(traj, kind, idx) for _n, kind, idx in CSV_COLUMNS),
-        traj.curvature_actual(),
-        traj.curvature_theoretical(),
-        *(np.append(v, v[-1]) for v in extra.values()),
-    ]
+def run_columns(
+    traj: Trajectory, per_tick: dict[str, np.ndarray] | None = None
+) -> dict[str, np.ndarray]:
+    """A run as named columns, one value per time row; per-input channels hold their last."""
+    cols = {"t_s": traj.t_s}
+    cols.update({name: _column(traj, kind, idx) for name, kind, idx in CSV_COLUMNS})
+    cols["curvature_actual_1_m"] = traj.curvature_actual()
+    cols["curvature_theoretical_1_m"] = traj.curvature_theoretical()
+    cols.update({k: np.append(v, v[-1]) for k, v in (per_tick or {}).items()})
+    return cols
+
+
+def write_csv(columns: dict[str, np.ndarray], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(
-        path, np.column_stack(cols), delimiter=",", header=",".join(names), comments="", fmt="%.9g"
+        path,
+        np.column_stack(list(columns.values())),
+        delimiter=",",
+        header=",".join(columns),
+        comments="",
+        fmt="%.9g",
     )
-    return len(names)
 
 
 def summary(
@@ -182,7 +230,7 @@ def _load_controller(args: argparse.Namespace, vehicle: VehicleParams) -> Contro
     return Controller(config, cal)
 
 
-def controller_summary(channels: dict[str, np.ndarray]) -> list[str]:
+def controller_summary(channels: Mapping[str, np.ndarray]) -> list[str]:
     modes = channels["mode"].astype(int)
     shares = ", ".join(
         f"{m.label} {100 * np.mean(modes == m):.0f} %" for m in Mode if np.any(modes == m)
@@ -240,13 +288,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(summary(vehicle, scenario, traj, wall, args.dt))
     if per_tick is not None:
         print("\n".join(controller_summary(per_tick)))
+    columns = run_columns(traj, per_tick)
     if args.out:
-        n_cols = write_csv(traj, args.out, per_tick)
-        print(f"  wrote {args.out} ({traj.t_s.shape[0]} rows, {n_cols} columns)")
+        write_csv(columns, args.out)
+        print(f"  wrote {args.out} ({traj.t_s.shape[0]} rows, {len(columns)} columns)")
     if args.plot:
         from hstv_hil.verify.plots import plot_run
 
-        plot_run(f"{scenario.name} on {vehicle.name}", traj, args.plot, per_tick)
+        plot_run(f"{scenario.name} on {vehicle.name}", columns, args.plot)
         print(f"  wrote {args.plot}")
     return 0
 
@@ -325,13 +374,148 @@ def cmd_verify_curvature(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from hstv_hil.realtime.clock import PacingConfig
+    from hstv_hil.realtime.metadata import run_metadata
+    from hstv_hil.realtime.session import Session
+
+    vehicle = load_vehicle(args.vehicle)
+    scenario = load_scenario(args.scenario)
+    if scenario.channels.pump_h is not None or scenario.channels.gearbox_brake is not None:
+        raise ConfigError(
+            f"scenario {scenario.name!r} scripts the pump (pump_h): run it with "
+            "`hstv-hil simulate`, or give it a steering_deg channel"
+        )
+    controller = _load_controller(args, vehicle)
+    pacing = PacingConfig(overrun_policy=args.overrun_policy)
+    meta = run_metadata(
+        f"{scenario.name} on {vehicle.name}, controller {controller.config.name or 'custom'}",
+        {
+            "vehicle": vehicle,
+            "controller": controller.config,
+            "calibration": controller.cal,
+            "scenario": scenario,
+            "pacing": pacing,
+        },
+        pacing_mode="real-time" if args.realtime else "lock-step",
+        link=args.controller,
+        gyro=str(not args.no_gyro),
+    )
+    session = Session(
+        vehicle,
+        controller,
+        realtime=args.realtime,
+        pacing=pacing,
+        initial=scenario.initial_state(),
+        script=scenario.driver_timeline(vehicle),
+        gyro=not args.no_gyro,
+        record=args.record,
+        metadata=meta,
+    )
+    wall0 = time.monotonic()
+    interrupted = False
+    session.start()
+    try:
+        while not session.wait_finished(0.5):
+            _progress_line(session)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        session.stop()
+    print(file=sys.stderr)
+    wall = time.monotonic() - wall0
+    errors = [e for e in session.drain_events() if e.kind == "error"]
+    st = session.stats()
+    lat = st.lateness
+    print(
+        f"{scenario.name}: {st.ticks} ticks ({st.ticks * 0.01:.2f} s simulated) in {wall:.2f} s "
+        f"wall, {'real-time' if args.realtime else 'lock-step'}"
+        + (" - interrupted" if interrupted else "")
+    )
+    print(f"  tick compute   median {st.tick_us_median} us, p99 {st.tick_us_p99} us")
+    if args.realtime:
+        print(
+            f"  lateness       p50 {lat.lateness_us_p50} us, p99 {lat.lateness_us_p99} us, max "
+            f"{lat.lateness_us_max} us; overruns {lat.overruns}, skipped {lat.skipped}, later "
+            f"than {pacing.late_bound_s * 1e6:g} us {lat.late}"
+        )
+        print(f"  SCHED_FIFO {st.sched_fifo}; timer slack {st.timer_slack}")
+    for path in args.record:
+        print(
+            f"  recorded {path}"
+            + (f" (lost {st.recording_lost_ticks} ticks)" if st.recording_lost_ticks else "")
+        )
+    for e in errors:
+        print(f"hstv-hil: error at t = {e.t_s:.2f} s: {e.message}", file=sys.stderr)
+    if errors:
+        return 1
+    return 130 if interrupted else 0
+
+
+def _progress_line(session: Session) -> None:
+    batch = session.read_since(max(session.seq - 1, 0))
+    if not len(batch):
+        return
+    from hstv_hil.realtime.telemetry import COLUMN
+
+    row, c = batch.rows[-1], COLUMN
+    lat = session.stats(last=100).lateness if session.realtime else None
+    timing = (
+        f"  lateness p99 (1 s) {lat.lateness_us_p99:5.0f} us  overruns {lat.overruns}"
+        if lat
+        else ""
+    )
+    print(
+        f"\r  t {row[c['t_s']]:7.2f} s  speed {row[c['speed_m_s']] * 3.6:5.1f} km/h  mode "
+        f"{Mode(int(row[c['mode']])).label:13s}{timing}",
+        end="",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from hstv_hil.record.reader import read_recording
+    from hstv_hil.verify.plots import plot_run
+
+    rec = read_recording(args.recording)
+    col = rec.columns
+    if rec.rows == 0:
+        print(f"{rec.path}: no ticks recorded")
+        return 0
+    t = col["t_s"]
+    gaps = int(np.count_nonzero(np.abs(np.diff(t) - 0.01) > 1e-6)) if t.size > 1 else 0
+    print(f"{rec.path}: {rec.rows} ticks, t {t[0]:.2f} .. {t[-1]:.2f} s, {gaps} gaps or resets")
+    for key in ("description", "version", "started_utc", "pacing_mode", "link"):
+        if key in rec.metadata:
+            print(f"  {key:14s} {rec.metadata[key]}")
+    speed = col["speed_m_s"] * 3.6
+    print(f"  speed          {speed.min():.1f} .. {speed.max():.1f} km/h")
+    if "mode" in col:
+        print("\n".join(line for line in controller_summary(col) if "modes" in line))
+    if "lateness_us" in col and np.any(col["lateness_us"] > 0):
+        lat = col["lateness_us"]
+        print(f"  lateness       p99 {np.percentile(lat, 99):.0f} us, max {lat.max():.0f} us")
+    png = args.plot or args.recording.with_suffix(".png")
+    plot_run(f"replay of {rec.path.name}", col, png)
+    print(f"  plot: {png}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from hstv_hil.verify.bench import bench_plant
 
-    if args.steps < 100:
-        raise ConfigError(f"--steps {args.steps}: must be >= 100")
     vehicle = load_vehicle(args.vehicle)
-    result = bench_plant(vehicle, load_scenario("s-manoeuvre"), steps=args.steps)
+    if args.realtime:
+        from hstv_hil.realtime.bench import bench_realtime
+
+        if not 1.0 <= args.seconds <= 3600.0:
+            raise ConfigError(f"--seconds {args.seconds}: must be in [1, 3600]")
+        result: Mapping[str, object] = bench_realtime(vehicle, args.seconds)
+    else:
+        if args.steps < 100:
+            raise ConfigError(f"--steps {args.steps}: must be >= 100")
+        result = bench_plant(vehicle, load_scenario("s-manoeuvre"), steps=args.steps)
     if args.json:
         print(json.dumps(result))
     else:
@@ -351,6 +535,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_verify_stage1(args)
         if args.command == "fsm":
             return cmd_fsm(args)
+        if args.command == "run":
+            return cmd_run(args)
+        if args.command == "replay":
+            return cmd_replay(args)
         return cmd_bench(args)
     except ConfigError as exc:
         print(f"hstv-hil: error: {exc}", file=sys.stderr)

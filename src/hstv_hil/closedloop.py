@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -112,13 +113,20 @@ def calibration_mismatches(vehicle: VehicleParams, cal: Calibration) -> list[str
     return out
 
 
+class CommandSource(Protocol):
+    """What closes the loop: the in-process ``Controller``, or a link to an ECU."""
+
+    def reset(self) -> None: ...
+    def step(self, m: Measurements, t: float) -> Command: ...
+
+
 class ClosedLoop:
     """A plant and a controller stepped together, one 10 ms tick at a time."""
 
     def __init__(
         self,
         vehicle: VehicleParams,
-        controller: Controller,
+        controller: CommandSource,
         plant_dt_s: float = CONTROL_TICK_S,
         gyro: bool = True,
     ) -> None:

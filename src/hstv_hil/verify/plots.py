@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -11,10 +12,9 @@ import numpy as np
 import numpy.typing as npt
 
 from hstv_hil.control.fsm import TRANSITIONS
-from hstv_hil.model.plant import Trajectory
-from hstv_hil.model.state import S, U
 from hstv_hil.signals import Mode
 
+FloatArray = npt.NDArray[np.float64]
 MODE_COLOURS = {
     Mode.STRAIGHT: "#4c9f70",
     Mode.TRN_DEFAULT: "#3b75af",
@@ -46,22 +46,20 @@ def _shade_modes(ax: Any, t: npt.NDArray[np.float64], modes: npt.NDArray[np.floa
         )
 
 
-def plot_run(
-    title: str,
-    traj: Trajectory,
-    path: Path,
-    channels: dict[str, npt.NDArray[np.float64]] | None = None,
-) -> None:
-    """Path, steering and pump, yaw rate and curvature of one run (controller channels, if
-    given, add the steering angle, the required curvature and the FSM mode as shading)."""
+def plot_run(title: str, columns: Mapping[str, FloatArray], path: Path) -> None:
+    """Path, pump and steering, yaw rate, curvature of one run, from named columns of equal
+    length (a CSV's or a recording's). The controller's columns (``steering_angle_deg``,
+    ``curvature_req_1_m``, ``mode``) are drawn when present, the mode as shading."""
     plt = _pyplot()
-    st, t = traj.states, traj.t_s
-    t_in = t[:-1]
+    col = columns
+    t = col["t_s"]
     fig = plt.figure(figsize=(11, 11))
     grid = fig.add_gridspec(4, 1, height_ratios=(1.4, 1.0, 1.0, 1.0))
     ax_path = fig.add_subplot(grid[0])
-    ax_path.plot(st[:, S.X], st[:, S.Y], color="#333333")
-    ax_path.plot(st[0, S.X], st[0, S.Y], "o", color=MODE_COLOURS[Mode.STRAIGHT], label="start")
+    ax_path.plot(col["x_m"], col["y_m"], color="#333333")
+    ax_path.plot(
+        col["x_m"][0], col["y_m"][0], "o", color=MODE_COLOURS[Mode.STRAIGHT], label="start"
+    )
     ax_path.set_aspect("equal", adjustable="datalim")
     ax_path.set_xlabel("x, m")
     ax_path.set_ylabel("y, m")
@@ -70,35 +68,37 @@ def plot_run(
     ax_path.legend(loc="best")
 
     ax_in = fig.add_subplot(grid[1])
-    ax_in.plot(t_in, traj.inputs[:, U.PUMP_H], color="#3b75af", label="pump h")
-    ax_in.plot(t, st[:, S.E_P], color="#3b75af", ls=":", label="swashplate")
+    pump = col["pump_h_cmd"] if "pump_h_cmd" in col else col["pump_h"]
+    ax_in.plot(t, pump, color="#3b75af", label="pump h")
+    ax_in.plot(t, col["swashplate"], color="#3b75af", ls=":", label="swashplate")
     ax_in.set_ylabel("h")
     ax_in.grid(alpha=0.3)
-    if channels is not None:
+    if "steering_angle_deg" in col:
         ax_angle = ax_in.twinx()
-        ax_angle.plot(t_in, channels["steering_angle_deg"], color="#c05020", label="steering")
+        ax_angle.plot(t, col["steering_angle_deg"], color="#c05020", label="steering")
         ax_angle.set_ylabel("steering-wheel angle, deg", color="#c05020")
         ax_angle.legend(loc="lower right")
     ax_in.legend(loc="upper right")
 
     ax_yaw = fig.add_subplot(grid[2], sharex=ax_in)
-    ax_yaw.plot(t, st[:, S.WZ], label="yaw rate, rad/s")
-    ax_yaw.plot(t, st[:, S.VY], label="v_y, m/s")
+    ax_yaw.plot(t, col["yaw_rate_rad_s"], label="yaw rate, rad/s")
+    ax_yaw.plot(t, col["vy_m_s"], label="v_y, m/s")
     ax_yaw.grid(alpha=0.3)
     ax_yaw.legend(loc="upper right")
 
     ax_k = fig.add_subplot(grid[3], sharex=ax_in)
-    ax_k.plot(t, traj.curvature_actual(), label="actual (yaw rate / speed)")
-    ax_k.plot(t, traj.curvature_theoretical(), label="theoretical (Eq. 1)", alpha=0.8)
-    if channels is not None:
-        ax_k.plot(t_in, channels["curvature_req_1_m"], "k--", lw=1.0, label="required k_req")
+    ax_k.plot(t, col["curvature_actual_1_m"], label="actual (yaw rate / speed)")
+    ax_k.plot(t, col["curvature_theoretical_1_m"], label="theoretical (Eq. 1)", alpha=0.8)
+    if "curvature_req_1_m" in col:
+        ax_k.plot(t, col["curvature_req_1_m"], "k--", lw=1.0, label="required k_req")
+    if "mode" in col:
         for ax in (ax_in, ax_yaw, ax_k):
-            _shade_modes(ax, t_in, channels["mode"])
+            _shade_modes(ax, t, col["mode"])
     ax_k.set_ylabel("curvature, 1/m")
     ax_k.set_xlabel("t, s")
     ax_k.grid(alpha=0.3)
     ax_k.legend(loc="upper right", fontsize=8)
-    fig.suptitle(title + ("  (shading: FSM mode)" if channels is not None else ""))
+    fig.suptitle(title + ("  (shading: FSM mode)" if "mode" in col else ""))
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)

@@ -1,0 +1,88 @@
+"""Read a recording back (MF4 through asammdf, or CSV) as named columns plus metadata."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from hstv_hil.config import ConfigError
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Recording:
+    path: Path
+    columns: dict[str, FloatArray]
+    units: dict[str, str]
+    metadata: dict[str, str]
+
+    @property
+    def rows(self) -> int:
+        return int(next(iter(self.columns.values())).shape[0]) if self.columns else 0
+
+
+def read_recording(path: Path) -> Recording:
+    if not path.exists():
+        raise ConfigError(f"{path}: file not found")
+    suffix = path.suffix.lower()
+    if suffix in (".mf4", ".mdf"):
+        return _read_mf4(path)
+    if suffix == ".csv":
+        return _read_csv(path)
+    raise ConfigError(f"{path}: unknown recording format {suffix!r}; use .mf4 or .csv")
+
+
+def _read_mf4(path: Path) -> Recording:
+    from asammdf import MDF
+
+    try:
+        mdf = MDF(path)
+    except Exception as exc:  # asammdf raises many kinds for a damaged file
+        raise ConfigError(f"{path}: not a readable MF4 file ({exc})") from None
+    try:
+        group = mdf.groups[0]
+        columns: dict[str, FloatArray] = {}
+        units: dict[str, str] = {}
+        names = [ch.name for ch in group.channels]
+        for name in names[1:]:
+            sig = mdf.get(name, group=0)
+            columns.setdefault(names[0], np.asarray(sig.timestamps, dtype=np.float64))
+            columns[name] = np.asarray(sig.samples, dtype=np.float64)
+            units[name] = sig.unit
+        metadata = _header_properties(mdf.header.comment)
+    finally:
+        mdf.close()
+    return Recording(path, columns, units, metadata)
+
+
+def _header_properties(comment: str) -> dict[str, str]:
+    try:
+        root = ET.fromstring(comment)
+    except ET.ParseError:
+        return {"description": comment}
+    out = {"description": (root.findtext("TX") or "").strip()}
+    for e in root.iter("e"):
+        out[e.get("name", "")] = e.text or ""
+    return out
+
+
+def _read_csv(path: Path) -> Recording:
+    metadata: dict[str, str] = {}
+    with path.open(encoding="utf-8") as fh:
+        for line in fh:
+            if not line.startswith("# "):
+                break
+            key, _, value = line[2:].rstrip("\n").partition(": ")
+            metadata[key] = value
+    data = np.genfromtxt(path, delimiter=",", names=True, skip_header=len(metadata))
+    names = data.dtype.names
+    if names is None:
+        raise ConfigError(f"{path}: no header line with column names")
+    data = np.atleast_1d(data)
+    columns = {n: np.asarray(data[n], dtype=np.float64) for n in names}
+    return Recording(path, columns, {}, metadata)

@@ -1,0 +1,140 @@
+"""Recordings: MF4 and CSV written as the run goes, readable at any moment, even after a kill."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from asammdf import MDF
+
+from hstv_hil.record import ChannelSpec, open_writer
+from hstv_hil.record.reader import read_recording
+
+CHANNELS = (
+    ChannelSpec("t_s", "s", "time"),
+    ChannelSpec("vx_m_s", "m/s", "longitudinal speed"),
+    ChannelSpec("mode", "", "FSM mode"),
+)
+META = {"description": "unit test", "version": "9.9", "config": '{"a": 1, "b": "<x&y> \\"q\\""}'}
+
+
+def rows(n: int, start: int = 0) -> np.ndarray:
+    k = np.arange(start, start + n)
+    return np.column_stack([(k + 1) * 0.01, np.sin(k / 10.0), k % 4])
+
+
+@pytest.mark.parametrize("suffix", [".mf4", ".csv"])
+def test_round_trip_with_units_comments_and_metadata(tmp_path: Path, suffix: str) -> None:
+    path = tmp_path / f"run{suffix}"
+    w = open_writer(path, CHANNELS, META)
+    w.append(rows(150))
+    w.flush()
+    w.append(rows(50, 150))
+    w.close()
+    rec = read_recording(path)
+    assert rec.rows == 200
+    exact = suffix == ".mf4"  # float64 records; the CSV keeps 9 significant digits
+    np.testing.assert_allclose(rec.columns["vx_m_s"], rows(200)[:, 1], rtol=0 if exact else 1e-8)
+    np.testing.assert_allclose(rec.columns["t_s"], rows(200)[:, 0], rtol=1e-12)
+    assert rec.metadata["description"] == "unit test" and rec.metadata["version"] == "9.9"
+    if suffix == ".mf4":
+        assert rec.metadata["config"] == META["config"]  # XML-escaped and back
+        assert rec.units["vx_m_s"] == "m/s"
+        with MDF(path) as mdf:
+            assert mdf.get("vx_m_s").comment == "longitudinal speed"
+
+
+def test_mf4_holds_exactly_the_flushed_rows_whatever_follows(tmp_path: Path) -> None:
+    """Rows appended but not flushed, and a torn half record at the end of the file (what a
+    kill in mid-write leaves), are not part of the file; everything flushed is."""
+    path = tmp_path / "torn.mf4"
+    w = open_writer(path, CHANNELS, META)
+    w.append(rows(100))
+    w.flush()
+    w.append(rows(7, 100))  # queued, never flushed
+    with path.open("ab") as raw:
+        raw.write(b"\x55" * 13)  # a partial record after the declared data
+    with MDF(path) as mdf:
+        t = mdf.get("vx_m_s").timestamps
+    np.testing.assert_allclose(t, rows(100)[:, 0])
+
+
+def test_unknown_recording_format_is_one_clear_error(tmp_path: Path) -> None:
+    from hstv_hil.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"run\.txt: unknown recording format '\.txt'"):
+        open_writer(tmp_path / "run.txt", CHANNELS, META)
+
+
+def _run_child(tmp_path: Path, *extra: str) -> subprocess.Popen[bytes]:
+    exe = Path(sys.executable).parent / "hstv-hil"
+    cmd = [str(exe), "run", "gear-change-steering", "--realtime", *extra]
+    return subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _flushed_time(path: Path) -> float:
+    """The last tick time in the file now (0 if none yet)."""
+    if not path.exists():
+        return 0.0
+    with MDF(path) as mdf:
+        t = mdf.get("vx_m_s").timestamps
+    return float(t[-1]) if len(t) else 0.0
+
+
+def test_a_recording_killed_mid_run_opens_with_every_tick_up_to_the_last_flush(
+    tmp_path: Path,
+) -> None:
+    mf4, csv = tmp_path / "run.mf4", tmp_path / "run.csv"
+    child = _run_child(tmp_path, "--record", str(mf4), "--record", str(csv))
+    try:
+        deadline = time.monotonic() + 60
+        while _flushed_time(mf4) < 1.5:  # compile, load, then about 1.5 s of real time
+            assert child.poll() is None, child.stderr.read() if child.stderr else ""
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+        seen = _flushed_time(mf4)
+        seen_at = time.monotonic()
+        time.sleep(0.7)
+        child.send_signal(signal.SIGKILL)
+        killed_at = time.monotonic()
+        child.wait(10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    assert child.returncode == -signal.SIGKILL
+    with MDF(mf4) as mdf:
+        vx = mdf.get("vx_m_s")
+        t = vx.timestamps
+    n = len(t)
+    np.testing.assert_allclose(t, np.arange(1, n + 1) * 0.01, atol=1e-9)  # every tick, no gap
+    assert t[-1] >= seen  # nothing that had been flushed is lost
+    sim_at_kill = seen + (killed_at - seen_at)  # real time: 1 s simulated per wall second
+    assert t[-1] >= sim_at_kill - 1.0  # at most the last second is lost
+    assert np.all(np.isfinite(vx.samples))
+    csv_rec = read_recording(csv)
+    assert csv_rec.rows >= n - 60  # the CSV is flushed on the same beat
+    np.testing.assert_allclose(csv_rec.columns["t_s"], np.arange(1, csv_rec.rows + 1) * 0.01)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery as Ctrl-C")
+def test_ctrl_c_stops_cleanly_and_keeps_the_record(tmp_path: Path) -> None:
+    mf4 = tmp_path / "run.mf4"
+    child = _run_child(tmp_path, "--record", str(mf4))
+    deadline = time.monotonic() + 60
+    while _flushed_time(mf4) < 0.5:
+        assert child.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    child.send_signal(signal.SIGINT)
+    out, err = child.communicate(timeout=20)
+    assert child.returncode == 130, err.decode()
+    assert b"interrupted" in out and b"Traceback" not in err
+    rec = read_recording(mf4)
+    assert rec.rows >= 50
+    assert rec.metadata["pacing_mode"] == "real-time"
+    assert '"name": "gear-change-steering"' in rec.metadata["scenario"]
