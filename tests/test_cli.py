@@ -171,3 +171,68 @@ def test_runtime_user_errors(
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_verify_stage2_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Paper stage 2 through the virtual bus: lock-step within 1 %; free-running reported."""
+    png = tmp_path / "s2.png"
+    assert main(["verify", "stage2", "--json", "--plot", str(png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["vx_rel_err"] <= 0.01 and out["vy_rel_err"] <= 0.01
+    assert 0.0 <= out["vx_rel_err_free"] < 1.0 and 0.0 <= out["vy_rel_err_free"] < 1.0
+    lock = out["link_stats"]["lockstep"]["simulator"]
+    assert lock["missing"] == 0 and lock["checksum_errors"] == 0
+    assert png.stat().st_size > 20_000
+
+
+def test_run_over_the_virtual_ecu_logs_the_bus(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import can
+
+    blf = tmp_path / "bus.blf"
+    argv = ["run", "step-steer-wheel", "--controller", "virtual-ecu", "--log", str(blf)]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "CAN simulator" in out and "CAN software_ecu" in out and "missing 0" in out
+    frames = list(can.BLFReader(str(blf)))
+    assert len(frames) == 4 * 400  # 3 sensor frames out, 1 command in, every tick
+    assert {f.arbitration_id for f in frames} == {0x18FF1080, 0x18FF1180, 0x18FF1280, 0x18FF2027}
+
+
+def test_can_doc_and_dbc(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["can", "dbc"]) == 0
+    assert capsys.readouterr().out.startswith('VERSION "hstv-hil')
+    assert main(["can", "doc"]) == 0
+    assert "| ECU_Command | 0x18FF2027 |" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            [
+                "run",
+                "step-steer-wheel",
+                "--controller",
+                "can",
+                "--interface",
+                "socketcan",
+                "--channel",
+                "vcan-missing",
+            ],
+            "CAN interface 'socketcan', channel 'vcan-missing': cannot open",
+        ),
+        (
+            ["run", "step-steer-wheel", "--controller", "can", "--interface", "nope"],
+            "not a python-can interface",
+        ),
+        (["run", "step-steer-wheel", "--bitrate", "123"], "bitrate = 123: must be one of"),
+        (["run", "step-steer-wheel", "--inject", "drop:message=ECU_Command"], "use a CAN link"),
+        (["hil", "step-steer-wheel", "--inject", "bad"], "kind = 'bad'"),
+    ],
+)
+def test_can_user_errors(argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

@@ -25,6 +25,7 @@ from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
 from hstv_hil.signals import Fault, Mode
 
 if TYPE_CHECKING:
+    from hstv_hil.realtime.clock import PacingConfig
     from hstv_hil.realtime.session import Session
 
 CSV_COLUMNS: tuple[tuple[str, str, int], ...] = (
@@ -90,6 +91,15 @@ def _parser() -> argparse.ArgumentParser:
     s1.add_argument("--plot", type=Path, default=Path("stage1.png"), help="PNG (stage1.png)")
     s1.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
+    s2 = ver_sub.add_parser(
+        "stage2", help="the controller in-process vs behind the virtual CAN bus (paper stage 2)"
+    )
+    s2.add_argument("--vehicle", default="hstv-18t")
+    s2.add_argument("--scenario", default="s-manoeuvre-steering")
+    _controller_options(s2)
+    s2.add_argument("--plot", type=Path, default=Path("stage2.png"), help="PNG (stage2.png)")
+    s2.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
     cv = ver_sub.add_parser(
         "curvature", help="steady turns per gear: hard link vs paper's law vs feedback"
     )
@@ -110,25 +120,40 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--controller",
-        choices=("in-process",),
+        choices=("in-process", "virtual-ecu", "can"),
         default="in-process",
-        help="the controller link (in-process; the CAN link comes with the CAN layer)",
+        help="in-process (a direct call), virtual-ecu (the software ECU behind python-can's "
+        "virtual bus, frames only), can (whatever ECU answers on --interface/--channel)",
     )
-    _controller_options(run)
-    run.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
-    run.add_argument(
-        "--record",
-        type=Path,
-        action="append",
-        default=[],
-        help="record to this .mf4 or .csv, flushed every 0.5 s (repeatable)",
+    _session_options(run)
+
+    hil = sub.add_parser(
+        "hil", help="run a scenario against the ECU on a CAN bus (real-time, free-running)"
     )
-    run.add_argument(
-        "--overrun-policy",
-        choices=("skip", "catch-up"),
-        default="skip",
-        help="after a missed tick: skip to the next slot, or catch up (skip)",
+    hil.add_argument("scenario")
+    hil.add_argument("--vehicle", default="hstv-18t")
+    hil.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="wait each tick for the ECU's answer to that tick (needs ECU_Command.SensorCounter)",
     )
+    _session_options(hil)
+
+    ecu = sub.add_parser("ecu", help="run the software ECU on a CAN bus until stopped")
+    _bus_options(ecu)
+    _controller_options(ecu)
+    ecu.add_argument(
+        "--no-timeout",
+        action="store_true",
+        help="never enter the safe mode on missing sensor frames (for lock-step simulators)",
+    )
+    ecu.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
+
+    can_p = sub.add_parser("can", help="the CAN interface (DBC)")
+    can_sub = can_p.add_subparsers(dest="can_command", required=True, metavar="WHAT")
+    doc = can_sub.add_parser("doc", help="write docs/can-interface.md from the DBC")
+    doc.add_argument("--out", type=Path, help="write here (default: print)")
+    can_sub.add_parser("dbc", help="print the DBC (to load into other tools)")
 
     rep = sub.add_parser("replay", help="summarise a recording (.mf4 / .csv) and plot it")
     rep.add_argument("recording", type=Path)
@@ -157,6 +182,42 @@ def _controller_options(p: argparse.ArgumentParser) -> None:
         "--controller-config",
         default="paper",
         help="controller name (configs/controller) or a .toml path (paper)",
+    )
+
+
+def _bus_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--interface", default="virtual", help="python-can interface (virtual)")
+    p.add_argument("--channel", default="hstv", help="interface channel (hstv)")
+    p.add_argument(
+        "--bitrate", type=int, default=500_000, help="125000, 250000, 500000 (default), 1000000"
+    )
+
+
+def _session_options(p: argparse.ArgumentParser) -> None:
+    _controller_options(p)
+    _bus_options(p)
+    p.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
+    p.add_argument(
+        "--record",
+        type=Path,
+        action="append",
+        default=[],
+        help="record to this .mf4 or .csv, flushed every 0.5 s (repeatable)",
+    )
+    p.add_argument("--log", type=Path, help="CAN links: log the bus (.blf, .asc)")
+    p.add_argument(
+        "--inject",
+        action="append",
+        default=[],
+        metavar="RULE",
+        help="CAN links: a fault, kind:key=value,... e.g. drop:message=ECU_Command,start_s=2,"
+        "end_s=2.1 (repeatable; docs/bench.md)",
+    )
+    p.add_argument(
+        "--overrun-policy",
+        choices=("skip", "catch-up"),
+        default="skip",
+        help="after a missed tick: skip to the next slot, or catch up (skip)",
     )
 
 
@@ -375,7 +436,16 @@ def cmd_verify_curvature(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if args.command == "hil":
+        return _run_session(args, "can", realtime=True, lockstep=args.lockstep)
+    return _run_session(args, args.controller, realtime=args.realtime, lockstep=not args.realtime)
+
+
+def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, lockstep: bool) -> int:
+    from hstv_hil.canbus.bus import BusConfig
+    from hstv_hil.canbus.inject import parse_rule
     from hstv_hil.realtime.clock import PacingConfig
+    from hstv_hil.realtime.links import open_link
     from hstv_hil.realtime.metadata import run_metadata
     from hstv_hil.realtime.session import Session
 
@@ -387,6 +457,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             "`hstv-hil simulate`, or give it a steering_deg channel"
         )
     controller = _load_controller(args, vehicle)
+    bus = BusConfig(interface=args.interface, channel=args.channel, bitrate=args.bitrate)
+    rules = [parse_rule(text) for text in args.inject]
     pacing = PacingConfig(overrun_policy=args.overrun_policy)
     meta = run_metadata(
         f"{scenario.name} on {vehicle.name}, controller {controller.config.name or 'custom'}",
@@ -396,23 +468,36 @@ def cmd_run(args: argparse.Namespace) -> int:
             "calibration": controller.cal,
             "scenario": scenario,
             "pacing": pacing,
+            "bus": bus,
         },
-        pacing_mode="real-time" if args.realtime else "lock-step",
-        link=args.controller,
+        pacing_mode="real-time" if realtime else "lock-step",
+        link=link_kind + (" lock-step" if lockstep and link_kind != "in-process" else ""),
         gyro=str(not args.no_gyro),
+        inject="; ".join(args.inject),
     )
-    session = Session(
-        vehicle,
-        controller,
-        realtime=args.realtime,
-        pacing=pacing,
-        initial=scenario.initial_state(),
-        script=scenario.driver_timeline(vehicle),
-        gyro=not args.no_gyro,
-        record=args.record,
-        metadata=meta,
-    )
-    wall0 = time.monotonic()
+    link = open_link(link_kind, controller, bus=bus, lockstep=lockstep, inject=rules, log=args.log)
+    try:
+        session = Session(
+            vehicle,
+            link.source,
+            realtime=realtime,
+            pacing=pacing,
+            initial=scenario.initial_state(),
+            script=scenario.driver_timeline(vehicle),
+            gyro=not args.no_gyro,
+            record=args.record,
+            metadata=meta,
+        )
+        if link.can_link is not None:
+            link.can_link.on_event = session.emit
+        interrupted = _drive(session)
+    finally:
+        link.close()
+    return _report(args, scenario, session, link.stats(), realtime, pacing, interrupted)
+
+
+def _drive(session: Session) -> bool:
+    """Run the session to its end with a progress line; True if Ctrl-C stopped it."""
     interrupted = False
     session.start()
     try:
@@ -423,33 +508,148 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         session.stop()
     print(file=sys.stderr)
-    wall = time.monotonic() - wall0
-    errors = [e for e in session.drain_events() if e.kind == "error"]
+    return interrupted
+
+
+def _report(
+    args: argparse.Namespace,
+    scenario: Scenario,
+    session: Session,
+    link_stats: Mapping[str, Mapping[str, float | int]],
+    realtime: bool,
+    pacing: PacingConfig,
+    interrupted: bool,
+) -> int:
+    events = session.drain_events()
+    errors = [e for e in events if e.kind == "error"]
     st = session.stats()
     lat = st.lateness
     print(
-        f"{scenario.name}: {st.ticks} ticks ({st.ticks * 0.01:.2f} s simulated) in {wall:.2f} s "
-        f"wall, {'real-time' if args.realtime else 'lock-step'}"
-        + (" - interrupted" if interrupted else "")
+        f"{scenario.name}: {st.ticks} ticks ({st.ticks * 0.01:.2f} s simulated), "
+        f"{'real-time' if realtime else 'lock-step'}" + (" - interrupted" if interrupted else "")
     )
     print(f"  tick compute   median {st.tick_us_median} us, p99 {st.tick_us_p99} us")
-    if args.realtime:
+    if realtime:
         print(
             f"  lateness       p50 {lat.lateness_us_p50} us, p99 {lat.lateness_us_p99} us, max "
             f"{lat.lateness_us_max} us; overruns {lat.overruns}, skipped {lat.skipped}, later "
             f"than {pacing.late_bound_s * 1e6:g} us {lat.late}"
         )
         print(f"  SCHED_FIFO {st.sched_fifo}; timer slack {st.timer_slack}")
+    for side, numbers in link_stats.items():
+        print(f"  CAN {side:12s} " + ", ".join(f"{k} {v}" for k, v in numbers.items()))
+    for e in events:
+        if e.kind in ("link", "fault"):
+            print(f"  event at {e.t_s:7.2f} s: {e.kind}: {e.message}")
     for path in args.record:
-        print(
-            f"  recorded {path}"
-            + (f" (lost {st.recording_lost_ticks} ticks)" if st.recording_lost_ticks else "")
-        )
+        lost = st.recording_lost_ticks
+        print(f"  recorded {path}" + (f" (lost {lost} ticks)" if lost else ""))
+    if args.log:
+        print(f"  bus log {args.log}")
     for e in errors:
         print(f"hstv-hil: error at t = {e.t_s:.2f} s: {e.message}", file=sys.stderr)
     if errors:
         return 1
     return 130 if interrupted else 0
+
+
+def cmd_ecu(args: argparse.Namespace) -> int:
+    from hstv_hil.canbus.bus import BusConfig, open_bus
+    from hstv_hil.canbus.nodes import EcuNode
+
+    config, cal = load_controller(args.controller_config)
+    bus = open_bus(BusConfig(interface=args.interface, channel=args.channel, bitrate=args.bitrate))
+    node = EcuNode(
+        bus,
+        Controller(config, cal),
+        config.law.is_turned,
+        timeout_cycles=None if args.no_timeout else 3,
+    )
+    print(
+        f"software ECU ({config.name or args.controller_config}) on {args.interface} "
+        f"{args.channel}; Ctrl-C stops",
+        file=sys.stderr,
+        flush=True,
+    )
+    t_end = time.monotonic() + args.seconds if args.seconds else math.inf
+    next_report = time.monotonic() + 5.0
+    interrupted = False
+    try:
+        while time.monotonic() < t_end:
+            node.poll(0.005)
+            if time.monotonic() >= next_report:
+                next_report += 5.0
+                s = node.stats
+                print(
+                    f"  sets {s.ticks}, received {s.received}, sent {s.sent}, errors "
+                    f"{s.rx.errors()}, safe mode {'on' if node.safe_mode else 'off'}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bus.shutdown()
+    numbers = node.stats.summary(args.bitrate)
+    print("software ECU: " + ", ".join(f"{k} {v}" for k, v in numbers.items()))
+    return 130 if interrupted else 0
+
+
+def cmd_can(args: argparse.Namespace) -> int:
+    from hstv_hil.canbus.codec import dbc_text
+    from hstv_hil.canbus.doc import interface_markdown
+
+    if args.can_command == "dbc":
+        print(dbc_text(), end="")
+        return 0
+    text = interface_markdown()
+    if args.out is None:
+        print(text, end="")
+    else:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def cmd_verify_stage2(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.stage2 import plot_stage2, run_stage2
+
+    vehicle = load_vehicle(args.vehicle)
+    scenario = load_scenario(args.scenario)
+    config, cal = load_controller(args.controller_config)
+
+    def say(text: str) -> None:
+        print(f"  {text} ...", file=sys.stderr, flush=True)
+
+    result = run_stage2(vehicle, config, cal, scenario, progress=say)
+    plot_stage2(result, args.plot)
+    errors = result.errors()
+    if args.json:
+        out = {
+            **{k: round(v, 8) for k, v in errors.items()},
+            "scenario": scenario.name,
+            "reference": "the same controller in-process, lock-step",
+            "link_stats": result.link_stats,
+            "free_running_loop": result.free_loop,
+            "plot": str(args.plot),
+        }
+        print(json.dumps(out))
+        return 0
+    print(f"Stage 2, {scenario.name}: controller behind the virtual CAN bus vs in-process")
+    print(f"  {'signal':8s} {'lock-step':>10s} {'free-running':>13s}   (paper: vx 5 %, vy 3 %)")
+    for name in ("vx", "vy"):
+        print(
+            f"  {name:8s} {100 * errors[f'{name}_rel_err']:9.4f}% "
+            f"{100 * errors[f'{name}_rel_err_free']:12.4f}%"
+        )
+    fl = result.free_loop
+    print(
+        f"  free-running loop: lateness max {fl['lateness_us_max']} us, overruns "
+        f"{fl['overruns']}, ECU safe-mode ticks {fl['ecu_safe_mode_ticks']}"
+    )
+    print(f"  plot: {args.plot}")
+    return 0
 
 
 def _progress_line(session: Session) -> None:
@@ -507,7 +707,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     vehicle = load_vehicle(args.vehicle)
     if args.realtime:
-        from hstv_hil.realtime.bench import bench_realtime
+        from hstv_hil.verify.realtime_bench import bench_realtime
 
         if not 1.0 <= args.seconds <= 3600.0:
             raise ConfigError(f"--seconds {args.seconds}: must be in [1, 3600]")
@@ -532,11 +732,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "verify":
             if args.stage == "curvature":
                 return cmd_verify_curvature(args)
+            if args.stage == "stage2":
+                return cmd_verify_stage2(args)
             return cmd_verify_stage1(args)
         if args.command == "fsm":
             return cmd_fsm(args)
-        if args.command == "run":
+        if args.command in ("run", "hil"):
             return cmd_run(args)
+        if args.command == "ecu":
+            return cmd_ecu(args)
+        if args.command == "can":
+            return cmd_can(args)
         if args.command == "replay":
             return cmd_replay(args)
         return cmd_bench(args)

@@ -17,7 +17,6 @@ import numpy.typing as npt
 
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
-from hstv_hil.control.controller import Controller
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import ActuatorCommand, DriverInput, InitialState, Plant, Trajectory
 from hstv_hil.model.state import N_INPUT
@@ -186,7 +185,7 @@ class ClosedLoopRun:
 
 def run_scenario(
     vehicle: VehicleParams,
-    controller: Controller,
+    controller: CommandSource,
     scenario: Scenario,
     plant_dt_s: float = CONTROL_TICK_S,
     gyro: bool = True,
@@ -206,7 +205,8 @@ def run_scenario(
     for i in range(n_ticks):
         driver = driver_at(timeline, i)
         _, cmd = loop.tick(driver)
-        d = controller.diagnostics
+        d = getattr(controller, "diagnostics", None)  # only an in-process controller has them
+        nan = math.nan
         row = (
             driver.steering_angle_deg,
             driver.turn_in_place,
@@ -214,12 +214,12 @@ def run_scenario(
             cmd.fault,
             cmd.pump_h,
             cmd.gearbox_brake,
-            d.curvature_req_1_m,
-            d.curvature_cmd_1_m,
-            d.curvature_est_1_m,
-            d.correction,
-            d.dw_req_rad_s,
-            d.dw_meas_rad_s,
+            cmd.curvature_req_1_m,
+            d.curvature_cmd_1_m if d else nan,
+            d.curvature_est_1_m if d else nan,
+            d.correction if d else nan,
+            d.dw_req_rad_s if d else nan,
+            d.dw_meas_rad_s if d else nan,
         )
         for name, value in zip(CONTROLLER_CHANNELS, row, strict=True):
             channels[name][i] = value

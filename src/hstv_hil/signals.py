@@ -46,6 +46,7 @@ class Fault(_Labelled):
     WHEEL_SPEEDS_IMPLAUSIBLE = 7
     ENGINE_MISSING = 8
     ENGINE_OUT_OF_RANGE = 9
+    SENSOR_FRAMES_TIMEOUT = 10  # CAN: no complete, valid sensor set for 3 cycles
 
 
 class SensorOk(IntFlag):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import gc
 import math
 import sys
 import threading
@@ -146,6 +147,11 @@ class Session:
     def start(self) -> None:
         if self._thread is not None:
             raise RuntimeError("the session has already been started")
+        # A full collection of this process's ~120 000 objects takes ~30 ms: a stall of three
+        # ticks whenever it comes. Freezing what exists now leaves later collections only the
+        # few objects the loop creates.
+        gc.collect()
+        gc.freeze()
         self._saved_switch = sys.getswitchinterval()
         if self.realtime:
             sys.setswitchinterval(self.pacing.gil_switch_interval_s)
@@ -242,14 +248,15 @@ class Session:
         )
 
     # ---- the loop thread ----
-    def _emit(self, kind: str, message: str) -> None:
+    def emit(self, kind: str, message: str) -> None:
+        """Report an event (also used by a controller link for its own events)."""
         event = SessionEvent(kind, self._loop.t_s, message)
         self._events.append(event)
         for listener in self._listeners:
             listener(event)
 
     def _lost(self, n: int) -> None:
-        self._emit("recording", f"{n} ticks overwritten before the recorder got them")
+        self.emit("recording", f"{n} ticks overwritten before the recorder got them")
 
     def _run(self) -> None:
         try:
@@ -261,7 +268,7 @@ class Session:
                 self._sched = self._slack = "off (lock-step)"
             self._loop_body()
         except Exception as exc:  # reported, never silent: the loop must not die unseen
-            self._emit("error", f"loop stopped: {type(exc).__name__}: {exc}")
+            self.emit("error", f"loop stopped: {type(exc).__name__}: {exc}")
         finally:
             self._finished.set()
 
@@ -275,7 +282,7 @@ class Session:
                 initial = self._reset_request.pop(0)
                 self._loop.reset(initial)
                 tick = 0
-                self._emit("reset", "vehicle and controller reset")
+                self.emit("reset", "vehicle and controller reset")
             if self._paused.is_set():
                 if not self.realtime:
                     time.sleep(0.001)
@@ -283,7 +290,7 @@ class Session:
             driver = self._driver
             if self._script is not None:
                 if tick >= self._script.t_s.shape[0]:
-                    self._emit("finished", "the scenario's script has ended")
+                    self.emit("finished", "the scenario's script has ended")
                     return
                 driver = driver_at(self._script, tick)
             t0 = time.perf_counter_ns()
@@ -299,13 +306,13 @@ class Session:
             tick += 1
             if command.mode is not mode:
                 mode = command.mode
-                self._emit("mode", mode.label)
+                self.emit("mode", mode.label)
             if command.fault is not fault:
                 fault = command.fault
                 if fault is not Fault.NONE:
-                    self._emit("fault", fault.label)
+                    self.emit("fault", fault.label)
             if not math.isfinite(row[COLUMN["vx_m_s"]]):
-                self._emit("error", "the simulation produced non-finite values; stopped")
+                self.emit("error", "the simulation produced non-finite values; stopped")
                 return
 
     def _fill(

@@ -1,4 +1,5 @@
-"""Benchmarks: plant step, controller step, batch real-time factor (``hstv-hil bench``)."""
+"""Benchmarks: plant step, controller step, one tick's CAN traffic, batch real-time factor
+(``hstv-hil bench``)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,10 @@ import os
 import platform
 import time
 
+import can
 import numpy as np
 
+from hstv_hil.canbus.codec import DRIVER, GYRO, WHEELS, Codec, RxCounters
 from hstv_hil.closedloop import ClosedLoop, driver_at
 from hstv_hil.control.controller import Controller, load_controller
 from hstv_hil.model.params import VehicleParams
@@ -20,6 +23,7 @@ from hstv_hil.model.plant import (
     simulate,
 )
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, load_scenario, step_inputs
+from hstv_hil.signals import Command, Measurements, Mode
 
 
 def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
@@ -49,6 +53,50 @@ def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float]:
         controller.step(m, t)
         samples[k] = clock() - t0
     return _percentiles_us(samples)
+
+
+def bench_can(steps: int) -> tuple[float, float]:
+    """Median and p99 (us) of one tick's CAN traffic on python-can's virtual bus, both ends in
+    this thread: encode + send the three sensor frames, receive + check + decode them on the
+    ECU's bus, encode + send the command, receive + check + decode it on the simulator's."""
+    codec = Codec()
+    sim_bus = can.Bus(interface="virtual", channel="hstv-bench")
+    ecu_bus = can.Bus(interface="virtual", channel="hstv-bench")
+    sim_rx, ecu_rx = RxCounters(), RxCounters()
+    m = Measurements(
+        steering_angle_deg=12.5,
+        gear="3",
+        accelerator=0.5,
+        wheel_left_rad_s=26.1,
+        wheel_right_rad_s=28.3,
+        engine_rad_s=183.0,
+        yaw_rate_rad_s=0.12,
+    )
+    command = Command(pump_h=0.21, mode=Mode.TRN_DEFAULT, curvature_req_1_m=0.02)
+    samples = np.empty(steps, dtype=np.int64)
+    clock = time.perf_counter_ns
+    try:
+        for k in range(steps):
+            t0 = clock()
+            for frame in codec.encode_measurements(m, k):
+                sim_bus.send(frame)
+            parts = {}
+            for _ in range(3):
+                received = ecu_bus.recv(1.0)
+                checked = codec.check(received, ecu_rx) if received is not None else None
+                assert checked is not None
+                parts[checked[0]] = checked[1]
+            codec.measurements(parts[DRIVER], parts[WHEELS], parts[GYRO])
+            ecu_bus.send(codec.encode_command(command, k, k))
+            answer = sim_bus.recv(1.0)
+            reply = codec.check(answer, sim_rx) if answer is not None else None
+            assert reply is not None
+            codec.command(reply[1])
+            samples[k] = clock() - t0
+    finally:
+        sim_bus.shutdown()
+        ecu_bus.shutdown()
+    return _percentiles_us(samples[steps // 10 :])
 
 
 def bench_plant(
@@ -86,6 +134,7 @@ def bench_plant(
     batch_wall = (time.perf_counter() - start) / repeats
 
     ctrl_med, ctrl_p99 = bench_controller(params, steps)
+    can_med, can_p99 = bench_can(max(steps // 4, 100))
     med, p99 = _percentiles_us(advance)
     med_out, p99_out = _percentiles_us(with_outputs)
     return {
@@ -96,6 +145,8 @@ def bench_plant(
         "plant_step_with_outputs_us_p99": round(p99_out, 2),
         "controller_step_us_median": round(ctrl_med, 2),
         "controller_step_us_p99": round(ctrl_p99, 2),
+        "can_tick_us_median": round(can_med, 2),
+        "can_tick_us_p99": round(can_p99, 2),
         "realtime_factor": round(scenario.duration_s / batch_wall, 1),
         "batch_scenario": scenario.name,
         "batch_wall_s": round(batch_wall, 4),

@@ -1,0 +1,57 @@
+"""Open a python-can bus from a ``[can]`` config section or CLI flags, with one clear line
+when the adapter or its driver is missing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import can
+
+from hstv_hil.config import ConfigError, spec
+
+BITRATES = (125_000, 250_000, 500_000, 1_000_000)
+# What to install or check per interface, for the error line.
+_HINTS = {
+    "socketcan": "a SocketCAN interface (`ip link set can0 up type can bitrate 500000`)",
+    "pcan": "PEAK's PCAN-Basic driver (libpcanbasic)",
+    "kvaser": "Kvaser CANlib (kvaser drivers + canlib)",
+    "vector": "Vector XL Driver Library and a configured application channel",
+    "ixxat": "the IXXAT VCI driver",
+    "gs_usb": "pyusb and libusb (pip install gs_usb)",
+    "slcan": "pyserial and the adapter's serial port (e.g. /dev/ttyACM0)",
+    "remote": "python-can-remote and a server: python -m can_remote -i <interface> -c <channel>",
+    "virtual": "nothing (python-can's in-process virtual bus)",
+}
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    interface: str = spec(default="virtual", doc="any python-can interface name")
+    channel: str = spec(default="hstv", doc="interface-specific: can0, PCAN_USBBUS1, ws://...")
+    bitrate: int = spec("bit/s", default=500_000, doc="125k, 250k, 500k or 1M")
+
+    def __post_init__(self) -> None:
+        if self.bitrate not in BITRATES:
+            raise ConfigError(
+                f"bitrate = {self.bitrate}: must be one of {', '.join(map(str, BITRATES))}"
+            )
+        if self.interface not in can.VALID_INTERFACES:
+            raise ConfigError(
+                f"interface = {self.interface!r}: not a python-can interface; known: "
+                + ", ".join(sorted(can.VALID_INTERFACES))
+            )
+
+
+def open_bus(config: BusConfig) -> can.BusABC:
+    """The bus, or a ConfigError naming interface, channel and what is missing."""
+    kwargs: dict[str, object] = {"interface": config.interface, "channel": config.channel}
+    if config.interface != "virtual":
+        kwargs["bitrate"] = config.bitrate
+    try:
+        return can.Bus(**kwargs)  # type: ignore[arg-type]
+    except (can.CanError, ImportError, OSError, ValueError) as exc:
+        hint = _HINTS.get(config.interface, "the adapter's python-can backend and driver")
+        raise ConfigError(
+            f"CAN interface {config.interface!r}, channel {config.channel!r}: cannot open "
+            f"({type(exc).__name__}: {exc}); needs {hint}"
+        ) from None

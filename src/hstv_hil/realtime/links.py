@@ -1,0 +1,104 @@
+"""The controller link a Session runs with: ``in-process``, ``virtual-ecu`` (the software ECU
+on its own thread behind python-can's virtual bus: frames only), or ``can`` (whatever ECU
+answers on a real bus: a TTC 580 behind a CAN-USB adapter, or ``hstv-hil ecu`` elsewhere)."""
+
+from __future__ import annotations
+
+import itertools
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+
+from hstv_hil.canbus.bus import BusConfig, open_bus
+from hstv_hil.canbus.inject import InjectRule
+from hstv_hil.canbus.nodes import CanLink, EcuNode, start_ecu_thread
+from hstv_hil.closedloop import CommandSource
+from hstv_hil.config import ConfigError
+from hstv_hil.control.controller import Controller
+
+LINKS = ("in-process", "virtual-ecu", "can")
+_channel_numbers = itertools.count(1)
+
+
+@dataclass
+class Link:
+    """An opened controller link; ``close()`` stops what it started."""
+
+    source: CommandSource
+    kind: str
+    can_link: CanLink | None = None
+    ecu: EcuNode | None = None
+    bitrate: int = 500_000
+    _closers: list[Callable[[], None]] = field(default_factory=list)
+
+    def close(self) -> None:
+        for closer in reversed(self._closers):
+            closer()
+        self._closers.clear()
+
+    def stats(self) -> dict[str, dict[str, float | int]]:
+        out = {}
+        if self.can_link is not None:
+            out["simulator"] = self.can_link.stats.summary(self.bitrate)
+        if self.ecu is not None:
+            out["software_ecu"] = self.ecu.stats.summary(self.bitrate)
+        return out
+
+
+def open_link(
+    kind: str,
+    controller: Controller,
+    *,
+    bus: BusConfig | None = None,
+    lockstep: bool = True,
+    inject: Sequence[InjectRule] = (),
+    log: Path | None = None,
+    ecu_timeout: bool = True,
+    reply_timeout_s: float = 1.0,
+) -> Link:
+    if kind == "in-process":
+        if inject:
+            raise ConfigError("fault injection acts on CAN frames: use a CAN link")
+        return Link(source=controller, kind=kind)
+    if kind not in LINKS:
+        raise ConfigError(f"controller link {kind!r}: must be one of {', '.join(LINKS)}")
+    closers: list[Callable[[], None]] = []
+    ecu = None
+    if kind == "virtual-ecu":
+        channel = f"hstv-virtual-{next(_channel_numbers)}"
+        ecu_bus = can.Bus(interface="virtual", channel=channel)
+        ecu = EcuNode(
+            ecu_bus,
+            controller,
+            controller.config.law.is_turned,
+            timeout_cycles=3 if ecu_timeout else None,
+        )
+        thread = start_ecu_thread(ecu)
+
+        def stop_ecu(node: EcuNode = ecu, th: threading.Thread = thread) -> None:
+            node.stop()
+            th.join()
+            node.bus.shutdown()
+
+        closers.append(stop_ecu)
+        bus = BusConfig(interface="virtual", channel=channel)
+    plant_bus = open_bus(bus or BusConfig())
+    closers.append(plant_bus.shutdown)
+    listener: can.Listener | None = None
+    if log is not None:
+        listener = can.Logger(str(log))  # .blf, .asc, .log, .csv: python-can's writers
+        closers.append(listener.stop)
+    link = CanLink(
+        plant_bus, lockstep=lockstep, inject=inject, log=listener, reply_timeout_s=reply_timeout_s
+    )
+    return Link(
+        source=link,
+        kind=kind,
+        can_link=link,
+        ecu=ecu,
+        bitrate=(bus or BusConfig()).bitrate,
+        _closers=closers,
+    )
