@@ -25,6 +25,7 @@ from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
 from hstv_hil.signals import Fault, Mode
 
 if TYPE_CHECKING:
+    from hstv_hil.canbus.bus import BusConfig
     from hstv_hil.realtime.clock import PacingConfig
     from hstv_hil.realtime.session import Session
 
@@ -186,10 +187,26 @@ def _controller_options(p: argparse.ArgumentParser) -> None:
 
 
 def _bus_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--interface", default="virtual", help="python-can interface (virtual)")
-    p.add_argument("--channel", default="hstv", help="interface channel (hstv)")
     p.add_argument(
-        "--bitrate", type=int, default=500_000, help="125000, 250000, 500000 (default), 1000000"
+        "--interface",
+        help="python-can interface (virtual, socketcan, pcan, kvaser, slcan, gs_usb, ixxat, "
+        "vector, remote, ...), or 'config' for python-can's own can.ini / environment",
+    )
+    p.add_argument("--channel", help="interface channel (hstv for virtual)")
+    p.add_argument("--bitrate", type=int, help="125000, 250000, 500000 (default), 1000000")
+    p.add_argument(
+        "--bus-config", help="a TOML file (or configs/can name) with a [can] section; flags win"
+    )
+
+
+def _bus_config(args: argparse.Namespace) -> BusConfig:
+    from hstv_hil.canbus.bus import BusConfig, load_bus_config
+
+    base = load_bus_config(args.bus_config) if args.bus_config else BusConfig()
+    return BusConfig(
+        interface=args.interface or base.interface,
+        channel=args.channel or base.channel,
+        bitrate=args.bitrate or base.bitrate,
     )
 
 
@@ -442,7 +459,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, lockstep: bool) -> int:
-    from hstv_hil.canbus.bus import BusConfig
     from hstv_hil.canbus.inject import parse_rule
     from hstv_hil.realtime.clock import PacingConfig
     from hstv_hil.realtime.links import open_link
@@ -457,7 +473,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
             "`hstv-hil simulate`, or give it a steering_deg channel"
         )
     controller = _load_controller(args, vehicle)
-    bus = BusConfig(interface=args.interface, channel=args.channel, bitrate=args.bitrate)
+    bus = _bus_config(args)
     rules = [parse_rule(text) for text in args.inject]
     pacing = PacingConfig(overrun_policy=args.overrun_policy)
     meta = run_metadata(
@@ -554,11 +570,12 @@ def _report(
 
 
 def cmd_ecu(args: argparse.Namespace) -> int:
-    from hstv_hil.canbus.bus import BusConfig, open_bus
+    from hstv_hil.canbus.bus import open_bus
     from hstv_hil.canbus.nodes import EcuNode
 
     config, cal = load_controller(args.controller_config)
-    bus = open_bus(BusConfig(interface=args.interface, channel=args.channel, bitrate=args.bitrate))
+    bus_config = _bus_config(args)
+    bus = open_bus(bus_config)
     node = EcuNode(
         bus,
         Controller(config, cal),
@@ -566,8 +583,8 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         timeout_cycles=None if args.no_timeout else 3,
     )
     print(
-        f"software ECU ({config.name or args.controller_config}) on {args.interface} "
-        f"{args.channel}; Ctrl-C stops",
+        f"software ECU ({config.name or args.controller_config}) on {bus_config.interface} "
+        f"{bus_config.channel}; Ctrl-C stops",
         file=sys.stderr,
         flush=True,
     )
@@ -590,7 +607,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         interrupted = True
     finally:
         bus.shutdown()
-    numbers = node.stats.summary(args.bitrate)
+    numbers = node.stats.summary(bus_config.bitrate)
     print("software ECU: " + ", ".join(f"{k} {v}" for k, v in numbers.items()))
     return 130 if interrupted else 0
 

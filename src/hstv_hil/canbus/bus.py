@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import can
 
-from hstv_hil.config import ConfigError, spec
+from hstv_hil.config import ConfigError, build, read_toml, resolve, spec
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 # What to install or check per interface, for the error line.
@@ -24,9 +24,14 @@ _HINTS = {
 }
 
 
+CONFIG_INTERFACE = "config"  # python-can's own configuration: can.ini, ~/.canrc, CAN_* env
+
+
 @dataclass(frozen=True)
 class BusConfig:
-    interface: str = spec(default="virtual", doc="any python-can interface name")
+    interface: str = spec(
+        default="virtual", doc="a python-can interface name, or 'config' for python-can's own"
+    )
     channel: str = spec(default="hstv", doc="interface-specific: can0, PCAN_USBBUS1, ws://...")
     bitrate: int = spec("bit/s", default=500_000, doc="125k, 250k, 500k or 1M")
 
@@ -35,17 +40,28 @@ class BusConfig:
             raise ConfigError(
                 f"bitrate = {self.bitrate}: must be one of {', '.join(map(str, BITRATES))}"
             )
-        if self.interface not in can.VALID_INTERFACES:
+        if self.interface not in can.VALID_INTERFACES and self.interface != CONFIG_INTERFACE:
             raise ConfigError(
                 f"interface = {self.interface!r}: not a python-can interface; known: "
                 + ", ".join(sorted(can.VALID_INTERFACES))
             )
 
 
+def load_bus_config(path: str) -> BusConfig:
+    """A TOML file with a ``[can]`` section (interface, channel, bitrate)."""
+    source = resolve("can", path)
+    table = read_toml(source)
+    if "can" not in table:
+        raise ConfigError(f"{source}: no [can] section")
+    return build(BusConfig, table["can"], f"{source} [can]")
+
+
 def open_bus(config: BusConfig) -> can.BusABC:
     """The bus, or a ConfigError naming interface, channel and what is missing."""
     kwargs: dict[str, object] = {"interface": config.interface, "channel": config.channel}
-    if config.interface != "virtual":
+    if config.interface == CONFIG_INTERFACE:
+        kwargs = {}  # everything from python-can's configuration files / environment
+    elif config.interface != "virtual":
         kwargs["bitrate"] = config.bitrate
     try:
         return can.Bus(**kwargs)  # type: ignore[arg-type]
