@@ -32,7 +32,7 @@ def test_virtual_bus_opens(tmp_path: Path) -> None:
         ('interface = "virtual"\n', r"no \[can\] section"),
         ('[can]\ninterface = "virtual"\nbitrate = 600000\n', "bitrate = 600000: must be one of"),
         ('[can]\ninterface = "carrier-pigeon"\n', "not a python-can interface"),
-        ('[can]\nspeed = 1\n', "speed: unknown key"),
+        ("[can]\nspeed = 1\n", "speed: unknown key"),
     ],
 )
 def test_bad_bus_configs(tmp_path: Path, text: str, message: str) -> None:
