@@ -97,6 +97,30 @@ def test_simulate_warns_about_a_mismatched_calibration(
             ],
             "controller 'x': no such file",
         ),
+        (["replay", "nope.mf4"], "nope.mf4: file not found"),
+        (["run", "s-manoeuvre"], "scripts the pump"),
+        (["run", "s-manoeuvre-steering", "--record", "x.txt"], "unknown recording format"),
+        (["bench", "--realtime", "--seconds", "0.1"], "--seconds 0.1"),
+        (
+            [
+                "run",
+                "step-steer-wheel",
+                "--controller",
+                "can",
+                "--interface",
+                "socketcan",
+                "--channel",
+                "vcan-missing",
+            ],
+            "CAN interface 'socketcan', channel 'vcan-missing': cannot open",
+        ),
+        (
+            ["run", "step-steer-wheel", "--controller", "can", "--interface", "nope"],
+            "not a python-can interface",
+        ),
+        (["run", "step-steer-wheel", "--bitrate", "123"], "bitrate = 123: must be one of"),
+        (["run", "step-steer-wheel", "--inject", "drop:message=ECU_Command"], "use a CAN link"),
+        (["hil", "step-steer-wheel", "--inject", "bad"], "kind = 'bad'"),
     ],
 )
 def test_cli_user_errors(argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
@@ -156,23 +180,6 @@ def test_bench_realtime_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
     assert out["ticks"] >= 90 and out["sched_fifo"].startswith(("on", "off"))
 
 
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["replay", "nope.mf4"], "nope.mf4: file not found"),
-        (["run", "s-manoeuvre"], "scripts the pump"),
-        (["run", "s-manoeuvre-steering", "--record", "x.txt"], "unknown recording format"),
-        (["bench", "--realtime", "--seconds", "0.1"], "--seconds 0.1"),
-    ],
-)
-def test_runtime_user_errors(
-    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert message in err and "Traceback" not in err
-
-
 def test_verify_stage2_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Paper stage 2 through the virtual bus: lock-step within 1 %; free-running reported."""
     png = tmp_path / "s2.png"
@@ -205,34 +212,3 @@ def test_can_doc_and_dbc(capsys: pytest.CaptureFixture[str]) -> None:
     assert capsys.readouterr().out.startswith('VERSION "hstv-hil')
     assert main(["can", "doc"]) == 0
     assert "| ECU_Command | 0x18FF2027 |" in capsys.readouterr().out
-
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (
-            [
-                "run",
-                "step-steer-wheel",
-                "--controller",
-                "can",
-                "--interface",
-                "socketcan",
-                "--channel",
-                "vcan-missing",
-            ],
-            "CAN interface 'socketcan', channel 'vcan-missing': cannot open",
-        ),
-        (
-            ["run", "step-steer-wheel", "--controller", "can", "--interface", "nope"],
-            "not a python-can interface",
-        ),
-        (["run", "step-steer-wheel", "--bitrate", "123"], "bitrate = 123: must be one of"),
-        (["run", "step-steer-wheel", "--inject", "drop:message=ECU_Command"], "use a CAN link"),
-        (["hil", "step-steer-wheel", "--inject", "bad"], "kind = 'bad'"),
-    ],
-)
-def test_can_user_errors(argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert message in err and "Traceback" not in err
