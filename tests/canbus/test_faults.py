@@ -255,3 +255,13 @@ def test_inject_rules_from_the_command_line(text: str, message: str | None) -> N
     else:
         with pytest.raises(ConfigError, match=message):
             parse_rule(text)
+
+
+def test_delayed_sensor_frames_still_reach_the_ecu(vehicle: VehicleParams) -> None:
+    """A delayed outgoing frame is sent later, not lost: the ECU receives every sensor frame
+    (3 per tick) and answers the sets it can complete."""
+    rule = InjectRule(kind="delay", message="SIM_Gyro", ticks=2, start_s=1.5, end_s=1.55)
+    run, link = lockstep_run(vehicle, [rule])
+    assert ticks_of(run) == 400 and link.ecu is not None and link.can_link is not None
+    assert link.ecu.stats.received == 3 * 400
+    assert link.can_link.stats.missing == 5  # the five sets without their gyro frame

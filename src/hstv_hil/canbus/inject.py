@@ -89,7 +89,8 @@ class Injector:
         self.rules = list(rules)
         self._names = names_by_id
         self._rng = random.Random(seed)
-        self._held: list[tuple[int, can.Message]] = []  # (release tick, frame)
+        # (release tick, frame), one queue per direction
+        self._held: dict[bool, list[tuple[int, can.Message]]] = {True: [], False: []}
         self._frozen: dict[str, can.Message] = {}
         self._stuck: dict[str, float] = {}
         self.injected = 0
@@ -110,23 +111,23 @@ class Injector:
                 m = dataclasses.replace(m, **{name: value})  # type: ignore[arg-type]
         return m
 
-    def frames(self, frames: list[can.Message], t: float, tick: int) -> list[can.Message]:
+    def frames(
+        self, frames: list[can.Message], t: float, tick: int, outgoing: bool
+    ) -> list[can.Message]:
         """The frames to put on the bus this tick (outgoing) or to deliver (incoming)."""
         out: list[can.Message] = []
         for frame in frames:
-            out.extend(self._one(frame, t, tick))
-        due = [f for release, f in self._held if release <= tick]
-        self._held = [(r, f) for r, f in self._held if r > tick]
-        out.extend(due)
-        for r in self.rules:
-            if r.kind == "garbage" and r.active(t) and frames and self._is_outgoing(frames[0]):
-                out.extend(self._garbage(r.count))
+            out.extend(self._one(frame, t, tick, outgoing))
+        held = self._held[outgoing]
+        out.extend(f for release, f in held if release <= tick)
+        self._held[outgoing] = [(r, f) for r, f in held if r > tick]
+        if outgoing:
+            for r in self.rules:
+                if r.kind == "garbage" and r.active(t):
+                    out.extend(self._garbage(r.count))
         return out
 
-    def _is_outgoing(self, frame: can.Message) -> bool:
-        return self._names.get(frame.arbitration_id, "").startswith("SIM_")
-
-    def _one(self, frame: can.Message, t: float, tick: int) -> list[can.Message]:
+    def _one(self, frame: can.Message, t: float, tick: int, outgoing: bool) -> list[can.Message]:
         name = self._names.get(frame.arbitration_id, "")
         for r in self.rules:
             if r.message != name:
@@ -139,7 +140,7 @@ class Injector:
             if r.kind == "drop":
                 return []
             if r.kind == "delay":
-                self._held.append((tick + r.ticks, frame))
+                self._held[outgoing].append((tick + r.ticks, frame))
                 return []
             if r.kind == "freeze":
                 return [self._frozen.get(name, frame)]

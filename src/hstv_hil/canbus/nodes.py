@@ -112,11 +112,14 @@ class CanLink:
             fresh = [cmd for cmd, _ in self._poll(0.0)]
         m = inj.sensors(m, t)
         sent = self._counter
-        for frame in inj.frames(self.codec.encode_measurements(m, sent), t, self._tick):
+        frames = self.codec.encode_measurements(m, sent)
+        for frame in inj.frames(frames, t, self._tick, outgoing=True):
             self._send(frame)
         self._counter = (self._counter + 1) & 0xF
         if self.lockstep:
-            fresh = self._wait_reply(sent, time.monotonic() + self.reply_timeout_s)
+            # Once timed out, wait only a tick: a silent bus must not cost a second a tick.
+            wait = TICK_S if self.timed_out else self.reply_timeout_s
+            fresh = self._wait_reply(sent, time.monotonic() + wait)
         self._tick += 1
         self.stats.ticks += 1
         if fresh:
@@ -165,7 +168,7 @@ class CanLink:
                 self.log.on_message_received(frame)
             timeout = 0.0
         out = []
-        for frame in self.injector.frames(frames, self._tick * TICK_S, self._tick):
+        for frame in self.injector.frames(frames, self._tick * TICK_S, self._tick, outgoing=False):
             accepted = self._accept(frame)
             if accepted is not None:
                 out.append(accepted)
