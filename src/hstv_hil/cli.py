@@ -766,6 +766,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"hstv-hil: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`| head`): not an error of ours
+        sys.stderr.close()
+        return 0
     except OSError as exc:
         print(f"hstv-hil: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
         return 2
