@@ -160,6 +160,24 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("recording", type=Path)
     rep.add_argument("--plot", type=Path, help="PNG (default: the recording's name + .png)")
 
+    gui = sub.add_parser("gui", help="the driver's window (needs the gui extra)")
+    gui.add_argument("--vehicle", default="hstv-18t")
+    gui.add_argument(
+        "--controller", choices=("in-process", "virtual-ecu", "can"), default="in-process"
+    )
+    _controller_options(gui)
+    _bus_options(gui)
+    gui.add_argument("--drive", help="drive this scenario's script instead of the keyboard")
+    gui.add_argument("--seconds", type=float, help="--drive / --bench: how long")
+    gui.add_argument(
+        "--screenshot", type=Path, help="with --drive: run headless, save the window as PNG"
+    )
+    gui.add_argument(
+        "--bench",
+        action="store_true",
+        help="redraw at 60 Hz for --seconds (60) and print the loop's lateness as JSON",
+    )
+
     fsm = sub.add_parser("fsm", help="print the controller's state machine (Mermaid text)")
     fsm.add_argument("--png", type=Path, help="also draw it to this PNG")
 
@@ -376,6 +394,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         plot_run(f"{scenario.name} on {vehicle.name}", columns, args.plot)
         print(f"  wrote {args.plot}")
     return 0
+
+
+def cmd_gui(args: argparse.Namespace) -> int:
+    if args.screenshot and not args.drive:
+        raise ConfigError("--screenshot needs --drive SCENARIO (what to drive before the shot)")
+    try:
+        from hstv_hil.gui.app import run_gui
+    except ImportError as exc:
+        raise ConfigError(
+            f"the GUI needs the gui extra ({exc.name} is missing): pip install 'hstv-hil[gui]'"
+        ) from None
+    bus = _bus_config(args) if args.controller == "can" else None
+    return run_gui(args, bus)
 
 
 def cmd_fsm(args: argparse.Namespace) -> int:
@@ -754,6 +785,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_verify_stage1(args)
         if args.command == "fsm":
             return cmd_fsm(args)
+        if args.command == "gui":
+            return cmd_gui(args)
         if args.command in ("run", "hil"):
             return cmd_run(args)
         if args.command == "ecu":

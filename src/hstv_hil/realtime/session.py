@@ -133,10 +133,13 @@ class Session:
         self._paused = threading.Event()
         self._finished = threading.Event()
         self._reset_request: list[InitialState] = []
+        self._switch_request: list[CommandSource] = []
         self._thread: threading.Thread | None = None
         self._sched, self._slack = "off (not started)", "off (not started)"
-        self._writers = [open_writer(p, CHANNELS, metadata or {}) for p in record]
         self._recorder: RecordingThread | None = None
+        self._lost_ticks = 0
+        if record:
+            self.start_recording(record, metadata or {})
         self._ticks = 0
         self._loop.reset(self._initial)
         # The first call of each numba kernel in a process costs milliseconds (dispatch,
@@ -155,8 +158,7 @@ class Session:
         self._saved_switch = sys.getswitchinterval()
         if self.realtime:
             sys.setswitchinterval(self.pacing.gil_switch_interval_s)
-        if self._writers:
-            self._recorder = RecordingThread(self._ring, self._writers, on_loss=self._lost)
+        if self._recorder is not None:
             self._recorder.start()
         self._thread = threading.Thread(target=self._run, name="hstv-loop", daemon=True)
         self._thread.start()
@@ -166,9 +168,7 @@ class Session:
         self._stop.set()
         if self._thread is not None and self._thread.is_alive():
             self._thread.join()
-        if self._recorder is not None:
-            self._recorder.finish()
-            self._recorder = None
+        self.stop_recording()
         if self._thread is not None:
             sys.setswitchinterval(self._saved_switch)
 
@@ -179,12 +179,42 @@ class Session:
         self._paused.clear()
 
     @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
     def paused(self) -> bool:
         return self._paused.is_set()
 
     def reset(self, initial: InitialState | None = None) -> None:
         """Restart the vehicle and the controller at the next tick (t = 0 again)."""
         self._reset_request.append(initial or self._initial)
+
+    def switch_controller(self, controller: CommandSource) -> None:
+        """Close the loop through another controller link from the next tick on, without
+        stopping the vehicle (the new link starts from its reset state)."""
+        self._switch_request.append(controller)
+
+    @property
+    def controller(self) -> CommandSource:
+        return self._loop.controller
+
+    def start_recording(self, paths: Sequence[Path], metadata: dict[str, str]) -> None:
+        """Record from now on (a running session too); replaces a recording in progress."""
+        self.stop_recording()
+        writers = [open_writer(p, CHANNELS, metadata) for p in paths]
+        self._recorder = RecordingThread(self._ring, writers, on_loss=self._lost)
+        if self._thread is not None:
+            self._recorder.start()
+
+    def stop_recording(self) -> None:
+        if self._recorder is not None:
+            self._recorder.finish()
+            self._recorder = None
+
+    @property
+    def recording(self) -> bool:
+        return self._recorder is not None
 
     def set_driver(self, controls: DriverControls | None = None, **changes: Any) -> None:
         """Replace the driver's controls, or change some of them (``steering_angle_deg=...``)."""
@@ -244,7 +274,7 @@ class Session:
             ticks=self._ticks,
             sched_fifo=self._sched,
             timer_slack=self._slack,
-            recording_lost_ticks=self._recorder.lost if self._recorder else 0,
+            recording_lost_ticks=self._lost_ticks,
         )
 
     # ---- the loop thread ----
@@ -256,6 +286,7 @@ class Session:
             listener(event)
 
     def _lost(self, n: int) -> None:
+        self._lost_ticks += n
         self.emit("recording", f"{n} ticks overwritten before the recorder got them")
 
     def _run(self) -> None:
@@ -278,6 +309,10 @@ class Session:
         tick = 0
         while not self._stop.is_set():
             lateness_ns = self._pacer.wait() if self.realtime else 0
+            if self._switch_request:
+                self._loop.controller = self._switch_request.pop(0)
+                self._loop.controller.reset()
+                self.emit("link", "controller link switched")
             if self._reset_request:
                 initial = self._reset_request.pop(0)
                 self._loop.reset(initial)

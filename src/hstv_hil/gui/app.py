@@ -1,0 +1,101 @@
+"""``hstv-hil gui``: the window, a headless screenshot run, and the redraw benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+
+from PySide6 import QtCore, QtWidgets
+
+from hstv_hil.canbus.bus import BusConfig
+from hstv_hil.control.controller import load_controller
+from hstv_hil.gui.window import MainWindow
+from hstv_hil.model.params import load_vehicle
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline, load_scenario
+
+
+def _truncated(timeline: DriverTimeline, seconds: float) -> DriverTimeline:
+    n = min(round(seconds / CONTROL_TICK_S), timeline.t_s.shape[0])
+    return DriverTimeline(
+        t_s=timeline.t_s[:n],
+        accelerator=timeline.accelerator[:n],
+        brake=timeline.brake[:n],
+        steering_deg=timeline.steering_deg[:n],
+        turn_in_place=timeline.turn_in_place[:n],
+        gear=timeline.gear[:n],
+    )
+
+
+def _pump(app: QtWidgets.QApplication, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        app.processEvents()
+        time.sleep(0.002)
+
+
+def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
+    if args.screenshot and "QT_QPA_PLATFORM" not in os.environ and not os.environ.get("DISPLAY"):
+        os.environ["QT_QPA_PLATFORM"] = "offscreen"
+    existing = QtWidgets.QApplication.instance()
+    app = existing if isinstance(existing, QtWidgets.QApplication) else QtWidgets.QApplication([])
+    vehicle = load_vehicle(args.vehicle)
+    config, cal = load_controller(args.controller_config)
+    settings = QtCore.QSettings("hstv-hil", "gui")
+    kw: dict[str, object] = {"link_kind": args.controller, "bus": bus, "settings": settings}
+    if args.drive:
+        scenario = load_scenario(args.drive)
+        seconds = args.seconds or scenario.duration_s
+        kw["initial"] = scenario.initial_state()
+        kw["script"] = _truncated(scenario.driver_timeline(vehicle), seconds)
+        kw["realtime"] = not args.screenshot  # a screenshot run goes as fast as it can
+    window = MainWindow(vehicle, config, cal, **kw)  # type: ignore[arg-type]
+    if args.screenshot:
+        window.resize(1400, 900)  # the same picture whatever the last session's layout
+    window.show()
+    if args.bench:
+        return _bench(app, window, args.seconds or 60.0)
+    if args.drive:
+        window.start()
+    if args.screenshot:
+        while not window.session.wait_finished(0.01):
+            app.processEvents()
+        window.redraw()
+        _pump(app, 0.3)
+        window.grab().save(str(args.screenshot))
+        print(f"wrote {args.screenshot} ({window.session.seq} ticks driven)")
+        window.close()
+        return 0
+    return int(app.exec())
+
+
+def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float) -> int:
+    """The loop's lateness with the GUI redrawing at 60 Hz; the wheel swings +-30 deg."""
+    window.set_gear("3")
+    window.accel.setValue(50)
+    window.start()
+    t0 = time.monotonic()
+    frames = 0
+    while time.monotonic() - t0 < seconds:
+        window.wheel.set_angle(30.0 * math.sin(2 * math.pi * (time.monotonic() - t0) / 8.0))
+        app.processEvents()
+        frames += 1
+        time.sleep(0.001)
+    st = window.session.stats()
+    out = {
+        "seconds": seconds,
+        "redraw_hz_timer": round(1000 / window._timer.interval(), 1),
+        "redraw_hz_achieved": round(window.frames / seconds, 1),
+        "lateness_us_p50": st.lateness.lateness_us_p50,
+        "lateness_us_p99": st.lateness.lateness_us_p99,
+        "lateness_us_max": st.lateness.lateness_us_max,
+        "overruns": st.lateness.overruns,
+        "tick_us_median": st.tick_us_median,
+        "ticks": st.ticks,
+        "sched_fifo": st.sched_fifo,
+    }
+    window.close()
+    print(json.dumps(out))
+    return 0

@@ -1,0 +1,111 @@
+"""Instruments (numbers a driver reads at a glance) and the scrolling 30 s plot."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import pyqtgraph as pg
+from PySide6 import QtWidgets
+
+from hstv_hil.realtime.telemetry import COLUMN
+from hstv_hil.signals import Fault, Mode
+
+MODE_COLOURS = {
+    Mode.STRAIGHT: "#4c9f70",
+    Mode.TRN_DEFAULT: "#3b75af",
+    Mode.TRN_B2: "#d08c28",
+    Mode.TRN_EMERGENCY: "#c0392b",
+}
+GEARS = {-1: "R", 0: "N"}
+PLOT_WINDOW_S = 30.0
+
+
+class Instruments(QtWidgets.QFrame):
+    def __init__(self) -> None:
+        super().__init__()
+        self.setFrameShape(QtWidgets.QFrame.Shape.StyledPanel)
+        grid = QtWidgets.QGridLayout(self)
+        self.values: dict[str, QtWidgets.QLabel] = {}
+        rows = (
+            ("speed", "speed"),
+            ("rpm", "engine"),
+            ("gear", "gear"),
+            ("mode", "mode"),
+            ("fault", "fault"),
+            ("h", "pump h"),
+            ("pressure", "lines"),
+            ("curvature", "k req / act"),
+        )
+        for i, (key, title) in enumerate(rows):
+            name = QtWidgets.QLabel(title)
+            value = QtWidgets.QLabel("-")
+            value.setObjectName(key)
+            big = key in ("speed", "gear", "mode")
+            value.setStyleSheet(f"font-size: {18 if big else 13}px; font-weight: bold;")
+            grid.addWidget(name, i, 0)
+            grid.addWidget(value, i, 1)
+            self.values[key] = value
+
+    def show_row(self, row: npt.NDArray[np.float64]) -> None:
+        c, v = COLUMN, self.values
+        v["speed"].setText(
+            f"{row[c['speed_m_s']] * 3.6 * np.sign(row[c['vx_m_s']] or 1):5.1f} km/h"
+        )
+        v["rpm"].setText(f"{row[c['engine_rad_s']] * 60 / (2 * np.pi):5.0f} rpm")
+        gear = int(row[c["gear"]])
+        v["gear"].setText(GEARS.get(gear, str(gear)))
+        mode = Mode(int(row[c["mode"]]))
+        v["mode"].setText(mode.label)
+        v["mode"].setStyleSheet(
+            f"font-size: 18px; font-weight: bold; color: white; padding: 2px 6px; "
+            f"background: {MODE_COLOURS[mode]}; border-radius: 4px;"
+        )
+        fault = int(row[c["fault"]])
+        v["fault"].setText(Fault(fault).label if fault in Fault._value2member_map_ else str(fault))
+        v["fault"].setStyleSheet(
+            "font-size: 13px; font-weight: bold;" + (" color: #c0392b;" if fault else "")
+        )
+        v["h"].setText(f"{row[c['pump_h_cmd']]:+.3f}  (e_p {row[c['swashplate']]:+.3f})")
+        v["pressure"].setText(
+            f"{row[c['pressure_pr_pa']] / 1e6:4.1f} / {row[c['pressure_ret_pa']] / 1e6:4.1f} MPa"
+        )
+        v["curvature"].setText(
+            f"{row[c['curvature_req_1_m']]:+.4f} / {row[c['curvature_actual_1_m']]:+.4f} 1/m"
+        )
+
+
+class ScrollingPlots(pg.GraphicsLayoutWidget):
+    """v_x, v_y and yaw rate over the last 30 s."""
+
+    SIGNALS = (
+        ("vx_m_s", "vx m/s"),
+        ("vy_m_s", "vy m/s"),
+        ("yaw_rate_rad_s", "yaw rad/s"),
+    )
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.setBackground("#fbfbf8")
+        self.curves = {}
+        first = None
+        for i, (name, title) in enumerate(self.SIGNALS):
+            plot = self.addPlot(row=i, col=0)
+            plot.setLabel("left", title)
+            plot.getAxis("left").enableAutoSIPrefix(False)
+            plot.getAxis("left").setWidth(60)
+            plot.setMouseEnabled(x=False, y=False)
+            if i < len(self.SIGNALS) - 1:
+                plot.hideAxis("bottom")  # one time axis for the three (axes are costly to draw)
+            if first is None:
+                first = plot
+            else:
+                plot.setXLink(first)
+            self.curves[name] = plot.plot(pen=pg.mkPen("#2c3e50", width=2))
+        self.ci.layout.setSpacing(2)
+
+    def plot_window(
+        self, t: npt.NDArray[np.float64], columns: dict[str, npt.NDArray[np.float64]]
+    ) -> None:
+        keep = t >= t[-1] - PLOT_WINDOW_S if t.size else t
+        for name, curve in self.curves.items():
+            curve.setData(t[keep], columns[name][keep])

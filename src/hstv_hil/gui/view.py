@@ -1,0 +1,120 @@
+"""Top-down view: the hull and both tracks to scale, the path trail, and the paths the
+required and the actual curvature predict for the next seconds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+import pyqtgraph as pg
+from PySide6 import QtCore
+
+from hstv_hil.model.params import VehicleParams
+
+CAMERAS = ("follow", "fixed", "heading-up")
+PREVIEW_S = 4.0
+FloatArray = npt.NDArray[np.float64]
+
+
+def _outline(length: float, width: float, dx: float = 0.0, dy: float = 0.0) -> FloatArray:
+    """A closed rectangle in the body frame (x forward, y left)."""
+    xs = np.array([1, 1, -1, -1, 1]) * length / 2 + dx
+    ys = np.array([1, -1, -1, 1, 1]) * width / 2 + dy
+    return np.column_stack([xs, ys])
+
+
+def arc(x: float, y: float, heading: float, k: float, length: float) -> FloatArray:
+    """Points along a path of constant curvature k from the pose, `length` metres long."""
+    s = np.linspace(0.0, length, 40)
+    if abs(k) < 1e-6:
+        return np.column_stack([x + s * math.cos(heading), y + s * math.sin(heading)])
+    th = heading + k * s
+    return np.column_stack(
+        [x + (np.sin(th) - math.sin(heading)) / k, y - (np.cos(th) - math.cos(heading)) / k]
+    )
+
+
+class VehicleView(pg.PlotWidget):
+    def __init__(self, vehicle: VehicleParams) -> None:
+        super().__init__()
+        self.setAspectLocked(True)
+        self.showGrid(x=True, y=True, alpha=0.25)
+        self.setLabel("bottom", "x", units="m")
+        self.setLabel("left", "y", units="m")
+        self.setBackground("#fbfbf8")
+        body = vehicle.body
+        length = body.track_base_m + 2.2  # hull overhangs the road wheels
+        self._hull = _outline(length, body.track_gauge_m - body.track_width_m)
+        half = body.track_gauge_m / 2
+        track_len = body.track_base_m + 1.2
+        self._tracks = (
+            _outline(track_len, body.track_width_m, dy=half),
+            _outline(track_len, body.track_width_m, dy=-half),
+        )
+        self._nose = np.array(
+            [[length / 2 - 0.8, 0.6], [length / 2, 0.0], [length / 2 - 0.8, -0.6]]
+        )
+        self.trail = self.plot(pen=pg.mkPen("#7f8c8d", width=2))
+        self.required = self.plot(
+            pen=pg.mkPen("#e67e22", width=2, style=QtCore.Qt.PenStyle.DashLine)
+        )
+        self.actual = self.plot(pen=pg.mkPen("#2980b9", width=2))
+        self.hull = self.plot(pen=pg.mkPen("#2c3e50", width=2), fillLevel=None)
+        self.track_items = [self.plot(pen=pg.mkPen("#34495e", width=3)) for _ in range(2)]
+        self.nose = self.plot(pen=pg.mkPen("#c0392b", width=2))
+        legend = self.addLegend(offset=(10, 10))
+        legend.addItem(self.required, "required curvature, next 4 s")
+        legend.addItem(self.actual, "actual curvature, next 4 s")
+        self.camera = "follow"
+        self.setXRange(-30, 30)
+        self.setYRange(-30, 30)
+
+    def _place(self, shape: FloatArray, x: float, y: float, heading: float) -> FloatArray:
+        c, s = math.cos(heading), math.sin(heading)
+        return np.column_stack(
+            [x + c * shape[:, 0] - s * shape[:, 1], y + s * shape[:, 0] + c * shape[:, 1]]
+        )
+
+    def update_pose(
+        self,
+        trail_x: FloatArray,
+        trail_y: FloatArray,
+        heading: float,
+        speed: float,
+        k_req: float,
+        k_act: float,
+    ) -> None:
+        x, y = float(trail_x[-1]), float(trail_y[-1])
+        # heading-up: draw the world turned so that the vehicle points up the screen
+        rot = math.pi / 2 - heading if self.camera == "heading-up" else 0.0
+
+        def world(points: FloatArray) -> FloatArray:
+            if rot == 0.0:
+                return points
+            c, s = math.cos(rot), math.sin(rot)
+            dx, dy = points[:, 0] - x, points[:, 1] - y
+            return np.column_stack([x + c * dx - s * dy, y + s * dx + c * dy])
+
+        trail = world(np.column_stack([trail_x, trail_y]))
+        self.trail.setData(trail[:, 0], trail[:, 1])
+        for item, shape in ((self.hull, self._hull), (self.nose, self._nose)):
+            pts = world(self._place(shape, x, y, heading))
+            item.setData(pts[:, 0], pts[:, 1])
+        for item, shape in zip(self.track_items, self._tracks, strict=True):
+            pts = world(self._place(shape, x, y, heading))
+            item.setData(pts[:, 0], pts[:, 1])
+        ahead = max(abs(speed) * PREVIEW_S, 2.0) * (1 if speed >= 0 else -1)
+        for item, k in ((self.required, k_req), (self.actual, k_act)):
+            pts = world(arc(x, y, heading, k, ahead))
+            item.setData(pts[:, 0], pts[:, 1])
+        if self.camera in ("follow", "heading-up"):
+            (x0, x1), (y0, y1) = self.getViewBox().viewRange()
+            # follow: re-centre only when the vehicle leaves the middle half of the view (a
+            # moving range redraws every axis and grid line, the costliest part of a frame)
+            margin = 0.0 if self.camera == "heading-up" else 0.25
+            if not (x0 + margin * (x1 - x0) < x < x1 - margin * (x1 - x0)) or not (
+                y0 + margin * (y1 - y0) < y < y1 - margin * (y1 - y0)
+            ):
+                self.setXRange(x - (x1 - x0) / 2, x + (x1 - x0) / 2, padding=0)
+                self.setYRange(y - (y1 - y0) / 2, y + (y1 - y0) / 2, padding=0)

@@ -1,0 +1,382 @@
+"""The driver's main window: vehicle view, steering wheel, controls, instruments, plots.
+
+The window drives nothing itself: it sets the driver's controls on the Session and, on a
+60 Hz timer, pulls the telemetry that arrived since the last redraw (``read_since``).
+
+Keys: Left / Right steer (the wheel centres itself when released), Up / Down accelerator
++-5 %, B brake (held), Space turn-in-place button (held), R N 1-4 gear, F5 start, P pause /
+resume, Backspace reset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import time
+from pathlib import Path
+
+import numpy as np
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from hstv_hil.canbus.bus import BusConfig
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.control.laws import LAW_NAMES
+from hstv_hil.gui.instruments import Instruments, ScrollingPlots
+from hstv_hil.gui.view import CAMERAS, VehicleView
+from hstv_hil.gui.wheel import SteeringWheel
+from hstv_hil.model.params import VehicleParams
+from hstv_hil.model.plant import InitialState
+from hstv_hil.realtime.links import LINKS, Link, open_link
+from hstv_hil.realtime.metadata import run_metadata
+from hstv_hil.realtime.session import Session
+from hstv_hil.realtime.telemetry import COLUMN
+from hstv_hil.scenarios.timetable import DriverTimeline
+
+REDRAW_HZ = 60
+STEER_RATE_DEG_S = 90.0  # keyboard steering
+CENTRE_RATE_DEG_S = 120.0  # self-centring when the keys are released
+TRAIL_TICKS = 60_000  # 10 min of path
+GEAR_KEYS = {
+    QtCore.Qt.Key.Key_R: "R",
+    QtCore.Qt.Key.Key_N: "N",
+    QtCore.Qt.Key.Key_1: "1",
+    QtCore.Qt.Key.Key_2: "2",
+    QtCore.Qt.Key.Key_3: "3",
+    QtCore.Qt.Key.Key_4: "4",
+}
+
+
+class MainWindow(QtWidgets.QMainWindow):
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        config: ControllerConfig,
+        calibration: Calibration,
+        *,
+        link_kind: str = "in-process",
+        bus: BusConfig | None = None,
+        realtime: bool = True,
+        initial: InitialState | None = None,
+        script: DriverTimeline | None = None,
+        settings: QtCore.QSettings | None = None,
+    ) -> None:
+        super().__init__()
+        self.setWindowTitle(f"hstv-hil - {vehicle.name}")
+        self.vehicle, self.config, self.cal, self.bus = vehicle, config, calibration, bus
+        self.settings = settings or QtCore.QSettings("hstv-hil", "gui")
+        self.link: Link = open_link(link_kind, Controller(config, calibration), bus=bus)
+        self.session = Session(
+            vehicle,
+            self.link.source,
+            realtime=realtime,
+            initial=initial or InitialState(gear="N"),
+            script=script,
+        )
+        self._scripted = script is not None
+        self._events: list[str] = []
+        self.session.add_listener(
+            lambda e: self._events.append(f"{e.t_s:.2f} s {e.kind}: {e.message}")
+        )
+        self._seq = 0
+        # telemetry kept for drawing: a buffer twice the trail, compacted when full (amortised
+        # O(1) per row; copying the whole history every frame would hold the GIL for ms)
+        self._buf = np.zeros((2 * TRAIL_TICKS, len(COLUMN)))
+        self._n = 0
+        self._held: set[int] = set()
+        self._build()
+        self._restore()
+        self._last_redraw = time.monotonic()
+        self.frames = 0
+        self._timer = QtCore.QTimer(self)
+        self._timer.timeout.connect(self.redraw)
+        self._timer.start(int(1000 / REDRAW_HZ))
+
+    # ---- layout ----
+    def _build(self) -> None:
+        law = self.config.law
+        self.view = VehicleView(self.vehicle)
+        self.wheel = SteeringWheel(law.alpha_max_deg, law.dead_zone_deg)
+        self.wheel.angleChanged.connect(lambda a: self.session.set_driver(steering_angle_deg=a))
+        self.instruments = Instruments()
+        self.plots = ScrollingPlots()
+        self.accel = QtWidgets.QSlider(QtCore.Qt.Orientation.Vertical)
+        self.brake = QtWidgets.QSlider(QtCore.Qt.Orientation.Vertical)
+        for slider in (self.accel, self.brake):
+            slider.setRange(0, 100)
+            slider.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
+            slider.valueChanged.connect(self._pedals)
+        self.gears = QtWidgets.QButtonGroup(self)
+        gear_box = QtWidgets.QHBoxLayout()
+        for name in self.vehicle.gear_names():
+            b = QtWidgets.QPushButton(name)
+            b.setCheckable(True)
+            b.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
+            b.setFixedWidth(34)
+            self.gears.addButton(b)
+            gear_box.addWidget(b)
+            b.clicked.connect(lambda _=False, g=name: self.set_gear(g))
+        self.turn_button = QtWidgets.QPushButton("turn in place (Space)")
+        self.turn_button.setCheckable(True)
+        self.turn_button.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
+        self.turn_button.toggled.connect(lambda on: self.session.set_driver(turn_in_place=on))
+
+        side = QtWidgets.QVBoxLayout()
+        side.addWidget(self.wheel, 3)
+        pedals = QtWidgets.QHBoxLayout()
+        for title, slider in (("accelerator", self.accel), ("brake", self.brake)):
+            col = QtWidgets.QVBoxLayout()
+            col.addWidget(slider, 1, QtCore.Qt.AlignmentFlag.AlignHCenter)
+            col.addWidget(QtWidgets.QLabel(title))
+            pedals.addLayout(col)
+        pedals.addWidget(self.instruments, 3)
+        side.addLayout(pedals, 3)
+        side.addLayout(gear_box)
+        side.addWidget(self.turn_button)
+        left = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
+        left.addWidget(self.view)
+        left.addWidget(self.plots)
+        left.setSizes([620, 280])
+        central = QtWidgets.QWidget()
+        row = QtWidgets.QHBoxLayout(central)
+        row.addWidget(left, 3)
+        panel = QtWidgets.QWidget()
+        panel.setLayout(side)
+        panel.setMaximumWidth(430)
+        row.addWidget(panel, 1)
+        self.setCentralWidget(central)
+        self._toolbar()
+        self.status = QtWidgets.QLabel("stopped")
+        self.statusBar().addPermanentWidget(self.status)
+        self.set_gear(self.session.driver.gear)
+
+    def _toolbar(self) -> None:
+        bar = self.addToolBar("session")
+        bar.setObjectName("session")
+        self.start_action = bar.addAction("Start (F5)", self.start)
+        self.pause_action = bar.addAction("Pause (P)", self.toggle_pause)
+        bar.addAction("Reset (Backspace)", self.reset)
+        bar.addSeparator()
+        self.link_box = self._combo(bar, "link", LINKS, self.link.kind, self.switch_link)
+        self.law_box = self._combo(bar, "law", LAW_NAMES, self.config.law.name, self.switch_law)
+        self.camera_box = self._combo(bar, "camera", CAMERAS, self.view.camera, self._camera)
+        self.record_box = QtWidgets.QCheckBox("record")
+        self.record_box.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
+        self.record_box.toggled.connect(self.set_recording)
+        bar.addWidget(self.record_box)
+
+    def _combo(
+        self,
+        bar: QtWidgets.QToolBar,
+        title: str,
+        items: tuple[str, ...],
+        current: str,
+        on_change: object,
+    ) -> QtWidgets.QComboBox:
+        bar.addWidget(QtWidgets.QLabel(f" {title} "))
+        box = QtWidgets.QComboBox()
+        box.addItems(list(items))
+        box.setCurrentText(current)
+        box.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
+        box.currentTextChanged.connect(on_change)
+        bar.addWidget(box)
+        return box
+
+    # ---- actions ----
+    def start(self) -> None:
+        if not self.session.running:
+            self.session.start()
+
+    def toggle_pause(self) -> None:
+        if self.session.paused:
+            self.session.resume()
+        else:
+            self.session.pause()
+
+    def reset(self) -> None:
+        self.session.reset()
+        self._n = 0
+        self.wheel.set_angle(0.0)
+
+    def set_gear(self, gear: str) -> None:
+        self.session.set_driver(gear=gear)
+        for b in self.gears.buttons():
+            b.setChecked(b.text() == gear)
+
+    def _pedals(self) -> None:
+        self.session.set_driver(
+            accelerator=self.accel.value() / 100, brake=self.brake.value() / 100
+        )
+
+    def _controller(self, law_name: str) -> Controller:
+        law = dataclasses.replace(self.config.law, name=law_name)
+        return Controller(dataclasses.replace(self.config, law=law), self.cal)
+
+    def _relink(self, kind: str, law_name: str) -> None:
+        new = open_link(kind, self._controller(law_name), bus=self.bus)
+        old, self.link = self.link, new
+        self.session.switch_controller(new.source)
+        QtCore.QTimer.singleShot(300, old.close)  # after the loop has let go of it
+
+    def switch_link(self, kind: str) -> None:
+        try:
+            self._relink(kind, self.law_box.currentText())
+        except Exception as exc:  # an adapter that is not there: say so, keep the old link
+            self.statusBar().showMessage(f"cannot switch to {kind}: {exc}", 8000)
+            self.link_box.blockSignals(True)
+            self.link_box.setCurrentText(self.link.kind)
+            self.link_box.blockSignals(False)
+
+    def switch_law(self, law_name: str) -> None:
+        self._relink(self.link.kind, law_name)
+
+    def _camera(self, mode: str) -> None:
+        self.view.camera = mode
+
+    def set_recording(self, on: bool) -> None:
+        if not on:
+            self.session.stop_recording()
+            return
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        path = Path(str(self.settings.value("record_dir", "."))) / f"hstv-run-{stamp}.mf4"
+        meta = run_metadata(
+            f"GUI run on {self.vehicle.name}",
+            {"vehicle": self.vehicle, "controller": self.config, "calibration": self.cal},
+            link=self.link.kind,
+            law=self.law_box.currentText(),
+        )
+        self.session.start_recording([path], meta)
+        self.statusBar().showMessage(f"recording to {path}", 5000)
+
+    # ---- keyboard ----
+    def keyPressEvent(self, event: QtGui.QKeyEvent) -> None:
+        key = QtCore.Qt.Key(event.key())
+        if event.isAutoRepeat():
+            return
+        self._held.add(key)
+        if key in GEAR_KEYS:
+            self.set_gear(GEAR_KEYS[key])
+        elif key == QtCore.Qt.Key.Key_Up:
+            self.accel.setValue(self.accel.value() + 5)
+        elif key == QtCore.Qt.Key.Key_Down:
+            self.accel.setValue(self.accel.value() - 5)
+        elif key == QtCore.Qt.Key.Key_B:
+            self.brake.setValue(100)
+        elif key == QtCore.Qt.Key.Key_Space:
+            self.turn_button.setChecked(True)
+        elif key == QtCore.Qt.Key.Key_F5:
+            self.start()
+        elif key == QtCore.Qt.Key.Key_P:
+            self.toggle_pause()
+        elif key == QtCore.Qt.Key.Key_Backspace:
+            self.reset()
+        else:
+            super().keyPressEvent(event)
+
+    def keyReleaseEvent(self, event: QtGui.QKeyEvent) -> None:
+        if event.isAutoRepeat():
+            return
+        key = QtCore.Qt.Key(event.key())
+        self._held.discard(key)
+        if key == QtCore.Qt.Key.Key_B:
+            self.brake.setValue(0)
+        elif key == QtCore.Qt.Key.Key_Space:
+            self.turn_button.setChecked(False)
+
+    @property
+    def scripted(self) -> bool:
+        """A scenario's script drives (``--drive``): the controls only show what it does."""
+        return self._scripted
+
+    def steer_by_keys(self, dt: float) -> None:
+        if self.scripted:
+            return
+        left = QtCore.Qt.Key.Key_Left in self._held
+        right = QtCore.Qt.Key.Key_Right in self._held
+        angle = self.wheel.angle_deg
+        if left != right:
+            self.wheel.set_angle(angle + (STEER_RATE_DEG_S if left else -STEER_RATE_DEG_S) * dt)
+        elif not self.wheel.dragging and angle != 0.0:
+            step = CENTRE_RATE_DEG_S * dt
+            self.wheel.set_angle(0.0 if abs(angle) <= step else angle - step * np.sign(angle))
+
+    # ---- redraw at 60 Hz from the telemetry ----
+    def redraw(self) -> None:
+        self.frames += 1
+        now = time.monotonic()
+        self.steer_by_keys(min(now - self._last_redraw, 0.1))  # the real interval, not 1/60 s
+        self._last_redraw = now
+        batch = self.session.read_since(self._seq)
+        self._seq = batch.last_seq
+        self._append(batch.rows[-TRAIL_TICKS:])
+        if self._n:
+            self._draw(self._buf[: self._n])
+        self._status()
+
+    def _append(self, rows: np.ndarray) -> None:
+        n = rows.shape[0]
+        if self._n + n > self._buf.shape[0]:
+            keep = TRAIL_TICKS - n
+            self._buf[:keep] = self._buf[self._n - keep : self._n]
+            self._n = keep
+        self._buf[self._n : self._n + n] = rows
+        self._n += n
+
+    def _draw(self, h: np.ndarray) -> None:
+        c, last = COLUMN, h[-1]
+        step = max(1, h.shape[0] // 4000)  # the trail drawn with at most ~4000 points
+        trail = np.concatenate([h[:-1:step], h[-1:]])
+        self.view.update_pose(
+            trail[:, c["x_m"]],
+            trail[:, c["y_m"]],
+            float(last[c["heading_rad"]]),
+            float(last[c["vx_m_s"]]),
+            float(last[c["curvature_req_1_m"]]),
+            float(last[c["curvature_actual_1_m"]]),
+        )
+        self.instruments.show_row(last)
+        if self.scripted:
+            self.wheel.display(float(last[c["steering_angle_deg"]]))
+            for slider, name in ((self.accel, "accelerator"), (self.brake, "brake")):
+                slider.blockSignals(True)
+                slider.setValue(round(100 * float(last[c[name]])))
+                slider.blockSignals(False)
+        recent = h[-3000:]
+        self.plots.plot_window(
+            recent[:, c["t_s"]], {n: recent[:, c[n]] for n, _ in ScrollingPlots.SIGNALS}
+        )
+
+    def _status(self) -> None:
+        s = self.session
+        if not s.running:
+            self.status.setText("stopped - F5 starts")
+            return
+        lat = s.stats(last=100).lateness
+        state = "paused" if s.paused else ("real time" if s.realtime else "lock-step")
+        rec = ", recording" if s.recording else ""
+        self.status.setText(
+            f"{state}{rec} | link {self.link.kind} | lateness p99 {lat.lateness_us_p99:.0f} us"
+            f" | overruns {lat.overruns}"
+        )
+        if self._events:
+            self.statusBar().showMessage(self._events[-1], 5000)
+            self._events.clear()
+
+    # ---- settings ----
+    def _restore(self) -> None:
+        geometry = self.settings.value("geometry")
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        else:
+            self.resize(1400, 900)
+        camera = str(self.settings.value("camera", self.view.camera))
+        if camera in CAMERAS:
+            self.camera_box.setCurrentText(camera)
+
+    def closeEvent(self, event: QtGui.QCloseEvent) -> None:
+        self.settings.setValue("geometry", self.saveGeometry())
+        self.settings.setValue("camera", self.view.camera)
+        self._timer.stop()
+        self.session.stop()
+        self.link.close()
+        super().closeEvent(event)

@@ -1,0 +1,126 @@
+"""The driver's window, offscreen (pytest-qt): keys, mouse, controls and links reach the
+Session, and the vehicle answers."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from PySide6 import QtCore
+from pytestqt.qtbot import QtBot
+
+from hstv_hil.canbus.nodes import CanLink
+from hstv_hil.cli import main
+from hstv_hil.gui.window import MainWindow
+from hstv_hil.realtime.telemetry import COLUMN
+from hstv_hil.signals import Mode
+
+Key = QtCore.Qt.Key
+
+
+def latest(w: MainWindow, name: str) -> float:
+    rows = w.session.read_since(max(w.session.seq - 1, 0)).rows
+    return float(rows[-1, COLUMN[name]])
+
+
+def start(w: MainWindow, qtbot: QtBot) -> None:
+    qtbot.keyClick(w, Key.Key_F5)
+    qtbot.waitUntil(lambda: w.session.seq > 20, timeout=5000)
+
+
+def test_keys_turn_the_wheel_and_the_vehicle(window: MainWindow, qtbot: QtBot) -> None:
+    start(window, qtbot)
+    window.accel.setValue(50)
+    qtbot.keyPress(window, Key.Key_Left)
+    qtbot.wait(400)
+    assert window.wheel.angle_deg > 20.0
+    assert window.session.driver.steering_angle_deg == window.wheel.angle_deg
+    qtbot.waitUntil(lambda: latest(window, "yaw_rate_rad_s") > 0.05, timeout=5000)  # turns left
+    heading_turning = latest(window, "heading_rad")
+    qtbot.keyRelease(window, Key.Key_Left)
+    qtbot.waitUntil(lambda: window.wheel.angle_deg == 0.0, timeout=3000)  # self-centring
+    qtbot.keyPress(window, Key.Key_Right)
+    qtbot.wait(400)
+    qtbot.keyRelease(window, Key.Key_Right)
+    assert heading_turning > 0.0
+
+
+def test_a_mouse_drag_turns_the_wheel(window: MainWindow, qtbot: QtBot) -> None:
+    wheel = window.wheel
+    c = wheel.rect().center()
+    r = min(wheel.width(), wheel.height()) // 3
+    qtbot.mousePress(wheel, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(c.x() + r, c.y()))
+    qtbot.mouseMove(wheel, QtCore.QPoint(c.x(), c.y() - r))  # a quarter turn counter-clockwise
+    qtbot.mouseRelease(wheel, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(c.x(), c.y() - r))
+    assert 80.0 < wheel.angle_deg <= 90.0
+    assert window.session.driver.steering_angle_deg == wheel.angle_deg
+
+
+def test_gear_and_turn_in_place_keys_reach_the_controller(window: MainWindow, qtbot: QtBot) -> None:
+    start(window, qtbot)
+    qtbot.keyClick(window, Key.Key_3)
+    qtbot.waitUntil(lambda: latest(window, "gear") == 3.0, timeout=3000)
+    qtbot.keyClick(window, Key.Key_N)
+    qtbot.keyPress(window, Key.Key_B)  # brake to a stop in neutral
+    qtbot.waitUntil(lambda: abs(latest(window, "vx_m_s")) < 0.3, timeout=15000)
+    qtbot.keyRelease(window, Key.Key_B)
+    qtbot.keyPress(window, Key.Key_Space)
+    qtbot.waitUntil(lambda: latest(window, "mode") == Mode.TRN_B2, timeout=3000)
+    assert latest(window, "gearbox_brake_cmd") == 1.0 and window.session.driver.turn_in_place
+    qtbot.keyRelease(window, Key.Key_Space)
+    qtbot.waitUntil(lambda: latest(window, "mode") == Mode.STRAIGHT, timeout=3000)
+
+
+def test_start_pause_reset(window: MainWindow, qtbot: QtBot) -> None:
+    assert window.session.seq == 0 and not window.session.running
+    start(window, qtbot)
+    qtbot.keyClick(window, Key.Key_P)
+    qtbot.wait(100)
+    paused_at = window.session.seq
+    qtbot.wait(300)
+    assert window.session.seq == paused_at
+    qtbot.keyClick(window, Key.Key_P)
+    qtbot.waitUntil(lambda: window.session.seq > paused_at + 10, timeout=3000)
+    t_before = latest(window, "t_s")
+    qtbot.keyClick(window, Key.Key_Backspace)
+    qtbot.waitUntil(lambda: latest(window, "t_s") < t_before, timeout=3000)
+    assert latest(window, "tick") < 50
+
+
+def test_the_controller_link_switches_while_running(window: MainWindow, qtbot: QtBot) -> None:
+    start(window, qtbot)
+    window.link_box.setCurrentText("virtual-ecu")
+    qtbot.waitUntil(lambda: isinstance(window.session.controller, CanLink), timeout=3000)
+    seq = window.session.seq
+    qtbot.waitUntil(lambda: window.session.seq > seq + 50, timeout=5000)
+    assert window.link.can_link is not None and window.link.can_link.stats.missing == 0
+    window.law_box.setCurrentText("progressive")
+    window.link_box.setCurrentText("in-process")
+    qtbot.waitUntil(lambda: not isinstance(window.session.controller, CanLink), timeout=3000)
+    errors = [e for e in window.session.drain_events() if e.kind == "error"]
+    assert errors == []
+    assert window.session.controller.config.law.name == "progressive"  # type: ignore[attr-defined]
+
+
+def test_screenshot_of_a_driven_scenario(tmp_path: Path, qtbot: QtBot) -> None:
+    png = tmp_path / "gui.png"
+    argv = ["gui", "--screenshot", str(png), "--drive", "s-manoeuvre-steering", "--seconds", "4"]
+    assert main(argv) == 0
+    from PySide6 import QtGui
+
+    image = QtGui.QImage(str(png))
+    assert image.width() == 1400 and image.height() == 900
+    pixels = np.array([image.pixelColor(x, 300).value() for x in range(0, 1400, 7)])
+    assert pixels.std() > 10  # not a blank window
+
+
+def test_headless_commands_import_no_gui(tmp_path: Path) -> None:
+    code = (
+        "import sys; from hstv_hil.cli import main; "
+        f"assert main(['simulate', 's-manoeuvre', '--out', r'{tmp_path / 'r.csv'}']) == 0; "
+        "print(sorted(m for m in ('PySide6', 'pyqtgraph') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().endswith("[]")
