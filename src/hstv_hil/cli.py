@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -799,9 +800,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"hstv-hil: error: {exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # the reader went away (`| head`): not an error of ours
-        sys.stderr.close()
-        return 0
+    except BrokenPipeError:
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:  # our reader went away (`| head`): not an error
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (for the interpreter's exit)
+            return 0
+        raise
     except OSError as exc:
         print(f"hstv-hil: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
         return 2

@@ -11,7 +11,6 @@ import numpy as np
 from PySide6 import QtCore
 from pytestqt.qtbot import QtBot
 
-from hstv_hil.canbus.nodes import CanLink
 from hstv_hil.cli import main
 from hstv_hil.gui.window import MainWindow
 from hstv_hil.realtime.telemetry import COLUMN
@@ -27,7 +26,7 @@ def latest(w: MainWindow, name: str) -> float:
 
 def start(w: MainWindow, qtbot: QtBot) -> None:
     qtbot.keyClick(w, Key.Key_F5)
-    qtbot.waitUntil(lambda: w.session.seq > 20, timeout=5000)
+    qtbot.waitUntil(lambda: w.session.seq > 20, timeout=20000)  # the loop's process starts
 
 
 def test_keys_turn_the_wheel_and_the_vehicle(window: MainWindow, qtbot: QtBot) -> None:
@@ -74,7 +73,7 @@ def test_gear_and_turn_in_place_keys_reach_the_controller(window: MainWindow, qt
 
 
 def test_start_pause_reset(window: MainWindow, qtbot: QtBot) -> None:
-    assert window.session.seq == 0 and not window.session.running
+    assert window.session.seq == 0
     start(window, qtbot)
     qtbot.keyClick(window, Key.Key_P)
     qtbot.wait(100)
@@ -90,18 +89,24 @@ def test_start_pause_reset(window: MainWindow, qtbot: QtBot) -> None:
 
 
 def test_the_controller_link_switches_while_running(window: MainWindow, qtbot: QtBot) -> None:
+    """In-process -> software ECU over the virtual bus -> in-process with another law,
+    without stopping: the loop keeps ticking and the CAN link misses nothing."""
     start(window, qtbot)
+    session = window.session
     window.link_box.setCurrentText("virtual-ecu")
-    qtbot.waitUntil(lambda: isinstance(window.session.controller, CanLink), timeout=3000)
-    seq = window.session.seq
-    qtbot.waitUntil(lambda: window.session.seq > seq + 50, timeout=5000)
-    assert window.link.can_link is not None and window.link.can_link.stats.missing == 0
+    qtbot.waitUntil(lambda: "simulator" in session.link_stats, timeout=5000)  # type: ignore[union-attr]
+    seq = session.seq
+    qtbot.waitUntil(lambda: session.seq > seq + 50, timeout=5000)
+    can_stats = session.link_stats["simulator"]  # type: ignore[union-attr]
+    assert can_stats["frames_received"] > 50 and can_stats["missing"] == 0
     window.law_box.setCurrentText("progressive")
     window.link_box.setCurrentText("in-process")
-    qtbot.waitUntil(lambda: not isinstance(window.session.controller, CanLink), timeout=3000)
-    errors = [e for e in window.session.drain_events() if e.kind == "error"]
-    assert errors == []
-    assert window.session.controller.config.law.name == "progressive"  # type: ignore[attr-defined]
+    qtbot.waitUntil(lambda: session.link_stats == {}, timeout=5000)  # type: ignore[union-attr]
+    seq = session.seq
+    qtbot.waitUntil(lambda: session.seq > seq + 50, timeout=5000)
+    events = session.drain_events()
+    assert [e.kind for e in events].count("link") >= 3, events
+    assert not [e for e in events if e.kind == "error"]
 
 
 def test_screenshot_of_a_driven_scenario(tmp_path: Path, qtbot: QtBot) -> None:

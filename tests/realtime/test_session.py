@@ -187,3 +187,31 @@ def test_script_end_is_an_event(vehicle: VehicleParams) -> None:
     run_to_end(session)
     kinds = [e.kind for e in session.drain_events()]
     assert kinds[-1] == "finished" and session.seq == 400
+
+
+def test_the_session_in_its_own_process_gives_the_same_telemetry(vehicle: VehicleParams) -> None:
+    """ProcessSession (the GUI's): the loop in a child process, rows shipped to the parent."""
+    from hstv_hil.realtime.process import ProcessSession, SessionSpec
+
+    scenario = load_scenario("step-steer-wheel")
+    config, cal = load_controller("curvature-feedback")
+    here = run_to_end(lockstep(vehicle, scenario))
+    spec = SessionSpec(
+        vehicle,
+        config,
+        cal,
+        realtime=False,
+        initial=scenario.initial_state(),
+        script=scenario.driver_timeline(vehicle),
+    )
+    remote = ProcessSession(spec)
+    remote.start()
+    assert remote.wait_finished(60.0)
+    deadline = time.monotonic() + 10
+    while remote.seq < here.shape[0] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    remote.stop()
+    rows = remote.read_since(0).rows
+    compared = [i for name, i in COLUMN.items() if name not in WALL_CLOCK_CHANNELS]
+    np.testing.assert_array_equal(rows[:, compared], here[:, compared])
+    assert remote.stats().ticks == 400 and [e.kind for e in remote.drain_events()][-1] == "finished"

@@ -51,6 +51,7 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
         kw["initial"] = scenario.initial_state()
         kw["script"] = _truncated(scenario.driver_timeline(vehicle), seconds)
         kw["realtime"] = not args.screenshot  # a screenshot run goes as fast as it can
+        kw["own_process"] = not args.screenshot
     window = MainWindow(vehicle, config, cal, **kw)  # type: ignore[arg-type]
     if args.screenshot:
         window.resize(1400, 900)  # the same picture whatever the last session's layout
@@ -83,7 +84,8 @@ def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float) -> i
         app.processEvents()
         frames += 1
         time.sleep(0.001)
-    st = window.session.stats()
+    window.session.stop()
+    st = window.session.stats()  # the whole run's
     out = {
         "seconds": seconds,
         "redraw_hz_timer": round(1000 / window._timer.interval(), 1),

@@ -29,6 +29,7 @@ from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
 from hstv_hil.realtime.links import LINKS, Link, open_link
 from hstv_hil.realtime.metadata import run_metadata
+from hstv_hil.realtime.process import ProcessSession, SessionSpec
 from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.timetable import DriverTimeline
@@ -60,19 +61,28 @@ class MainWindow(QtWidgets.QMainWindow):
         initial: InitialState | None = None,
         script: DriverTimeline | None = None,
         settings: QtCore.QSettings | None = None,
+        own_process: bool = True,
     ) -> None:
         super().__init__()
         self.setWindowTitle(f"hstv-hil - {vehicle.name}")
         self.vehicle, self.config, self.cal, self.bus = vehicle, config, calibration, bus
         self.settings = settings or QtCore.QSettings("hstv-hil", "gui")
-        self.link: Link = open_link(link_kind, Controller(config, calibration), bus=bus)
-        self.session = Session(
-            vehicle,
-            self.link.source,
-            realtime=realtime,
-            initial=initial or InitialState(gear="N"),
-            script=script,
-        )
+        initial = initial or InitialState(gear="N")
+        # The loop runs in a process of its own (realtime/process.py says why); a scripted
+        # screenshot run keeps it in this process, lock-step and deterministic.
+        self.link: Link | None = None
+        self.session: Session | ProcessSession
+        if own_process:
+            spec = SessionSpec(
+                vehicle, config, calibration, link_kind, bus, realtime, initial, script
+            )
+            self.session = ProcessSession(spec)
+        else:
+            self.link = open_link(link_kind, Controller(config, calibration), bus=bus)
+            self.session = Session(
+                vehicle, self.link.source, realtime=realtime, initial=initial, script=script
+            )
+        self.link_kind = link_kind
         self._scripted = script is not None
         self._events: list[str] = []
         self.session.add_listener(
@@ -157,7 +167,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pause_action = bar.addAction("Pause (P)", self.toggle_pause)
         bar.addAction("Reset (Backspace)", self.reset)
         bar.addSeparator()
-        self.link_box = self._combo(bar, "link", LINKS, self.link.kind, self.switch_link)
+        self.link_box = self._combo(bar, "link", LINKS, self.link_kind, self.switch_link)
         self.law_box = self._combo(bar, "law", LAW_NAMES, self.config.law.name, self.switch_law)
         self.camera_box = self._combo(bar, "camera", CAMERAS, self.view.camera, self._camera)
         self.record_box = QtWidgets.QCheckBox("record")
@@ -213,10 +223,15 @@ class MainWindow(QtWidgets.QMainWindow):
         return Controller(dataclasses.replace(self.config, law=law), self.cal)
 
     def _relink(self, kind: str, law_name: str) -> None:
-        new = open_link(kind, self._controller(law_name), bus=self.bus)
-        old, self.link = self.link, new
-        self.session.switch_controller(new.source)
-        QtCore.QTimer.singleShot(300, old.close)  # after the loop has let go of it
+        if isinstance(self.session, ProcessSession):
+            self.session.switch_link(kind, law_name)  # the child opens it (errors as events)
+        else:
+            new = open_link(kind, self._controller(law_name), bus=self.bus)
+            old, self.link = self.link, new
+            self.session.switch_controller(new.source)
+            if old is not None:
+                QtCore.QTimer.singleShot(300, old.close)  # after the loop has let go of it
+        self.link_kind = kind
 
     def switch_link(self, kind: str) -> None:
         try:
@@ -224,11 +239,11 @@ class MainWindow(QtWidgets.QMainWindow):
         except Exception as exc:  # an adapter that is not there: say so, keep the old link
             self.statusBar().showMessage(f"cannot switch to {kind}: {exc}", 8000)
             self.link_box.blockSignals(True)
-            self.link_box.setCurrentText(self.link.kind)
+            self.link_box.setCurrentText(self.link_kind)
             self.link_box.blockSignals(False)
 
     def switch_law(self, law_name: str) -> None:
-        self._relink(self.link.kind, law_name)
+        self._relink(self.link_kind, law_name)
 
     def _camera(self, mode: str) -> None:
         self.view.camera = mode
@@ -242,7 +257,7 @@ class MainWindow(QtWidgets.QMainWindow):
         meta = run_metadata(
             f"GUI run on {self.vehicle.name}",
             {"vehicle": self.vehicle, "controller": self.config, "calibration": self.cal},
-            link=self.link.kind,
+            link=self.link_kind,
             law=self.law_box.currentText(),
         )
         self.session.start_recording([path], meta)
@@ -355,7 +370,7 @@ class MainWindow(QtWidgets.QMainWindow):
         state = "paused" if s.paused else ("real time" if s.realtime else "lock-step")
         rec = ", recording" if s.recording else ""
         self.status.setText(
-            f"{state}{rec} | link {self.link.kind} | lateness p99 {lat.lateness_us_p99:.0f} us"
+            f"{state}{rec} | link {self.link_kind} | lateness p99 {lat.lateness_us_p99:.0f} us"
             f" | overruns {lat.overruns}"
         )
         if self._events:
@@ -378,5 +393,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.settings.setValue("camera", self.view.camera)
         self._timer.stop()
         self.session.stop()
-        self.link.close()
+        if self.link is not None:
+            self.link.close()
         super().closeEvent(event)
