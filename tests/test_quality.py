@@ -30,5 +30,5 @@ def test_mypy() -> None:
 def test_import_layers() -> None:
     exe = shutil.which("lint-imports", path=str(Path(sys.executable).parent))
     assert exe is not None, "import-linter is not installed (pip install -e '.[test]')"
-    res = _run(exe)
+    res = _run(exe, "--no-cache")  # a stale cache once hid a broken contract here
     assert res.returncode == 0, res.stdout + res.stderr
