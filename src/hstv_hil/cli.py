@@ -169,6 +169,13 @@ def _parser() -> argparse.ArgumentParser:
     _controller_options(gui)
     _bus_options(gui)
     gui.add_argument("--drive", help="drive this scenario's script instead of the keyboard")
+    gui.add_argument(
+        "--joystick",
+        nargs="?",
+        const="default",
+        help="use an SDL2 wheel / joystick; mapping from configs/joystick/<name>.toml or a path "
+        "(default) (needs the joystick extra)",
+    )
     gui.add_argument("--seconds", type=float, help="--drive / --bench: how long")
     gui.add_argument(
         "--screenshot", type=Path, help="with --drive: run headless, save the window as PNG"

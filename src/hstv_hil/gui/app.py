@@ -45,6 +45,10 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
     config, cal = load_controller(args.controller_config)
     settings = QtCore.QSettings("hstv-hil", "gui")
     kw: dict[str, object] = {"link_kind": args.controller, "bus": bus, "settings": settings}
+    if args.joystick:
+        from hstv_hil.gui.joystick import Joystick, load_joystick_config
+
+        kw["joystick"] = Joystick(load_joystick_config(args.joystick))
     if args.drive:
         scenario = load_scenario(args.drive)
         seconds = args.seconds or scenario.duration_s

@@ -23,6 +23,7 @@ from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import LAW_NAMES
 from hstv_hil.gui.instruments import Instruments, ScrollingPlots
+from hstv_hil.gui.joystick import Joystick
 from hstv_hil.gui.view import CAMERAS, VehicleView
 from hstv_hil.gui.wheel import SteeringWheel
 from hstv_hil.model.params import VehicleParams
@@ -62,6 +63,7 @@ class MainWindow(QtWidgets.QMainWindow):
         script: DriverTimeline | None = None,
         settings: QtCore.QSettings | None = None,
         own_process: bool = True,
+        joystick: Joystick | None = None,
     ) -> None:
         super().__init__()
         self.setWindowTitle(f"hstv-hil - {vehicle.name}")
@@ -83,6 +85,7 @@ class MainWindow(QtWidgets.QMainWindow):
                 vehicle, self.link.source, realtime=realtime, initial=initial, script=script
             )
         self.link_kind = link_kind
+        self.joystick = joystick
         self._scripted = script is not None
         self._events: list[str] = []
         self.session.add_listener(
@@ -174,6 +177,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.record_box.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
         self.record_box.toggled.connect(self.set_recording)
         bar.addWidget(self.record_box)
+        bar.addSeparator()
+        bar.addAction("Wheel...", self.calibrate_wheel)
 
     def _combo(
         self,
@@ -263,6 +268,39 @@ class MainWindow(QtWidgets.QMainWindow):
         self.session.start_recording([path], meta)
         self.statusBar().showMessage(f"recording to {path}", 5000)
 
+    # ---- a real wheel (SDL2) ----
+    def calibrate_wheel(self) -> None:
+        if self.joystick is None:
+            self.statusBar().showMessage("no wheel support: start with --joystick", 5000)
+            return
+        from hstv_hil.gui.calibration import CalibrationDialog
+
+        path = Path(str(self.settings.value("joystick_file", "hstv-joystick.toml")))
+        CalibrationDialog(self.joystick, path, self).exec()
+
+    def read_wheel(self) -> None:
+        """The wheel and its pedals drive while a device is connected; otherwise nothing
+        changes and the keyboard and mouse drive."""
+        state = self.joystick.poll() if self.joystick is not None else None
+        if state is None or self.scripted:
+            return
+        self.wheel.set_angle(state.steering_deg)
+        if state.accelerator is not None:
+            self.accel.setValue(round(100 * state.accelerator))
+        if state.brake is not None:
+            self.brake.setValue(round(100 * state.brake))
+        cfg = self.joystick.config if self.joystick is not None else None
+        if cfg is None:
+            return
+        gears = list(self.vehicle.gear_names())
+        now = gears.index(self.session.driver.gear)
+        if cfg.gear_up_button in state.pressed and now + 1 < len(gears):
+            self.set_gear(gears[now + 1])
+        if cfg.gear_down_button in state.pressed and now > 0:
+            self.set_gear(gears[now - 1])
+        if cfg.turn_in_place_button >= 0:
+            self.turn_button.setChecked(cfg.turn_in_place_button in state.held)
+
     # ---- keyboard ----
     def keyPressEvent(self, event: QtGui.QKeyEvent) -> None:
         key = QtCore.Qt.Key(event.key())
@@ -310,16 +348,18 @@ class MainWindow(QtWidgets.QMainWindow):
         right = QtCore.Qt.Key.Key_Right in self._held
         angle = self.wheel.angle_deg
         if left != right:
-            self.wheel.set_angle(angle + (STEER_RATE_DEG_S if left else -STEER_RATE_DEG_S) * dt)
+            self.wheel.set_angle(angle + (self.steer_rate if left else -self.steer_rate) * dt)
         elif not self.wheel.dragging and angle != 0.0:
-            step = CENTRE_RATE_DEG_S * dt
+            step = self.centre_rate * dt
             self.wheel.set_angle(0.0 if abs(angle) <= step else angle - step * np.sign(angle))
 
     # ---- redraw at 60 Hz from the telemetry ----
     def redraw(self) -> None:
         self.frames += 1
         now = time.monotonic()
-        self.steer_by_keys(min(now - self._last_redraw, 0.1))  # the real interval, not 1/60 s
+        self.read_wheel()
+        if self.joystick is None or not self.joystick.connected:
+            self.steer_by_keys(min(now - self._last_redraw, 0.1))  # the real interval
         self._last_redraw = now
         batch = self.session.read_since(self._seq)
         self._seq = batch.last_seq
@@ -369,6 +409,8 @@ class MainWindow(QtWidgets.QMainWindow):
         lat = s.stats(last=100).lateness
         state = "paused" if s.paused else ("real time" if s.realtime else "lock-step")
         rec = ", recording" if s.recording else ""
+        if self.joystick is not None:
+            rec += f" | wheel: {self.joystick.name or 'none (keyboard)'}"
         self.status.setText(
             f"{state}{rec} | link {self.link_kind} | lateness p99 {lat.lateness_us_p99:.0f} us"
             f" | overruns {lat.overruns}"
@@ -379,6 +421,13 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # ---- settings ----
     def _restore(self) -> None:
+        """Layout and the driver's choices from the last session (simulation parameters come
+        only from the config files)."""
+        self.steer_rate = float(str(self.settings.value("steer_rate_deg_s", STEER_RATE_DEG_S)))
+        self.centre_rate = float(str(self.settings.value("centre_rate_deg_s", CENTRE_RATE_DEG_S)))
+        law = str(self.settings.value("law", self.config.law.name))
+        if law in LAW_NAMES and law != self.law_box.currentText():
+            self.law_box.setCurrentText(law)
         geometry = self.settings.value("geometry")
         if geometry is not None:
             self.restoreGeometry(geometry)
@@ -391,6 +440,9 @@ class MainWindow(QtWidgets.QMainWindow):
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
         self.settings.setValue("geometry", self.saveGeometry())
         self.settings.setValue("camera", self.view.camera)
+        self.settings.setValue("law", self.law_box.currentText())
+        self.settings.setValue("steer_rate_deg_s", self.steer_rate)
+        self.settings.setValue("centre_rate_deg_s", self.centre_rate)
         self._timer.stop()
         self.session.stop()
         if self.link is not None:
