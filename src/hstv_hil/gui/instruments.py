@@ -9,13 +9,8 @@ from PySide6 import QtWidgets
 
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.signals import Fault, Mode
+from hstv_hil.verify.plots import MODE_COLOURS  # one colour per mode, in plots and window
 
-MODE_COLOURS = {
-    Mode.STRAIGHT: "#4c9f70",
-    Mode.TRN_DEFAULT: "#3b75af",
-    Mode.TRN_B2: "#d08c28",
-    Mode.TRN_EMERGENCY: "#c0392b",
-}
 GEARS = {-1: "R", 0: "N"}
 PLOT_WINDOW_S = 30.0
 
