@@ -212,3 +212,15 @@ def test_can_doc_and_dbc(capsys: pytest.CaptureFixture[str]) -> None:
     assert capsys.readouterr().out.startswith('VERSION "hstv-hil')
     assert main(["can", "doc"]) == 0
     assert "| ECU_Command | 0x18FF2027 |" in capsys.readouterr().out
+
+
+def test_gui_without_a_display_runs_headless(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The README's main command on a machine without a screen (CI, a server)."""
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.chdir(tmp_path)
+    assert main(["gui"]) == 0
+    assert "no display here: running headless" in capsys.readouterr().err
+    assert (tmp_path / "run.csv").stat().st_size > 100_000 and (tmp_path / "run.png").exists()

@@ -404,7 +404,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _no_display() -> bool:
+    """No screen to open a window on (and no Qt platform chosen by the user)."""
+    if os.environ.get("QT_QPA_PLATFORM") or sys.platform in ("win32", "darwin"):
+        return False
+    return not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def cmd_gui(args: argparse.Namespace) -> int:
+    if not (args.screenshot or args.bench) and _no_display():
+        print(
+            "hstv-hil: no display here: running headless instead (the steered S-manoeuvre, "
+            "summary, run.csv, run.png); `hstv-hil gui --screenshot F --drive S` draws offscreen",
+            file=sys.stderr,
+        )
+        return main(
+            [
+                "simulate",
+                "s-manoeuvre-steering",
+                "--controller",
+                "in-process",
+                "--out",
+                "run.csv",
+                "--plot",
+                "run.png",
+            ]
+        )
     if args.screenshot and not args.drive:
         raise ConfigError("--screenshot needs --drive SCENARIO (what to drive before the shot)")
     try:

@@ -37,7 +37,8 @@ def _pump(app: QtWidgets.QApplication, seconds: float) -> None:
 
 
 def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
-    if args.screenshot and "QT_QPA_PLATFORM" not in os.environ and not os.environ.get("DISPLAY"):
+    no_screen = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if (args.screenshot or args.bench) and "QT_QPA_PLATFORM" not in os.environ and no_screen:
         os.environ["QT_QPA_PLATFORM"] = "offscreen"
     existing = QtWidgets.QApplication.instance()
     app = existing if isinstance(existing, QtWidgets.QApplication) else QtWidgets.QApplication([])
