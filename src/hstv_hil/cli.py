@@ -22,6 +22,7 @@ from hstv_hil.control.fsm import mermaid
 from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
 from hstv_hil.model.plant import Trajectory, check_dt, initial_state_vector, simulate
 from hstv_hil.model.state import A, S, U
+from hstv_hil.realtime import LINKS
 from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
 from hstv_hil.signals import Fault, Mode
 
@@ -122,7 +123,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--controller",
-        choices=("in-process", "virtual-ecu", "can"),
+        choices=LINKS,
         default="in-process",
         help="in-process (a direct call), virtual-ecu (the software ECU behind python-can's "
         "virtual bus, frames only), can (whatever ECU answers on --interface/--channel)",
@@ -163,9 +164,7 @@ def _parser() -> argparse.ArgumentParser:
 
     gui = sub.add_parser("gui", help="the driver's window (needs the gui extra)")
     gui.add_argument("--vehicle", default="hstv-18t")
-    gui.add_argument(
-        "--controller", choices=("in-process", "virtual-ecu", "can"), default="in-process"
-    )
+    gui.add_argument("--controller", choices=LINKS, default="in-process")
     _controller_options(gui)
     _bus_options(gui)
     gui.add_argument("--drive", help="drive this scenario's script instead of the keyboard")

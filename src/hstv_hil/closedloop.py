@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -21,7 +20,13 @@ from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import ActuatorCommand, DriverInput, InitialState, Plant, Trajectory
 from hstv_hil.model.state import N_INPUT
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline, Scenario
-from hstv_hil.signals import ALL_SENSORS, SENSORS_WITHOUT_GYRO, Command, Measurements
+from hstv_hil.signals import (
+    ALL_SENSORS,
+    SENSORS_WITHOUT_GYRO,
+    Command,
+    CommandSource,
+    Measurements,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -35,6 +40,18 @@ class DriverControls:
     accelerator: float = 0.0
     brake: float = 0.0
     gear: str = "N"
+
+
+def check_controls(d: DriverControls, gears: set[str]) -> None:
+    """Refuse controls a driver cannot give (ConfigError, in the caller's thread)."""
+    if d.gear not in gears:
+        raise ConfigError(f"gear {d.gear!r}: unknown; allowed: {', '.join(sorted(gears))}")
+    for name in ("accelerator", "brake"):
+        v = getattr(d, name)
+        if not 0.0 <= v <= 1.0:
+            raise ConfigError(f"{name} = {v}: must be in [0, 1]")
+    if not (math.isfinite(d.steering_angle_deg) and abs(d.steering_angle_deg) <= 720.0):
+        raise ConfigError(f"steering_angle_deg = {d.steering_angle_deg}: must be in [-720, 720]")
 
 
 def driver_at(timeline: DriverTimeline, i: int) -> DriverControls:
@@ -110,13 +127,6 @@ def calibration_mismatches(vehicle: VehicleParams, cal: Calibration) -> list[str
             f"vehicle {list(tr.forward_ratios)}"
         )
     return out
-
-
-class CommandSource(Protocol):
-    """What closes the loop: the in-process ``Controller``, or a link to an ECU."""
-
-    def reset(self) -> None: ...
-    def step(self, m: Measurements, t: float) -> Command: ...
 
 
 class ClosedLoop:

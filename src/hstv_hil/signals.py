@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
+from typing import Protocol
 
 
 class _Labelled(IntEnum):
@@ -47,6 +48,11 @@ class Fault(_Labelled):
     ENGINE_MISSING = 8
     ENGINE_OUT_OF_RANGE = 9
     SENSOR_FRAMES_TIMEOUT = 10  # CAN: no complete, valid sensor set for 3 cycles
+
+    @classmethod
+    def from_code(cls, code: int) -> Fault | None:
+        """The fault with this code, or None for a code this version does not know."""
+        return cls(code) if code in cls._value2member_map_ else None
 
 
 class SensorOk(IntFlag):
@@ -89,3 +95,11 @@ class Command:
     # What the steering angle asks for (0 in trn_b2 and trn_emergency, where no curvature is
     # defined); carried so that a display can show it whichever controller runs.
     curvature_req_1_m: float = 0.0
+
+
+class CommandSource(Protocol):
+    """What closes the loop: the in-process controller, a CAN link to an ECU, or (on the ECU's
+    side of the bus) the controller the software ECU runs."""
+
+    def reset(self) -> None: ...
+    def step(self, m: Measurements, t: float) -> Command: ...

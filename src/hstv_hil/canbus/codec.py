@@ -197,6 +197,6 @@ class Codec:
             pump_h=float(values["PumpCommand"]),
             gearbox_brake=bool(values["GearboxBrake"]),
             mode=Mode(int(values["Mode"])),
-            fault=Fault(fault) if fault in Fault._value2member_map_ else Fault.NONE,
+            fault=Fault.from_code(fault) or Fault.NONE,
             curvature_req_1_m=float(values["CurvatureReq"]),
         )

@@ -20,13 +20,12 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import can
 
 from hstv_hil.canbus.codec import COMMAND, DRIVER, GYRO, WHEELS, Codec, RxCounters
 from hstv_hil.canbus.inject import Injector, InjectRule
-from hstv_hil.signals import Command, Fault, Measurements, Mode
+from hstv_hil.signals import Command, CommandSource, Fault, Measurements, Mode
 
 TICK_S = 0.01
 FRAME_BITS = 128  # an extended 8-byte frame with stuffing, for the bus-load estimate
@@ -188,13 +187,6 @@ class CanLink:
                 return []
 
 
-class Controller(Protocol):
-    """What the ECU runs (``hstv_hil.control.Controller``; the CAN layer does not import it)."""
-
-    def reset(self) -> None: ...
-    def step(self, m: Measurements, t: float) -> Command: ...
-
-
 class EcuNode:
     """The software ECU: a controller behind the DBC's frames. ``wheel_turned`` tells the
     safe mode when the steering wheel is out of neutral (the controller's dead zone)."""
@@ -202,7 +194,7 @@ class EcuNode:
     def __init__(
         self,
         bus: can.BusABC,
-        controller: Controller,
+        controller: CommandSource,
         wheel_turned: Callable[[float], bool],
         *,
         timeout_cycles: int | None = 3,

@@ -11,6 +11,7 @@ integrator is protected against wind-up by conditional integration and a bound.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from hstv_hil.config import build, read_toml, resolve, spec
@@ -61,6 +62,10 @@ class ControllerConfig:
     emergency: Emergency = spec(default=Emergency())
     faults: FaultDetection = spec(default=FaultDetection())
     feedback: CurvatureFeedback = spec(default=CurvatureFeedback())
+
+    def with_law(self, name: str) -> ControllerConfig:
+        """The same controller with another steering law (its other parameters kept)."""
+        return dataclasses.replace(self, law=dataclasses.replace(self.law, name=name))
 
 
 def load_controller(name_or_path: str) -> tuple[ControllerConfig, Calibration]:

@@ -56,7 +56,8 @@ class Instruments(QtWidgets.QFrame):
             f"background: {MODE_COLOURS[mode]}; border-radius: 4px;"
         )
         fault = int(row[c["fault"]])
-        v["fault"].setText(Fault(fault).label if fault in Fault._value2member_map_ else str(fault))
+        known = Fault.from_code(fault)
+        v["fault"].setText(known.label if known is not None else str(fault))
         v["fault"].setStyleSheet(
             "font-size: 13px; font-weight: bold;" + (" color: #c0392b;" if fault else "")
         )

@@ -10,7 +10,6 @@ resume, Backspace reset.
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import time
 from pathlib import Path
@@ -28,7 +27,8 @@ from hstv_hil.gui.view import CAMERAS, VehicleView
 from hstv_hil.gui.wheel import SteeringWheel
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
-from hstv_hil.realtime.links import LINKS, Link, open_link
+from hstv_hil.realtime import LINKS
+from hstv_hil.realtime.links import Link, open_link
 from hstv_hil.realtime.metadata import run_metadata
 from hstv_hil.realtime.process import ProcessSession, SessionSpec
 from hstv_hil.realtime.session import Session
@@ -224,8 +224,7 @@ class MainWindow(QtWidgets.QMainWindow):
         )
 
     def _controller(self, law_name: str) -> Controller:
-        law = dataclasses.replace(self.config.law, name=law_name)
-        return Controller(dataclasses.replace(self.config, law=law), self.cal)
+        return Controller(self.config.with_law(law_name), self.cal)
 
     def _relink(self, kind: str, law_name: str) -> None:
         if isinstance(self.session, ProcessSession):

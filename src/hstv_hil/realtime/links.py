@@ -15,11 +15,11 @@ import can
 from hstv_hil.canbus.bus import BusConfig, open_bus
 from hstv_hil.canbus.inject import InjectRule
 from hstv_hil.canbus.nodes import CanLink, EcuNode, start_ecu_thread
-from hstv_hil.closedloop import CommandSource
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
+from hstv_hil.realtime import LINKS
+from hstv_hil.signals import CommandSource
 
-LINKS = ("in-process", "virtual-ecu", "can")
 _channel_numbers = itertools.count(1)
 
 

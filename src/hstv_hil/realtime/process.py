@@ -21,14 +21,14 @@ from pathlib import Path
 from typing import Any
 
 from hstv_hil.canbus.bus import BusConfig
-from hstv_hil.closedloop import DriverControls
+from hstv_hil.closedloop import DriverControls, check_controls
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
 from hstv_hil.realtime.clock import LatenessStats
 from hstv_hil.realtime.links import open_link
-from hstv_hil.realtime.session import LoopStats, Session, SessionEvent, _check_controls
+from hstv_hil.realtime.session import LoopStats, Session, SessionEvent
 from hstv_hil.realtime.telemetry import TelemetryBatch, TelemetryRing
 from hstv_hil.scenarios.timetable import DriverTimeline
 
@@ -50,8 +50,7 @@ class SessionSpec:
 
 
 def _controller(spec: SessionSpec, law: str) -> Controller:
-    config = dataclasses.replace(spec.config, law=dataclasses.replace(spec.config.law, name=law))
-    return Controller(config, spec.calibration)
+    return Controller(spec.config.with_law(law), spec.calibration)
 
 
 def _child(spec: SessionSpec, conn: Connection) -> None:
@@ -191,7 +190,7 @@ class ProcessSession:
 
     def set_driver(self, controls: DriverControls | None = None, **changes: Any) -> None:
         new = controls or dataclasses.replace(self._driver, **changes)
-        _check_controls(new, self._gears)
+        check_controls(new, self._gears)
         self._driver = new
         self._send("set_driver", new)
 

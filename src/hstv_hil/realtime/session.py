@@ -29,8 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from hstv_hil.closedloop import ClosedLoop, CommandSource, DriverControls, driver_at
-from hstv_hil.config import ConfigError
+from hstv_hil.closedloop import ClosedLoop, DriverControls, check_controls, driver_at
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState, Plant, actual_curvature, theoretical_curvature
 from hstv_hil.model.state import A, S
@@ -52,7 +51,7 @@ from hstv_hil.realtime.telemetry import (
 )
 from hstv_hil.record import open_writer
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline
-from hstv_hil.signals import Command, Fault, Mode
+from hstv_hil.signals import Command, CommandSource, Fault, Mode
 
 
 @dataclass(frozen=True)
@@ -220,7 +219,7 @@ class Session:
         """Replace the driver's controls, or change some of them (``steering_angle_deg=...``)."""
         with self._driver_lock:
             new = controls or dataclasses.replace(self._driver, **changes)
-            _check_controls(new, self._gears)
+            check_controls(new, self._gears)
             self._driver = new
 
     @property
@@ -386,14 +385,3 @@ class Session:
         row[c["correction"]] = diag.correction if diag else nan
         row[c["dw_req_rad_s"]] = diag.dw_req_rad_s if diag else nan
         row[c["dw_meas_rad_s"]] = diag.dw_meas_rad_s if diag else nan
-
-
-def _check_controls(d: DriverControls, gears: set[str]) -> None:
-    if d.gear not in gears:
-        raise ConfigError(f"gear {d.gear!r}: unknown; allowed: {', '.join(sorted(gears))}")
-    for name in ("accelerator", "brake"):
-        v = getattr(d, name)
-        if not 0.0 <= v <= 1.0:
-            raise ConfigError(f"{name} = {v}: must be in [0, 1]")
-    if not (math.isfinite(d.steering_angle_deg) and abs(d.steering_angle_deg) <= 720.0):
-        raise ConfigError(f"steering_angle_deg = {d.steering_angle_deg}: must be in [-720, 720]")

@@ -65,12 +65,11 @@ class Row:
 
 
 def law_configs(base: ControllerConfig) -> dict[str, ControllerConfig]:
-    linear = dataclasses.replace(base.law, name="linear")
     paper = dataclasses.replace(
-        base, law=linear, feedback=dataclasses.replace(base.feedback, enabled=False)
+        base.with_law("linear"), feedback=dataclasses.replace(base.feedback, enabled=False)
     )
     return {
-        "hard-link": dataclasses.replace(paper, law=dataclasses.replace(linear, name="hard-link")),
+        "hard-link": paper.with_law("hard-link"),
         "paper": paper,
         "paper+feedback": dataclasses.replace(
             paper, feedback=dataclasses.replace(base.feedback, enabled=True)
