@@ -1,0 +1,58 @@
+"""`hstv-hil` command line. ``main`` dispatches to the batch commands (``cli/batch.py``:
+simulate, verify, fsm, bench) and the live ones (``cli/live.py``: run, hil, ecu, can,
+replay, gui); ``cli/parser.py`` holds the parser. A user error is one line, exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+from hstv_hil.cli import batch, live
+from hstv_hil.cli.parser import build_parser
+from hstv_hil.config import ConfigError
+
+__all__ = ["main"]
+
+
+def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
+    if args.command == "verify":
+        return {
+            "stage1": batch.cmd_verify_stage1,
+            "stage2": batch.cmd_verify_stage2,
+            "curvature": batch.cmd_verify_curvature,
+        }[args.stage]
+    return {
+        "simulate": batch.cmd_simulate,
+        "fsm": batch.cmd_fsm,
+        "bench": batch.cmd_bench,
+        "run": live.cmd_run,
+        "hil": live.cmd_run,
+        "ecu": live.cmd_ecu,
+        "can": live.cmd_can,
+        "replay": live.cmd_replay,
+        "gui": live.cmd_gui,
+    }[args.command]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return _command(args)(args)
+    except ConfigError as exc:
+        print(f"hstv-hil: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:  # our reader went away (`| head`): not an error
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (for the interpreter's exit)
+            return 0
+        raise
+    except OSError as exc:
+        print(f"hstv-hil: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hstv-hil: interrupted", file=sys.stderr)
+        return 130

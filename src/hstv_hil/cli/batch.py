@@ -1,0 +1,328 @@
+"""Batch commands: simulate, verify (stage 1, stage 2, curvature), fsm, bench."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import numpy as np
+
+from hstv_hil.closedloop import calibration_mismatches, run_scenario
+from hstv_hil.config import ConfigError
+from hstv_hil.control.controller import Controller, load_controller
+from hstv_hil.control.fsm import mermaid
+from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
+from hstv_hil.model.plant import Trajectory, check_dt, initial_state_vector, simulate
+from hstv_hil.model.state import A, S, U
+from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
+from hstv_hil.signals import Fault, Mode
+
+CSV_COLUMNS: tuple[tuple[str, str, int], ...] = (
+    ("vx_m_s", "state", S.VX),
+    ("vy_m_s", "state", S.VY),
+    ("yaw_rate_rad_s", "state", S.WZ),
+    ("x_m", "state", S.X),
+    ("y_m", "state", S.Y),
+    ("heading_rad", "state", S.THETA),
+    ("engine_rad_s", "state", S.W_ICE),
+    ("carrier_rad_s", "state", S.W_CAR),
+    ("motor_rad_s", "state", S.W_M),
+    ("pressure_pr_pa", "state", S.P_PR),
+    ("pressure_ret_pa", "state", S.P_RET),
+    ("swashplate", "state", S.E_P),
+    ("drive_wheel_left_rad_s", "aux", A.W_DW_L),
+    ("drive_wheel_right_rad_s", "aux", A.W_DW_R),
+    ("ax_m_s2", "aux", A.AX),
+    ("ay_m_s2", "aux", A.AY),
+    ("fy_sum_n", "aux", A.FY_SUM),
+    ("engine_torque_nm", "aux", A.T_ENGINE),
+    ("clutch_torque_nm", "aux", A.T_CLUTCH),
+    ("motor_torque_nm", "aux", A.T_MOTOR),
+    ("engine_power_w", "aux", A.P_ENGINE),
+    ("accelerator", "input", U.ACCEL),
+    ("brake", "input", U.BRAKE),
+    ("gearbox_brake", "input", U.GB_BRAKE),
+    ("pump_h", "input", U.PUMP_H),
+    ("gear_ratio", "input", U.GEAR_RATIO),
+)
+
+
+def _column(traj: Trajectory, kind: str, index: int) -> np.ndarray:
+    if kind == "state":
+        return traj.states[:, index]
+    if kind == "aux":
+        return traj.aux[:, index]
+    inputs = traj.inputs[:, index]
+    return np.append(inputs, inputs[-1])  # inputs are per step: hold the last one
+
+
+def run_columns(
+    traj: Trajectory, per_tick: dict[str, np.ndarray] | None = None
+) -> dict[str, np.ndarray]:
+    """A run as named columns, one value per time row; per-input channels hold their last."""
+    cols = {"t_s": traj.t_s}
+    cols.update({name: _column(traj, kind, idx) for name, kind, idx in CSV_COLUMNS})
+    cols["curvature_actual_1_m"] = traj.curvature_actual()
+    cols["curvature_theoretical_1_m"] = traj.curvature_theoretical()
+    cols.update({k: np.append(v, v[-1]) for k, v in (per_tick or {}).items()})
+    return cols
+
+
+def write_csv(columns: dict[str, np.ndarray], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savetxt(
+        path,
+        np.column_stack(list(columns.values())),
+        delimiter=",",
+        header=",".join(columns),
+        comments="",
+        fmt="%.9g",
+    )
+
+
+def summary(
+    vehicle: VehicleParams, scenario: Scenario, traj: Trajectory, wall_s: float, dt: float
+) -> str:
+    st = traj.states
+    speed = np.hypot(st[:, S.VX], st[:, S.VY]) * 3.6
+    wz = np.abs(st[:, S.WZ])
+    moving = speed > 3.0
+    curv = np.abs(traj.curvature_actual())
+    r_min = 1.0 / curv[moving].max() if moving.any() and curv[moving].max() > 1e-4 else math.inf
+    p_all = st[:, [S.P_PR, S.P_RET]] / 1e6
+    rpm = st[:, S.W_ICE] / RPM
+    hy = vehicle.hydrostatics
+    duration = traj.t_s[-1]
+    lines = [
+        f"{scenario.name} on {vehicle.name}: {duration:.1f} s at dt {dt:g} s "
+        f"({traj.inputs.shape[0]} steps, {wall_s:.3f} s wall incl. any first-run compile)",
+        f"  speed          min {speed.min():6.1f}  max {speed.max():6.1f}  final "
+        f"{speed[-1]:6.1f} km/h",
+        f"  yaw rate       max {wz.max():6.3f} rad/s; smallest turning radius above 3 km/h "
+        f"{r_min:.1f} m",
+        f"  lateral acc.   max {np.abs(traj.aux[:, A.AY]).max():6.2f} m/s^2",
+        f"  engine         {rpm.min():6.0f} .. {rpm.max():6.0f} rpm",
+        f"  line pressure  {p_all.min():6.2f} .. {p_all.max():6.2f} MPa (charge "
+        f"{hy.charge_pressure_pa / 1e6:g}, relief {hy.relief_pressure_pa / 1e6:g})",
+        f"  final pose     x {st[-1, S.X]:.1f} m, y {st[-1, S.Y]:.1f} m, heading "
+        f"{math.degrees(st[-1, S.THETA]):.1f} deg",
+    ]
+    return "\n".join(lines)
+
+
+def load_controller_checked(args: argparse.Namespace, vehicle: VehicleParams) -> Controller:
+    config, cal = load_controller(args.controller_config)
+    for line in calibration_mismatches(vehicle, cal):
+        print(f"hstv-hil: warning: controller calibration differs: {line}", file=sys.stderr)
+    return Controller(config, cal)
+
+
+def controller_summary(channels: Mapping[str, np.ndarray]) -> list[str]:
+    modes = channels["mode"].astype(int)
+    shares = ", ".join(
+        f"{m.label} {100 * np.mean(modes == m):.0f} %" for m in Mode if np.any(modes == m)
+    )
+    faults = sorted({Fault(int(f)).label for f in channels["fault"] if f})
+    h = channels["pump_h_cmd"]
+    return [
+        f"  controller     modes: {shares}; faults: {', '.join(faults) or 'none'}",
+        f"  pump command   {h.min():6.3f} .. {h.max():6.3f}; required curvature "
+        f"{channels['curvature_req_1_m'].min():.4f} .. {channels['curvature_req_1_m'].max():.4f}"
+        " 1/m",
+    ]
+
+
+def percent_printer(what: str) -> Callable[[int, int], None]:
+    """A progress callback that prints every 10 % to stderr."""
+    last = [-1]
+
+    def progress(done: int, total: int) -> None:
+        tenth = 10 * done // total
+        if tenth != last[0]:
+            last[0] = tenth
+            end = "\n" if done == total else ""
+            print(f"\r  {what}: {10 * tenth:3d} %", end=end, file=sys.stderr, flush=True)
+
+    return progress
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    check_dt(args.dt)
+    vehicle = load_vehicle(args.vehicle)
+    scenario = load_scenario(args.scenario)
+    per_tick: dict[str, np.ndarray] | None = None
+    t0 = time.perf_counter()
+    if args.controller == "in-process":
+        if not scenario.needs_controller:
+            raise ConfigError(
+                f"scenario {scenario.name!r} scripts the pump (pump_h): run it without "
+                "--controller, or give it a steering_deg channel"
+            )
+        controller = load_controller_checked(args, vehicle)
+        progress = percent_printer("closed loop") if scenario.duration_s >= 60.0 else None
+        run = run_scenario(
+            vehicle, controller, scenario, args.dt, gyro=not args.no_gyro, progress=progress
+        )
+        traj, per_tick = run.trajectory, run.channels
+    else:
+        inputs = step_inputs(scenario.tick_inputs(vehicle), args.dt)
+        x0 = initial_state_vector(vehicle, scenario.initial_state())
+        traj = simulate(vehicle, x0, inputs, args.dt)
+    wall = time.perf_counter() - t0
+    if not np.isfinite(traj.states).all():
+        print("hstv-hil: error: the simulation produced non-finite values", file=sys.stderr)
+        return 1
+    print(summary(vehicle, scenario, traj, wall, args.dt))
+    if per_tick is not None:
+        print("\n".join(controller_summary(per_tick)))
+    columns = run_columns(traj, per_tick)
+    if args.out:
+        write_csv(columns, args.out)
+        print(f"  wrote {args.out} ({traj.t_s.shape[0]} rows, {len(columns)} columns)")
+    if args.plot:
+        from hstv_hil.verify.plots import plot_run
+
+        plot_run(f"{scenario.name} on {vehicle.name}", columns, args.plot)
+        print(f"  wrote {args.plot}")
+    return 0
+
+
+def cmd_fsm(args: argparse.Namespace) -> int:
+    print(mermaid())
+    if args.png:
+        from hstv_hil.verify.plots import plot_fsm
+
+        plot_fsm(args.png)
+        print(f"wrote {args.png}", file=sys.stderr)
+    return 0
+
+
+def cmd_verify_stage1(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.stage1 import plot_stage1, run_stage1
+
+    vehicle = load_vehicle(args.vehicle)
+    scenario = load_scenario(args.scenario)
+    if not (0.0 < args.rtol < 1e-3):
+        raise ConfigError(f"--rtol {args.rtol}: must be > 0 and < 1e-3")
+    progress = percent_printer(f"reference (Radau, rtol {args.rtol:g})")
+    result = run_stage1(vehicle, scenario, rtol=args.rtol, progress=progress)
+    plot_stage1(result, args.plot)
+    errors = result.errors()
+    if args.json:
+        out = {
+            **{k: round(v, 8) for k, v in errors.items()},
+            "scenario": scenario.name,
+            "vehicle": vehicle.name,
+            "reference": f"scipy Radau rtol {args.rtol:g}, atol rtol*state scale",
+            "wall_s": {k: round(v, 3) for k, v in result.wall_s.items()},
+            "plot": str(args.plot),
+        }
+        print(json.dumps(out))
+        return 0
+    print(f"Stage 1, {scenario.name} on {vehicle.name} (max |error| / max |reference|)")
+    print(
+        f"  {'signal':8s} {'0.01 s vs Radau':>16s} {'0.01 s vs 0.005 s':>18s} "
+        f"{'0.005 s vs Radau':>17s}"
+    )
+    for name in ("vx", "vy", "wz"):
+        print(
+            f"  {name:8s} {100 * errors[f'{name}_rel_err']:15.4f}% "
+            f"{100 * errors[f'{name}_rel_err_vs_half_step']:17.4f}% "
+            f"{100 * errors[f'{name}_rel_err_half_step_vs_reference']:16.4f}%"
+        )
+    print(f"  plot: {args.plot}")
+    return 0
+
+
+def cmd_verify_curvature(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.curvature import plot_curvature, run_curvature
+
+    vehicle = load_vehicle(args.vehicle)
+    config, cal = load_controller(args.controller_config)
+    result = run_curvature(vehicle, config, cal, progress=percent_printer("steady turns"))
+    plot_curvature(result, args.plot)
+    if args.json:
+        print(json.dumps({**result.to_json(), "plot": str(args.plot)}))
+        return 0
+    print(f"Steady turns on {vehicle.name} (k in 1/m; k_theoretical from Eq. 1)")
+    print(
+        f"  {'gear':>4s} {'alpha':>6s} {'law':>15s} {'v m/s':>6s} {'k_req':>8s} "
+        f"{'k_theor':>8s} {'k_act':>8s} {'act/req':>7s}"
+    )
+    for r in result.rows:
+        print(
+            f"  {r.gear:>4s} {r.alpha_deg:6.2f} {r.law:>15s} {r.speed_mps:6.2f} {r.k_req:8.5f} "
+            f"{r.k_theoretical:8.5f} {r.k_actual:8.5f} {r.k_actual / r.k_req:7.3f}"
+            + ("" if r.steady else "  (not steady)")
+        )
+    for k, v in result.summary().items():
+        print(f"  {k:28s} {v:.4f}")
+    print(f"  plot: {args.plot}")
+    return 0
+
+
+def cmd_verify_stage2(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.stage2 import plot_stage2, run_stage2
+
+    vehicle = load_vehicle(args.vehicle)
+    scenario = load_scenario(args.scenario)
+    config, cal = load_controller(args.controller_config)
+
+    def say(text: str) -> None:
+        print(f"  {text} ...", file=sys.stderr, flush=True)
+
+    result = run_stage2(vehicle, config, cal, scenario, progress=say)
+    plot_stage2(result, args.plot)
+    errors = result.errors()
+    if args.json:
+        out = {
+            **{k: round(v, 8) for k, v in errors.items()},
+            "scenario": scenario.name,
+            "reference": "the same controller in-process, lock-step",
+            "link_stats": result.link_stats,
+            "free_running_loop": result.free_loop,
+            "plot": str(args.plot),
+        }
+        print(json.dumps(out))
+        return 0
+    print(f"Stage 2, {scenario.name}: controller behind the virtual CAN bus vs in-process")
+    print(f"  {'signal':8s} {'lock-step':>10s} {'free-running':>13s}   (paper: vx 5 %, vy 3 %)")
+    for name in ("vx", "vy"):
+        print(
+            f"  {name:8s} {100 * errors[f'{name}_rel_err']:9.4f}% "
+            f"{100 * errors[f'{name}_rel_err_free']:12.4f}%"
+        )
+    fl = result.free_loop
+    print(
+        f"  free-running loop: lateness max {fl['lateness_us_max']} us, overruns "
+        f"{fl['overruns']}, ECU safe-mode ticks {fl['ecu_safe_mode_ticks']}"
+    )
+    print(f"  plot: {args.plot}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.bench import bench_plant
+
+    vehicle = load_vehicle(args.vehicle)
+    if args.realtime:
+        from hstv_hil.verify.realtime_bench import bench_realtime
+
+        if not 1.0 <= args.seconds <= 3600.0:
+            raise ConfigError(f"--seconds {args.seconds}: must be in [1, 3600]")
+        result: Mapping[str, object] = bench_realtime(vehicle, args.seconds)
+    else:
+        if args.steps < 100:
+            raise ConfigError(f"--steps {args.steps}: must be >= 100")
+        result = bench_plant(vehicle, load_scenario("s-manoeuvre"), steps=args.steps)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"  {k:36s} {v}")
+    return 0

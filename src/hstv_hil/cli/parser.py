@@ -1,0 +1,200 @@
+"""The command line's parser: one subcommand per job, shared option groups."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hstv_hil import __version__
+from hstv_hil.realtime import LINKS
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="hstv-hil",
+        description="Real-time HIL simulator of a high-speed tracked vehicle's curvilinear motion.",
+    )
+    p.add_argument("--version", action="version", version=f"hstv-hil {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sim = sub.add_parser("simulate", help="run a scenario in batch and summarise it")
+    sim.add_argument("scenario", help="scenario name (configs/scenarios) or a .toml path")
+    sim.add_argument("--vehicle", default="hstv-18t", help="vehicle name or .toml path")
+    sim.add_argument("--dt", type=float, default=0.01, help="integration step, s (0.01)")
+    sim.add_argument("--out", type=Path, help="write the time series as CSV")
+    sim.add_argument("--plot", type=Path, help="write a PNG of path, inputs and curvature")
+    sim.add_argument(
+        "--controller",
+        choices=("none", "in-process"),
+        default="none",
+        help="none: the scenario scripts the pump (open loop); in-process: the controller "
+        "turns the scenario's steering angle into the pump command (lock-step, 10 ms)",
+    )
+    controller_options(sim)
+    sim.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
+
+    ver = sub.add_parser("verify", help="verification against references (paper stage 1)")
+    ver_sub = ver.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    s1 = ver_sub.add_parser("stage1", help="dt 0.01 s vs 0.005 s vs Radau, S-manoeuvre")
+    s1.add_argument("--vehicle", default="hstv-18t")
+    s1.add_argument("--scenario", default="s-manoeuvre")
+    s1.add_argument("--rtol", type=float, default=1e-8, help="reference tolerance (1e-8)")
+    s1.add_argument("--plot", type=Path, default=Path("stage1.png"), help="PNG (stage1.png)")
+    s1.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    s2 = ver_sub.add_parser(
+        "stage2", help="the controller in-process vs behind the virtual CAN bus (paper stage 2)"
+    )
+    s2.add_argument("--vehicle", default="hstv-18t")
+    s2.add_argument("--scenario", default="s-manoeuvre-steering")
+    controller_options(s2)
+    s2.add_argument("--plot", type=Path, default=Path("stage2.png"), help="PNG (stage2.png)")
+    s2.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    cv = ver_sub.add_parser(
+        "curvature", help="steady turns per gear: hard link vs paper's law vs feedback"
+    )
+    cv.add_argument("--vehicle", default="hstv-18t")
+    controller_options(cv)
+    cv.add_argument("--plot", type=Path, default=Path("curvature.png"), help="PNG")
+    cv.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    run = sub.add_parser(
+        "run", help="run a scenario through the real-time Session (paced or lock-step)"
+    )
+    run.add_argument("scenario", help="a scenario the controller can drive (steering_deg)")
+    run.add_argument("--vehicle", default="hstv-18t")
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the 10 ms ticks on the wall clock (default: lock-step, as fast as possible)",
+    )
+    run.add_argument(
+        "--controller",
+        choices=LINKS,
+        default="in-process",
+        help="in-process (a direct call), virtual-ecu (the software ECU behind python-can's "
+        "virtual bus, frames only), can (whatever ECU answers on --interface/--channel)",
+    )
+    session_options(run)
+
+    hil = sub.add_parser(
+        "hil", help="run a scenario against the ECU on a CAN bus (real-time, free-running)"
+    )
+    hil.add_argument("scenario")
+    hil.add_argument("--vehicle", default="hstv-18t")
+    hil.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="wait each tick for the ECU's answer to that tick (needs ECU_Command.SensorCounter)",
+    )
+    session_options(hil)
+
+    ecu = sub.add_parser("ecu", help="run the software ECU on a CAN bus until stopped")
+    bus_options(ecu)
+    controller_options(ecu)
+    ecu.add_argument(
+        "--no-timeout",
+        action="store_true",
+        help="never enter the safe mode on missing sensor frames (for lock-step simulators)",
+    )
+    ecu.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
+
+    can_p = sub.add_parser("can", help="the CAN interface (DBC)")
+    can_sub = can_p.add_subparsers(dest="can_command", required=True, metavar="WHAT")
+    doc = can_sub.add_parser("doc", help="write docs/can-interface.md from the DBC")
+    doc.add_argument("--out", type=Path, help="write here (default: print)")
+    can_sub.add_parser("dbc", help="print the DBC (to load into other tools)")
+
+    rep = sub.add_parser("replay", help="summarise a recording (.mf4 / .csv) and plot it")
+    rep.add_argument("recording", type=Path)
+    rep.add_argument("--plot", type=Path, help="PNG (default: the recording's name + .png)")
+
+    gui = sub.add_parser("gui", help="the driver's window (needs the gui extra)")
+    gui.add_argument("--vehicle", default="hstv-18t")
+    gui.add_argument("--controller", choices=LINKS, default="in-process")
+    controller_options(gui)
+    bus_options(gui)
+    gui.add_argument("--drive", help="drive this scenario's script instead of the keyboard")
+    gui.add_argument(
+        "--joystick",
+        nargs="?",
+        const="default",
+        help="use an SDL2 wheel / joystick; mapping from configs/joystick/<name>.toml or a path "
+        "(default) (needs the joystick extra)",
+    )
+    gui.add_argument("--seconds", type=float, help="--drive / --bench: how long")
+    gui.add_argument(
+        "--screenshot", type=Path, help="with --drive: run headless, save the window as PNG"
+    )
+    gui.add_argument(
+        "--bench",
+        action="store_true",
+        help="redraw at 60 Hz for --seconds (60) and print the loop's lateness as JSON",
+    )
+
+    fsm = sub.add_parser("fsm", help="print the controller's state machine (Mermaid text)")
+    fsm.add_argument("--png", type=Path, help="also draw it to this PNG")
+
+    bench = sub.add_parser("bench", help="time the plant step and the batch real-time factor")
+    bench.add_argument("--vehicle", default="hstv-18t")
+    bench.add_argument("--steps", type=int, default=20000, help="steps timed (20000)")
+    bench.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    bench.add_argument(
+        "--realtime",
+        action="store_true",
+        help="instead: the full tick at 100 Hz on the wall clock, quiet and with a CPU hog",
+    )
+    bench.add_argument(
+        "--seconds", type=float, default=20.0, help="--realtime: seconds per run (20)"
+    )
+    return p
+
+
+def controller_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--controller-config",
+        default="paper",
+        help="controller name (configs/controller) or a .toml path (paper)",
+    )
+
+
+def bus_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--interface",
+        help="python-can interface (virtual, socketcan, pcan, kvaser, slcan, gs_usb, ixxat, "
+        "vector, remote, ...), or 'config' for python-can's own can.ini / environment",
+    )
+    p.add_argument("--channel", help="interface channel (hstv for virtual)")
+    p.add_argument("--bitrate", type=int, help="125000, 250000, 500000 (default), 1000000")
+    p.add_argument(
+        "--bus-config", help="a TOML file (or configs/can name) with a [can] section; flags win"
+    )
+
+
+def session_options(p: argparse.ArgumentParser) -> None:
+    controller_options(p)
+    bus_options(p)
+    p.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
+    p.add_argument(
+        "--record",
+        type=Path,
+        action="append",
+        default=[],
+        help="record to this .mf4 or .csv, flushed every 0.5 s (repeatable)",
+    )
+    p.add_argument("--log", type=Path, help="CAN links: log the bus (.blf, .asc)")
+    p.add_argument(
+        "--inject",
+        action="append",
+        default=[],
+        metavar="RULE",
+        help="CAN links: a fault, kind:key=value,... e.g. drop:message=ECU_Command,start_s=2,"
+        "end_s=2.1 (repeatable; docs/bench.md)",
+    )
+    p.add_argument(
+        "--overrun-policy",
+        choices=("skip", "catch-up"),
+        default="skip",
+        help="after a missed tick: skip to the next slot, or catch up (skip)",
+    )
