@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import select
 import sys
 from collections.abc import Callable, Sequence
 
@@ -23,6 +24,14 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "stage2": batch.cmd_verify_stage2,
             "curvature": batch.cmd_verify_curvature,
         }[args.stage]
+    if args.command == "race":
+        from hstv_hil.cli import race
+
+        return {
+            "run": race.cmd_race_run,
+            "report": race.cmd_race_report,
+            "course": race.cmd_race_course,
+        }[args.race_command]
     return {
         "simulate": batch.cmd_simulate,
         "fsm": batch.cmd_fsm,
@@ -36,6 +45,16 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
     }[args.command]
 
 
+def _stdout_reader_gone() -> bool:
+    """Whether stdout is a pipe whose reading end has closed (poll reports an error)."""
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -44,9 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hstv-hil: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:
-        try:
-            sys.stdout.flush()
-        except BrokenPipeError:  # our reader went away (`| head`): not an error
+        if _stdout_reader_gone():  # our reader went away (`| head`): not an error
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (for the interpreter's exit)
             return 0
         raise

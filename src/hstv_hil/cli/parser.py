@@ -133,6 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="redraw at 60 Hz for --seconds (60) and print the loop's lateness as JSON",
     )
 
+    race_parser(sub)
+
     fsm = sub.add_parser("fsm", help="print the controller's state machine (Mermaid text)")
     fsm.add_argument("--png", type=Path, help="also draw it to this PNG")
 
@@ -149,6 +151,39 @@ def build_parser() -> argparse.ArgumentParser:
         "--seconds", type=float, default=20.0, help="--realtime: seconds per run (20)"
     )
     return p
+
+
+def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    race = sub.add_parser("race", help="virtual races: courses, campaigns, reports")
+    race_sub = race.add_subparsers(dest="race_command", required=True, metavar="WHAT")
+    run = race_sub.add_parser(
+        "run", help="the automatic driver drives every law's laps of a course (headless)"
+    )
+    run.add_argument("--course", help="course name (configs/courses) or a .toml path")
+    run.add_argument(
+        "--laws",
+        help="laws to compare, e.g. linear,progressive,hard-link; parameters as "
+        "progressive:centre_to_lock_ratio=3",
+    )
+    run.add_argument("--laps", type=int, help="laps per law (2)")
+    run.add_argument("--driver", default="auto", help="auto (the only headless driver)")
+    run.add_argument("--driver-config", help="automatic driver: configs/drivers name or path")
+    run.add_argument(
+        "--campaign", type=Path, help="store in this SQLite file; an existing one is resumed"
+    )
+    run.add_argument("--vehicle", default="hstv-18t")
+    run.add_argument(
+        "--controller-config", help="controller name or .toml path whose law is varied (paper)"
+    )
+    run.add_argument("--seed", type=int, help="new campaign: seed of letters, order, noise")
+    run.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
+    run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    rep = race_sub.add_parser("report", help="write a campaign's HTML report with plots")
+    rep.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
+    rep.add_argument("--out", type=Path, help="HTML file (default: beside the campaign)")
+    crs = race_sub.add_parser("course", help="describe a course, draw it")
+    crs.add_argument("course", help="course name (configs/courses) or a .toml path")
+    crs.add_argument("--png", type=Path, help="draw it to this PNG")
 
 
 def controller_options(p: argparse.ArgumentParser) -> None:

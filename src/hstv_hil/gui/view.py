@@ -44,7 +44,7 @@ class VehicleView(pg.PlotWidget):
         self.setLabel("left", "y", units="m")
         self.setBackground("#fbfbf8")
         body = vehicle.body
-        length = body.track_base_m + 2.2  # hull overhangs the road wheels
+        length = body.hull_length_m
         self._hull = _outline(length, body.track_gauge_m - body.track_width_m)
         half = body.track_gauge_m / 2
         track_len = body.track_base_m + 1.2

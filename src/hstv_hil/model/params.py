@@ -41,6 +41,16 @@ class Body:
                 f"({self.track_gauge_m})"
             )
 
+    @property
+    def hull_length_m(self) -> float:
+        """Overall length (drawing, cones hit): the hull overhangs the road wheels."""
+        return self.track_base_m + 2.2
+
+    @property
+    def overall_width_m(self) -> float:
+        """Width over the tracks' outer edges."""
+        return self.track_gauge_m + self.track_width_m
+
 
 @dataclass(frozen=True)
 class RunningGear:

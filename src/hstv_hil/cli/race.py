@@ -1,0 +1,167 @@
+"""`hstv-hil race run | report | course`: virtual races (docs/races.md)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from hstv_hil.config import ConfigError
+from hstv_hil.control.controller import load_controller
+from hstv_hil.model.params import load_vehicle
+from hstv_hil.race.campaign import Campaign
+from hstv_hil.race.driver import AutoDriverConfig, load_driver
+from hstv_hil.race.runner import drive_campaign, law_label, parse_laws
+from hstv_hil.race.timing import LapResult
+from hstv_hil.scenarios.course import load_course
+
+
+def _open_or_create(args: argparse.Namespace, path: Path) -> Campaign:
+    if path.exists():
+        campaign = Campaign.open(path)
+        config, _ = load_controller(campaign.settings.controller)
+        given = {
+            "--course": (args.course, campaign.settings.course),
+            "--laps": (args.laps, campaign.settings.laps),
+            "--controller-config": (args.controller_config, campaign.settings.controller),
+        }
+        for flag, (value, stored) in given.items():
+            if value is not None and value != stored:
+                campaign.close()
+                raise ConfigError(f"{path}: the campaign has {flag} {stored}, not {value}")
+        if args.laws is not None and set(parse_laws(args.laws, config.law)) != set(
+            campaign.laws.values()
+        ):
+            campaign.close()
+            raise ConfigError(f"{path}: the campaign compares other laws than --laws {args.laws}")
+        return campaign
+    if args.course is None or args.laws is None:
+        raise ConfigError("race run: a new campaign needs --course and --laws")
+    load_course(args.course)  # a bad course fails before the file is made
+    controller = args.controller_config or "paper"
+    config, _ = load_controller(controller)
+    return Campaign.create(
+        path,
+        course=args.course,
+        laws=parse_laws(args.laws, config.law),
+        laps=args.laps or 2,
+        controller=controller,
+        vehicle=args.vehicle,
+        seed=args.seed,
+    )
+
+
+def _lap_json(lap: LapResult) -> dict[str, Any]:
+    out = dataclasses.asdict(lap)
+    del out["path_x_m"], out["path_y_m"]
+    out["total_s"] = lap.total_s
+    return out
+
+
+def cmd_race_run(args: argparse.Namespace) -> int:
+    if args.driver != "auto":
+        raise ConfigError(
+            f"--driver {args.driver}: headless races are driven by the automatic driver "
+            "(--driver auto); people drive in the GUI: hstv-hil gui --campaign FILE"
+        )
+    driver = load_driver(args.driver_config) if args.driver_config else AutoDriverConfig()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = args.campaign or Path(tmp) / "campaign.sqlite"
+        with _open_or_create(args, path) as campaign:
+            s = campaign.settings
+            vehicle = load_vehicle(s.vehicle)
+            config, calibration = load_controller(s.controller)
+            course = load_course(s.course)
+            labels = {k: law_label(law, config.law) for k, law in campaign.laws.items()}
+
+            def progress(letter: str, lap: LapResult) -> None:
+                state = "" if lap.finished else "  DNF"
+                print(
+                    f"[{letter} {labels[letter]}] lap {lap.lap}/{s.laps}: {lap.lap_time_s:.2f} s"
+                    f" + {lap.penalty_s:.1f} s penalties ({lap.cones_hit} cones, "
+                    f"{lap.gates_missed} gates missed, {lap.off_course_s:.1f} s off){state}",
+                    file=sys.stderr,
+                )
+
+            drive_campaign(
+                campaign,
+                vehicle,
+                config,
+                calibration,
+                course,
+                driver,
+                gyro=not args.no_gyro,
+                on_lap=progress,
+            )
+            stints = {st.letter: st for st in campaign.stints(driver.name)}
+            result = {
+                "course": course.name,
+                "course_length_m": round(course.length_m, 2),
+                "laps_per_law": s.laps,
+                "driver": driver.name,
+                "controller": s.controller,
+                "campaign": str(args.campaign) if args.campaign else None,
+                "laws": [
+                    {
+                        "letter": letter,
+                        "law": labels[letter],
+                        "laps": [_lap_json(lap) for lap in stints[letter].laps],
+                    }
+                    for letter in sorted(stints)
+                ],
+            }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        _print_table(result)
+    return 0
+
+
+def _print_table(result: dict[str, Any]) -> None:
+    print(f"{result['course']} ({result['course_length_m']} m), driver {result['driver']}")
+    head = f"{'law':28s} {'lap':>3s} {'time s':>7s} {'pen s':>6s} {'total s':>7s} {'cones':>5s}"
+    head += f" {'gates':>5s} {'off s':>5s} {'dev m':>5s} {'rev/min':>7s} {'ay m/s2':>7s}"
+    print(head)
+    for law in result["laws"]:
+        for lap in law["laps"]:
+            m = lap["measures"]
+            print(
+                f"{law['letter'] + ' ' + law['law']:28s} {lap['lap']:3d} {lap['lap_time_s']:7.2f}"
+                f" {lap['penalty_s']:6.1f} {lap['total_s']:7.2f} {lap['cones_hit']:5d}"
+                f" {lap['gates_missed']:5d} {lap['off_course_s']:5.1f}"
+                f" {m['path_deviation_rms_m']:5.2f} {m['steering_reversals_per_min']:7.1f}"
+                f" {m['lateral_accel_peak_m_s2']:7.2f}"
+            )
+
+
+def cmd_race_report(args: argparse.Namespace) -> int:
+    from hstv_hil.race.report import write_report
+
+    out = args.out or args.campaign.with_suffix(".html")
+    with Campaign.open(args.campaign) as campaign:
+        write_report(campaign, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_race_course(args: argparse.Namespace) -> int:
+    course = load_course(args.course)
+    c = course.config
+    kind = "closed circuit" if course.closed else "open course"
+    print(f"{course.name}: {c.description}")
+    print(
+        f"  {kind}, {course.length_m:.1f} m, gear {c.gear}, {c.speed_kmh:g} km/h, "
+        f"{course.cones.shape[0]} cones, time limit {c.time_limit_s:g} s"
+    )
+    for g in course.gates:
+        print(f"  {g.kind:12s} {g.name:28s} at {g.at_m:7.1f} m, {2 * g.half_width_m:.2f} m wide")
+    if args.png:
+        from hstv_hil.race.plots import course_figure
+
+        course_figure(course, args.png)
+        print(f"wrote {args.png}")
+    return 0

@@ -1,0 +1,342 @@
+"""A race campaign: one SQLite file holding the course, the laws compared (behind letters),
+the drivers, their stints, every lap and every rating.
+
+Blind: the laws are shuffled onto letters A, B, C ... once, when the campaign is created;
+each driver drives them in an order of their own (shuffled by the campaign's seed and the
+driver's name); screens and dialogs show only letters. Nothing is lost when the program
+dies: each lap and each rating is its own committed transaction (rollback journal,
+``synchronous = FULL``: after a crash the file holds every commit, in one file).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import random
+import sqlite3
+import string
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+from hstv_hil import __version__
+from hstv_hil.config import ConfigError, build
+from hstv_hil.control.laws import SteeringLaw
+from hstv_hil.race.measures import HandlingMeasures
+from hstv_hil.race.timing import LapResult
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS laws (letter TEXT PRIMARY KEY, law TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS drivers (
+    name TEXT PRIMARY KEY, automatic INTEGER NOT NULL, created TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS stints (
+    id INTEGER PRIMARY KEY, driver TEXT NOT NULL REFERENCES drivers(name),
+    position INTEGER NOT NULL, letter TEXT NOT NULL REFERENCES laws(letter),
+    started TEXT NOT NULL, UNIQUE (driver, letter));
+CREATE TABLE IF NOT EXISTS laps (
+    stint INTEGER NOT NULL REFERENCES stints(id), lap INTEGER NOT NULL,
+    finished INTEGER NOT NULL, lap_time_s REAL NOT NULL, penalty_s REAL NOT NULL,
+    total_s REAL NOT NULL, cones_hit INTEGER NOT NULL, gates_missed INTEGER NOT NULL,
+    missed TEXT NOT NULL, off_course_s REAL NOT NULL, splits_s TEXT NOT NULL,
+    path_deviation_rms_m REAL NOT NULL, path_deviation_max_m REAL NOT NULL,
+    steering_reversals_per_min REAL NOT NULL, steering_rate_rms_deg_s REAL NOT NULL,
+    lateral_accel_peak_m_s2 REAL NOT NULL, mean_speed_kmh REAL NOT NULL,
+    path TEXT NOT NULL, recorded TEXT NOT NULL, PRIMARY KEY (stint, lap));
+CREATE TABLE IF NOT EXISTS ratings (
+    stint INTEGER PRIMARY KEY REFERENCES stints(id),
+    controllability INTEGER NOT NULL CHECK (controllability BETWEEN 1 AND 10),
+    predictability INTEGER NOT NULL CHECK (predictability BETWEEN 1 AND 10),
+    effort INTEGER NOT NULL CHECK (effort BETWEEN 1 AND 10),
+    comment TEXT NOT NULL, rated TEXT NOT NULL);
+"""
+MEASURES = tuple(f.name for f in dataclasses.fields(HandlingMeasures))
+CRITERIA = ("controllability", "predictability", "effort")  # 10 = best (effort: effortless)
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+@dataclass(frozen=True)
+class Rating:
+    controllability: int
+    predictability: int
+    effort: int  # 10 = effortless
+    comment: str = ""
+
+    def __post_init__(self) -> None:
+        for name in CRITERIA:
+            v = getattr(self, name)
+            if not (isinstance(v, int) and 1 <= v <= 10):
+                raise ConfigError(f"{name} = {v!r}: must be a whole number from 1 to 10")
+
+    @property
+    def overall(self) -> float:
+        return (self.controllability + self.predictability + self.effort) / 3
+
+
+@dataclass(frozen=True)
+class Stint:
+    id: int
+    driver: str
+    position: int  # 1-based place in the driver's order
+    letter: str
+    laps: tuple[LapResult, ...]
+    rating: Rating | None
+
+
+@dataclass(frozen=True)
+class Settings:
+    course: str
+    laps: int
+    seed: int
+    controller: str
+    vehicle: str
+
+
+class Campaign:
+    def __init__(self, path: Path, db: sqlite3.Connection) -> None:
+        self.path = path
+        self._db = db
+        meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
+        self.settings = Settings(
+            course=meta["course"],
+            laps=int(meta["laps"]),
+            seed=int(meta["seed"]),
+            controller=meta["controller"],
+            vehicle=meta["vehicle"],
+        )
+        self.laws = {
+            letter: build(SteeringLaw, json.loads(law), f"{path}: law {letter}")
+            for letter, law in db.execute("SELECT letter, law FROM laws ORDER BY letter")
+        }
+
+    # ---- opening ----
+    @staticmethod
+    def _connect(path: Path) -> sqlite3.Connection:
+        db = sqlite3.connect(path, isolation_level=None)  # explicit transactions below
+        db.execute("PRAGMA synchronous = FULL")
+        db.execute("PRAGMA foreign_keys = ON")
+        return db
+
+    @classmethod
+    def open(cls, path: Path) -> Campaign:
+        if not path.exists():
+            raise ConfigError(f"{path}: no such campaign file")
+        try:
+            db = cls._connect(path)
+            return cls(path, db)
+        except (sqlite3.DatabaseError, KeyError) as exc:
+            raise ConfigError(f"{path}: not a race campaign ({exc})") from None
+
+    @classmethod
+    def create(
+        cls,
+        path: Path,
+        *,
+        course: str,
+        laws: Sequence[SteeringLaw],
+        laps: int,
+        controller: str = "paper",
+        vehicle: str = "hstv-18t",
+        seed: int | None = None,
+    ) -> Campaign:
+        if path.exists():
+            raise ConfigError(f"{path}: exists already (open it, or choose a new file)")
+        check_laws(laws)
+        if not 1 <= laps <= 100:
+            raise ConfigError(f"laps = {laps}: must be 1 to 100")
+        seed = random.SystemRandom().randrange(1 << 31) if seed is None else seed
+        shuffled = list(laws)
+        random.Random(seed).shuffle(shuffled)  # the letters say nothing of the order given
+        db = cls._connect(path)
+        db.executescript(SCHEMA)
+        with _transaction(db):
+            meta = {
+                "course": course,
+                "laps": str(laps),
+                "seed": str(seed),
+                "controller": controller,
+                "vehicle": vehicle,
+                "created": _now(),
+                "hstv_hil_version": __version__,
+            }
+            db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+            db.executemany(
+                "INSERT INTO laws VALUES (?, ?)",
+                [
+                    (string.ascii_uppercase[i], json.dumps(dataclasses.asdict(law)))
+                    for i, law in enumerate(shuffled)
+                ],
+            )
+        return cls(path, db)
+
+    def close(self) -> None:
+        self._db.close()
+
+    def __enter__(self) -> Campaign:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- drivers and their stints ----
+    def add_driver(self, name: str, automatic: bool = False) -> None:
+        name = name.strip()
+        if not name:
+            raise ConfigError("driver name: must not be empty")
+        with _transaction(self._db):
+            self._db.execute(
+                "INSERT OR IGNORE INTO drivers VALUES (?, ?, ?)", (name, int(automatic), _now())
+            )
+
+    def drivers(self) -> list[str]:
+        return [r[0] for r in self._db.execute("SELECT name FROM drivers ORDER BY created, name")]
+
+    def is_automatic(self, driver: str) -> bool:
+        row = self._db.execute("SELECT automatic FROM drivers WHERE name = ?", (driver,)).fetchone()
+        return bool(row and row[0])
+
+    def order(self, driver: str) -> list[str]:
+        """The driver's own order of the letters (the same every time it is asked)."""
+        letters = sorted(self.laws)
+        random.Random(f"{self.settings.seed}:{driver}").shuffle(letters)
+        return letters
+
+    def stints(self, driver: str | None = None) -> list[Stint]:
+        sql = "SELECT id, driver, position, letter FROM stints"
+        rows = self._db.execute(
+            sql
+            + (" WHERE driver = ? ORDER BY position" if driver else " ORDER BY driver, position"),
+            (driver,) if driver else (),
+        ).fetchall()
+        return [Stint(i, d, p, letter, self._laps(i), self._rating(i)) for i, d, p, letter in rows]
+
+    def next_stint(self, driver: str) -> tuple[str, int] | None:
+        """(letter, first lap to drive) of the driver's next unfinished stint, or None when
+        all are done. A stint is done with all its laps and, for a human, a rating."""
+        done = {s.letter: s for s in self.stints(driver)}
+        for letter in self.order(driver):
+            stint = done.get(letter)
+            if stint is None:
+                return letter, 1
+            if len(stint.laps) < self.settings.laps:
+                return letter, len(stint.laps) + 1
+            if stint.rating is None and not self.is_automatic(driver):
+                return letter, self.settings.laps + 1  # laps done, rating missing
+        return None
+
+    def stint_id(self, driver: str, letter: str) -> int:
+        """The stint of this driver and law, begun now if it is new."""
+        with _transaction(self._db):
+            row = self._db.execute(
+                "SELECT id FROM stints WHERE driver = ? AND letter = ?", (driver, letter)
+            ).fetchone()
+            if row:
+                return int(row[0])
+            position = self.order(driver).index(letter) + 1
+            cur = self._db.execute(
+                "INSERT INTO stints (driver, position, letter, started) VALUES (?, ?, ?, ?)",
+                (driver, position, letter, _now()),
+            )
+            return int(cur.lastrowid or 0)
+
+    def record_lap(self, stint: int, lap: LapResult) -> None:
+        m = lap.measures
+        with _transaction(self._db):
+            self._db.execute(
+                "INSERT INTO laps VALUES (" + ", ".join("?" * 19) + ")",
+                (
+                    stint,
+                    lap.lap,
+                    int(lap.finished),
+                    lap.lap_time_s,
+                    lap.penalty_s,
+                    lap.total_s,
+                    lap.cones_hit,
+                    lap.gates_missed,
+                    json.dumps(lap.missed),
+                    lap.off_course_s,
+                    json.dumps(lap.splits_s),
+                    *(getattr(m, name) for name in MEASURES),
+                    json.dumps([lap.path_x_m, lap.path_y_m]),
+                    _now(),
+                ),
+            )
+
+    def rate(self, stint: int, rating: Rating) -> None:
+        with _transaction(self._db):
+            self._db.execute(
+                "INSERT OR REPLACE INTO ratings VALUES (?, ?, ?, ?, ?, ?)",
+                (
+                    stint,
+                    rating.controllability,
+                    rating.predictability,
+                    rating.effort,
+                    rating.comment,
+                    _now(),
+                ),
+            )
+
+    def _laps(self, stint: int) -> tuple[LapResult, ...]:
+        rows = self._db.execute(
+            "SELECT lap, finished, lap_time_s, splits_s, cones_hit, gates_missed, missed, "
+            "off_course_s, penalty_s, " + ", ".join(MEASURES) + ", path "
+            "FROM laps WHERE stint = ? ORDER BY lap",
+            (stint,),
+        ).fetchall()
+        out = []
+        for r in rows:
+            path_x, path_y = json.loads(r[-1])
+            out.append(
+                LapResult(
+                    lap=r[0],
+                    finished=bool(r[1]),
+                    lap_time_s=r[2],
+                    splits_s=tuple(json.loads(r[3])),
+                    cones_hit=r[4],
+                    gates_missed=r[5],
+                    missed=tuple(json.loads(r[6])),
+                    off_course_s=r[7],
+                    penalty_s=r[8],
+                    measures=HandlingMeasures(*r[9 : 9 + len(MEASURES)]),
+                    path_x_m=tuple(path_x),
+                    path_y_m=tuple(path_y),
+                )
+            )
+        return tuple(out)
+
+    def _rating(self, stint: int) -> Rating | None:
+        row = self._db.execute(
+            "SELECT controllability, predictability, effort, comment FROM ratings WHERE stint = ?",
+            (stint,),
+        ).fetchone()
+        return Rating(*row) if row else None
+
+
+def check_laws(laws: Sequence[SteeringLaw]) -> None:
+    if not 1 <= len(laws) <= 26:
+        raise ConfigError(f"laws: {len(laws)} given; a campaign compares 1 to 26")
+    if len(set(laws)) != len(laws):
+        raise ConfigError("laws: the same law (with the same parameters) is given twice")
+
+
+@contextlib.contextmanager
+def _transaction(db: sqlite3.Connection) -> Iterator[None]:
+    """BEGIN IMMEDIATE ... COMMIT, or ROLLBACK on an exception."""
+    db.execute("BEGIN IMMEDIATE")
+    try:
+        yield
+    except BaseException:
+        db.execute("ROLLBACK")
+        raise
+    db.execute("COMMIT")
+
+
+def iter_laps(campaign: Campaign) -> Iterator[tuple[Stint, LapResult]]:
+    for stint in campaign.stints():
+        for lap in stint.laps:
+            yield stint, lap

@@ -1,0 +1,248 @@
+"""`hstv-hil race report`: one self-contained HTML file (figures embedded as PNG) per
+campaign. The report unblinds: it names the law behind each letter."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hstv_hil.control.controller import load_controller
+from hstv_hil.race.campaign import CRITERIA, Campaign
+from hstv_hil.race.plots import draw_course, law_colour
+from hstv_hil.race.runner import law_label
+from hstv_hil.race.stats import LawSummary, Place, rank_by_rating, rank_by_score, summarise
+from hstv_hil.race.timing import LapResult
+from hstv_hil.scenarios.course import load_course
+from hstv_hil.verify.plots import _pyplot
+
+MEASURE_PLOTS: tuple[tuple[str, str], ...] = (
+    ("path_deviation_rms_m", "path deviation RMS, m"),
+    ("path_deviation_max_m", "path deviation max, m"),
+    ("steering_reversals_per_min", "steering reversals / min"),
+    ("steering_rate_rms_deg_s", "steering rate RMS, deg/s"),
+    ("lateral_accel_peak_m_s2", "peak lateral acceleration, m/s²"),
+    ("mean_speed_kmh", "mean speed, km/h"),
+)
+CSS = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
+th { background: #f0f0ec; } td.l, th.l { text-align: left; }
+img { max-width: 100%; border: 1px solid #eee; } .note { color: #555; font-size: 0.9em; }
+"""
+
+
+def _png(fig: Any) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    _pyplot().close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+
+
+def _strip(ax: Any, laws: list[LawSummary], key: Callable[[LapResult], float], label: str) -> None:
+    """Every lap as a dot per law, the mean as a bar."""
+    for i, s in enumerate(laws):
+        v = np.asarray(s.lap_values(key))
+        if v.size == 0:
+            continue
+        jitter = np.linspace(-0.15, 0.15, v.size) if v.size > 1 else np.zeros(1)
+        ax.scatter(i + jitter, v, s=14, color=law_colour(i), alpha=0.8, zorder=3)
+        ax.hlines(v.mean(), i - 0.3, i + 0.3, color="#222", lw=2, zorder=4)
+    ax.set_xticks(range(len(laws)), [s.letter for s in laws])
+    ax.set_title(label, fontsize=9)
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.grid(axis="y", alpha=0.3)
+
+
+def _times_figure(laws: list[LawSummary]) -> str:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    _strip(axes[0], laws, lambda lap: lap.lap_time_s, "lap time, s")
+    _strip(axes[1], laws, lambda lap: lap.penalty_s, "penalties, s")
+    _strip(axes[2], laws, lambda lap: lap.total_s, "lap time + penalties, s")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _penalty_figure(laws: list[LawSummary]) -> str:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.0))
+    _strip(axes[0], laws, lambda lap: lap.cones_hit, "cones hit per lap")
+    _strip(axes[1], laws, lambda lap: lap.gates_missed, "gates missed per lap")
+    _strip(axes[2], laws, lambda lap: lap.off_course_s, "time off the course per lap, s")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _measure(name: str) -> Callable[[LapResult], float]:
+    return lambda lap: float(getattr(lap.measures, name))
+
+
+def _measures_figure(laws: list[LawSummary]) -> str:
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 3, figsize=(11, 5.6))
+    for ax, (name, label) in zip(axes.flat, MEASURE_PLOTS, strict=True):
+        _strip(ax, laws, _measure(name), label)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _ratings_figure(laws: list[LawSummary]) -> str:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(11, 3.4))
+    criteria = (*CRITERIA, "overall")
+    width = 0.8 / max(len(laws), 1)
+    for i, s in enumerate(laws):
+        est = [s.rating(c) for c in criteria]
+        x = np.arange(len(criteria)) + (i - (len(laws) - 1) / 2) * width
+        ax.bar(x, [e.mean for e in est], width, color=law_colour(i), label=s.letter)
+        err = [e.half_width if e.n > 1 else 0.0 for e in est]
+        ax.errorbar(x, [e.mean for e in est], yerr=err, fmt="none", ecolor="#222", capsize=3)
+    ax.set_xticks(range(len(criteria)), [f"{c} (10 = best)" for c in criteria])
+    ax.set_ylim(0, 10.5)
+    ax.set_ylabel("rating, mean ± 95 % CI")
+    ax.legend(ncol=len(laws), fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _paths_figure(campaign: Campaign, laws: list[LawSummary]) -> str:
+    plt = _pyplot()
+    course = load_course(campaign.settings.course)
+    n = len(laws)
+    span = np.ptp(course.xy, axis=0) + 20
+    cols = n if span[0] < 1.5 * span[1] else 1
+    rows = 1 if cols == n else n
+    panel_h = float(np.clip(11.0 / cols * span[1] / span[0], 2.6, 6.0))
+    fig, axes = plt.subplots(rows, cols, figsize=(11, panel_h * rows + 0.6), squeeze=False)
+    for ax, (i, s) in zip(axes.flat, enumerate(laws), strict=True):
+        draw_course(ax, course, labels=False)
+        for lap in s.laps:
+            ax.plot(lap.path_x_m, lap.path_y_m, color=law_colour(i), lw=0.9, alpha=0.7)
+        ax.set_title(f"{s.letter}: {len(s.laps)} laps", fontsize=9)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _ranking_table(places: list[Place], names: dict[str, str], unit: str) -> str:
+    rows = "".join(
+        f"<tr><td>{i + 1}</td><td class=l>{p.letter}</td><td class=l>{html.escape(names[p.letter])}"
+        f"</td><td>{p.value.text()}</td><td>{p.value.n}</td><td class=l>{p.versus_next}</td></tr>"
+        for i, p in enumerate(places)
+    )
+    return (
+        f"<table><tr><th>place</th><th class=l>letter</th><th class=l>law</th><th>{unit}</th>"
+        f"<th>n</th><th class=l>against the next</th></tr>{rows}</table>"
+    )
+
+
+def _laps_table(campaign: Campaign) -> str:
+    rows = []
+    for st in campaign.stints():
+        for lap in st.laps:
+            m = lap.measures
+            cells = (
+                f"<td class=l>{html.escape(st.driver)}</td><td class=l>{st.letter}</td>"
+                f"<td>{st.position}</td><td>{lap.lap}</td>"
+                f"<td>{lap.lap_time_s:.2f}{'' if lap.finished else ' DNF'}</td>"
+                f"<td>{lap.penalty_s:.1f}</td><td>{lap.total_s:.2f}</td><td>{lap.cones_hit}</td>"
+                f"<td>{lap.gates_missed}</td><td>{lap.off_course_s:.2f}</td>"
+                f"<td>{m.path_deviation_rms_m:.2f}</td><td>{m.steering_reversals_per_min:.1f}</td>"
+                f"<td>{m.steering_rate_rms_deg_s:.1f}</td><td>{m.lateral_accel_peak_m_s2:.2f}</td>"
+            )
+            rows.append(f"<tr>{cells}</tr>")
+    head = "".join(
+        f"<th>{h}</th>"
+        for h in (
+            "driver",
+            "law",
+            "stint",
+            "lap",
+            "time s",
+            "penalty s",
+            "total s",
+            "cones",
+            "gates missed",
+            "off s",
+            "dev RMS m",
+            "reversals/min",
+            "steer rate deg/s",
+            "ay peak",
+        )
+    )
+    return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
+
+
+def write_report(campaign: Campaign, out: Path) -> None:
+    s = campaign.settings
+    base = load_controller(s.controller)[0].law
+    names = {k: law_label(law, base) for k, law in campaign.laws.items()}
+    laws = summarise(campaign)
+    course = load_course(s.course)
+    drivers = campaign.drivers()
+    humans = [d for d in drivers if not campaign.is_automatic(d)]
+    parts = [
+        f"<h1>Race campaign: {html.escape(course.name)}</h1>",
+        f"<p>{html.escape(str(campaign.path))} · course {html.escape(course.name)} "
+        f"({course.length_m:.0f} m, {html.escape(course.config.description)}) · "
+        f"{s.laps} laps per law · controller {html.escape(s.controller)} · vehicle "
+        f"{html.escape(s.vehicle)} · drivers: {html.escape(', '.join(drivers) or 'none')}</p>",
+        "<h2>Laws (unblinded)</h2><table><tr><th class=l>letter</th><th class=l>law</th>"
+        "<th>laps</th><th>ratings</th></tr>"
+        + "".join(
+            f"<tr><td class=l>{x.letter}</td><td class=l>{html.escape(names[x.letter])}</td>"
+            f"<td>{len(x.laps)}</td><td>{len(x.ratings)}</td></tr>"
+            for x in laws
+        )
+        + "</table>",
+        "<h2>Ranking</h2><p class=note>By lap time + penalties over every lap (mean ± 95 % "
+        "confidence interval; Welch's t-test against the next law), and by the drivers' "
+        'overall rating (paired t-test across the drivers who rated both). "Not separated": '
+        "the data cannot tell the two apart at the 5 % level.</p>",
+        "<h3>Objective: lap time + penalties, s (lower is better)</h3>",
+        _ranking_table(rank_by_score(laws), names, "mean ± CI, s"),
+        "<h3>Subjective: overall rating (higher is better)</h3>",
+    ]
+    rating_places = rank_by_rating(laws)
+    if rating_places:
+        parts.append(_ranking_table(rating_places, names, "mean ± CI"))
+        parts += ["<h2>Ratings</h2>", f'<img alt="ratings" src="{_ratings_figure(laws)}">']
+    else:
+        parts.append(
+            f"<p>No ratings yet ({len(humans)} human drivers): the automatic driver does not "
+            "rate; people rate each stint in <code>hstv-hil gui --campaign</code>.</p>"
+        )
+    parts += [
+        "<h2>Lap times and penalties</h2>",
+        f'<img alt="lap times" src="{_times_figure(laws)}">',
+        f'<img alt="penalties" src="{_penalty_figure(laws)}">',
+        "<h2>Handling measures</h2><p class=note>Every lap a dot, the mean a bar "
+        "(docs/races.md defines each).</p>",
+        f'<img alt="handling measures" src="{_measures_figure(laws)}">',
+        "<h2>Paths on the course</h2>",
+        f'<img alt="paths" src="{_paths_figure(campaign, laws)}">',
+    ]
+    comments = [(x.letter, d, c) for x in laws for d, c in x.comments]
+    if comments:
+        parts.append("<h2>Comments</h2><ul>")
+        parts += [
+            f"<li><b>{letter}</b>, {html.escape(d)}: {html.escape(c)}</li>"
+            for letter, d, c in comments
+        ]
+        parts.append("</ul>")
+    parts += ["<h2>Every lap</h2>", _laps_table(campaign)]
+    page = (
+        "<!doctype html><html><head><meta charset=utf-8><title>"
+        f"{html.escape(course.name)} campaign</title><style>{CSS}</style></head><body>"
+        + "\n".join(parts)
+        + "</body></html>"
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page, encoding="utf-8")
