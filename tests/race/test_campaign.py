@@ -88,8 +88,8 @@ def test_bad_input_is_refused(tmp_path: Path) -> None:
 KILLED_MID_STINT = """
 import os, signal, sys
 from pathlib import Path
-sys.path.insert(0, {tests!r})
-from race.test_campaign import LAWS, lap
+sys.path.insert(0, {root!r})
+from tests.race.test_campaign import LAWS, lap
 from hstv_hil.race.campaign import Campaign, Rating
 c = Campaign.create(Path({path!r}), course="slalom", laws=LAWS, laps=3, seed=5)
 c.add_driver("anna")
@@ -106,8 +106,8 @@ signal.pause()  # killed here, in the middle of the second stint
 
 def test_killed_mid_stint_reopens_with_every_finished_lap_and_rating(tmp_path: Path) -> None:
     path = tmp_path / "c.sqlite"
-    tests = str(Path(__file__).resolve().parents[1])
-    script = KILLED_MID_STINT.format(tests=tests, path=str(path))
+    root = str(Path(__file__).resolve().parents[2])
+    script = KILLED_MID_STINT.format(root=root, path=str(path))
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
     os.kill(proc.pid, signal.SIGKILL)

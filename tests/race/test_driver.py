@@ -11,8 +11,9 @@ import pytest
 from hstv_hil.cli import main
 from hstv_hil.control.controller import load_controller
 from hstv_hil.model.params import VehicleParams
+from hstv_hil.race.campaign import law_label, parse_laws
 from hstv_hil.race.driver import AutoDriver, AutoDriverConfig
-from hstv_hil.race.runner import law_label, parse_laws, run_stint
+from hstv_hil.race.runner import run_stint
 from hstv_hil.scenarios.course import CourseConfig, Gate, Segment, lay_out, load_course
 
 QUIET = AutoDriverConfig(steering_noise_deg=0.0)

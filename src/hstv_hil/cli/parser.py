@@ -113,9 +113,24 @@ def build_parser() -> argparse.ArgumentParser:
     gui = sub.add_parser("gui", help="the driver's window (needs the gui extra)")
     gui.add_argument("--vehicle", default="hstv-18t")
     gui.add_argument("--controller", choices=LINKS, default="in-process")
-    controller_options(gui)
+    controller_options(gui, default=None)
     bus_options(gui)
-    gui.add_argument("--drive", help="drive this scenario's script instead of the keyboard")
+    gui.add_argument(
+        "--drive",
+        help="drive this scenario's script instead of the keyboard; with --course: auto (the "
+        "automatic driver's lap, replayed)",
+    )
+    gui.add_argument("--course", help="race this course (timing in the window)")
+    gui.add_argument(
+        "--campaign",
+        type=Path,
+        help="a race campaign (.sqlite): drive its laws blind and rate them; a new file "
+        "needs --course and --laws (and --laps)",
+    )
+    gui.add_argument("--driver", help="--campaign: the driver's name (asked if not given)")
+    gui.add_argument("--laws", help="new --campaign: the laws, e.g. linear,progressive,hard-link")
+    gui.add_argument("--laps", type=int, help="new --campaign: laps per law (2)")
+    gui.add_argument("--seed", type=int, help="new --campaign: seed of letters and orders")
     gui.add_argument(
         "--joystick",
         nargs="?",
@@ -186,10 +201,10 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     crs.add_argument("--png", type=Path, help="draw it to this PNG")
 
 
-def controller_options(p: argparse.ArgumentParser) -> None:
+def controller_options(p: argparse.ArgumentParser, default: str | None = "paper") -> None:
     p.add_argument(
         "--controller-config",
-        default="paper",
+        default=default,
         help="controller name (configs/controller) or a .toml path (paper)",
     )
 

@@ -13,46 +13,11 @@ from typing import Any
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import load_controller
 from hstv_hil.model.params import load_vehicle
-from hstv_hil.race.campaign import Campaign
+from hstv_hil.race.campaign import Campaign, law_label, open_or_create
 from hstv_hil.race.driver import AutoDriverConfig, load_driver
-from hstv_hil.race.runner import drive_campaign, law_label, parse_laws
+from hstv_hil.race.runner import drive_campaign
 from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import load_course
-
-
-def _open_or_create(args: argparse.Namespace, path: Path) -> Campaign:
-    if path.exists():
-        campaign = Campaign.open(path)
-        config, _ = load_controller(campaign.settings.controller)
-        given = {
-            "--course": (args.course, campaign.settings.course),
-            "--laps": (args.laps, campaign.settings.laps),
-            "--controller-config": (args.controller_config, campaign.settings.controller),
-        }
-        for flag, (value, stored) in given.items():
-            if value is not None and value != stored:
-                campaign.close()
-                raise ConfigError(f"{path}: the campaign has {flag} {stored}, not {value}")
-        if args.laws is not None and set(parse_laws(args.laws, config.law)) != set(
-            campaign.laws.values()
-        ):
-            campaign.close()
-            raise ConfigError(f"{path}: the campaign compares other laws than --laws {args.laws}")
-        return campaign
-    if args.course is None or args.laws is None:
-        raise ConfigError("race run: a new campaign needs --course and --laws")
-    load_course(args.course)  # a bad course fails before the file is made
-    controller = args.controller_config or "paper"
-    config, _ = load_controller(controller)
-    return Campaign.create(
-        path,
-        course=args.course,
-        laws=parse_laws(args.laws, config.law),
-        laps=args.laps or 2,
-        controller=controller,
-        vehicle=args.vehicle,
-        seed=args.seed,
-    )
 
 
 def _lap_json(lap: LapResult) -> dict[str, Any]:
@@ -71,7 +36,16 @@ def cmd_race_run(args: argparse.Namespace) -> int:
     driver = load_driver(args.driver_config) if args.driver_config else AutoDriverConfig()
     with tempfile.TemporaryDirectory() as tmp:
         path = args.campaign or Path(tmp) / "campaign.sqlite"
-        with _open_or_create(args, path) as campaign:
+        campaign = open_or_create(
+            path,
+            course=args.course,
+            laws=args.laws,
+            laps=args.laps,
+            controller=args.controller_config,
+            vehicle=args.vehicle,
+            seed=args.seed,
+        )
+        with campaign:
             s = campaign.settings
             vehicle = load_vehicle(s.vehicle)
             config, calibration = load_controller(s.controller)

@@ -63,9 +63,12 @@ class ControllerConfig:
     faults: FaultDetection = spec(default=FaultDetection())
     feedback: CurvatureFeedback = spec(default=CurvatureFeedback())
 
-    def with_law(self, name: str) -> ControllerConfig:
-        """The same controller with another steering law (its other parameters kept)."""
-        return dataclasses.replace(self, law=dataclasses.replace(self.law, name=name))
+    def with_law(self, law: str | SteeringLaw) -> ControllerConfig:
+        """The same controller with another steering law: by name (this law's parameters
+        kept), or a whole law with its own parameters."""
+        if isinstance(law, str):
+            law = dataclasses.replace(self.law, name=law)
+        return dataclasses.replace(self, law=law)
 
 
 def load_controller(name_or_path: str) -> tuple[ControllerConfig, Calibration]:

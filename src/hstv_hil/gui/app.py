@@ -11,9 +11,15 @@ import time
 from PySide6 import QtCore, QtWidgets
 
 from hstv_hil.canbus.bus import BusConfig
+from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import load_controller
+from hstv_hil.gui.race import RaceSetup
 from hstv_hil.gui.window import MainWindow
 from hstv_hil.model.params import load_vehicle
+from hstv_hil.race.campaign import open_or_create
+from hstv_hil.race.driver import load_driver
+from hstv_hil.race.runner import auto_timeline, course_start
+from hstv_hil.scenarios.course import load_course
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline, load_scenario
 
 
@@ -36,25 +42,63 @@ def _pump(app: QtWidgets.QApplication, seconds: float) -> None:
         time.sleep(0.002)
 
 
+def _race(args: argparse.Namespace) -> RaceSetup | None:
+    if args.campaign is not None:
+        campaign = open_or_create(
+            args.campaign,
+            course=args.course,
+            laws=args.laws,
+            laps=args.laps,
+            controller=args.controller_config,
+            vehicle=args.vehicle,
+            seed=args.seed,
+        )
+        driver = args.driver
+        while not driver:
+            name, ok = QtWidgets.QInputDialog.getText(None, "hstv-hil", "Driver's name:")
+            if not ok:
+                campaign.close()
+                raise ConfigError("--campaign: no driver's name given")
+            driver = name.strip()
+        return RaceSetup(load_course(campaign.settings.course), campaign, driver)
+    if args.course is not None:
+        return RaceSetup(load_course(args.course))
+    return None
+
+
 def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
     no_screen = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if (args.screenshot or args.bench) and "QT_QPA_PLATFORM" not in os.environ and no_screen:
         os.environ["QT_QPA_PLATFORM"] = "offscreen"
     existing = QtWidgets.QApplication.instance()
     app = existing if isinstance(existing, QtWidgets.QApplication) else QtWidgets.QApplication([])
-    vehicle = load_vehicle(args.vehicle)
-    config, cal = load_controller(args.controller_config)
+    race = _race(args)
+    controller = args.controller_config or "paper"
+    vehicle_name = args.vehicle
+    if race is not None and race.campaign is not None:
+        controller, vehicle_name = race.campaign.settings.controller, race.campaign.settings.vehicle
+    vehicle = load_vehicle(vehicle_name)
+    config, cal = load_controller(controller)
     settings = QtCore.QSettings("hstv-hil", "gui")
     kw: dict[str, object] = {"link_kind": args.controller, "bus": bus, "settings": settings}
+    if race is not None:
+        kw["race"] = race
+        kw["initial"] = course_start(race.course)
     if args.joystick:
         from hstv_hil.gui.joystick import Joystick, load_joystick_config
 
         kw["joystick"] = Joystick(load_joystick_config(args.joystick))
-    if args.drive:
+    if args.drive == "auto" and race is not None:
+        driver = load_driver("auto")
+        kw["script"] = auto_timeline(
+            vehicle, config, cal, race.course, driver, args.seconds or 60.0
+        )
+    elif args.drive:
         scenario = load_scenario(args.drive)
         seconds = args.seconds or scenario.duration_s
         kw["initial"] = scenario.initial_state()
         kw["script"] = _truncated(scenario.driver_timeline(vehicle), seconds)
+    if args.drive:
         kw["realtime"] = not args.screenshot  # a screenshot run goes as fast as it can
         kw["own_process"] = not args.screenshot
     window = MainWindow(vehicle, config, cal, **kw)  # type: ignore[arg-type]

@@ -11,6 +11,8 @@ import pyqtgraph as pg
 from PySide6 import QtCore
 
 from hstv_hil.model.params import VehicleParams
+from hstv_hil.race.plots import GATE_COLOURS
+from hstv_hil.scenarios.course import Course
 
 CAMERAS = ("follow", "fixed", "heading-up")
 PREVIEW_S = 4.0
@@ -69,6 +71,28 @@ class VehicleView(pg.PlotWidget):
         self.camera = "follow"
         self.setXRange(-30, 30)
         self.setYRange(-30, 30)
+
+    def show_course(self, course: Course) -> None:
+        """Lane edges, gates (coloured by kind) and cones, under the vehicle."""
+        for edge in course.edges():
+            if course.closed:
+                edge = np.vstack([edge, edge[:1]])
+            self.addItem(pg.PlotDataItem(edge[:, 0], edge[:, 1], pen=pg.mkPen("#95a5a6")))
+        for gate in course.gates:
+            xs, ys = zip(gate.left, gate.right, strict=True)
+            self.addItem(pg.PlotDataItem(xs, ys, pen=pg.mkPen(GATE_COLOURS[gate.kind], width=4)))
+        self.cones = pg.ScatterPlotItem(
+            course.cones[:, 0], course.cones[:, 1], size=7, brush=pg.mkBrush("#e67e22"), pen=None
+        )
+        self.addItem(self.cones)
+        for item in (self.trail, self.hull, self.nose, *self.track_items):
+            item.setZValue(10)  # the vehicle over the course
+
+    def mark_cones(self, hit: set[int]) -> None:
+        """Cones hit this lap drawn knocked over (grey)."""
+        n = len(self.cones.data)
+        brushes = [pg.mkBrush("#7f8c8d" if i in hit else "#e67e22") for i in range(n)]
+        self.cones.setBrush(brushes)
 
     def _place(self, shape: FloatArray, x: float, y: float, heading: float) -> FloatArray:
         c, s = math.cos(heading), math.sin(heading)

@@ -20,9 +20,10 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from hstv_hil.canbus.bus import BusConfig
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
-from hstv_hil.control.laws import LAW_NAMES
+from hstv_hil.control.laws import LAW_NAMES, SteeringLaw
 from hstv_hil.gui.instruments import Instruments, ScrollingPlots
 from hstv_hil.gui.joystick import Joystick
+from hstv_hil.gui.race import RaceDirector, RaceSetup
 from hstv_hil.gui.view import CAMERAS, VehicleView
 from hstv_hil.gui.wheel import SteeringWheel
 from hstv_hil.model.params import VehicleParams
@@ -64,10 +65,12 @@ class MainWindow(QtWidgets.QMainWindow):
         settings: QtCore.QSettings | None = None,
         own_process: bool = True,
         joystick: Joystick | None = None,
+        race: RaceSetup | None = None,
     ) -> None:
         super().__init__()
         self.setWindowTitle(f"hstv-hil - {vehicle.name}")
         self.vehicle, self.config, self.cal, self.bus = vehicle, config, calibration, bus
+        self.law = config.law
         self.settings = settings or QtCore.QSettings("hstv-hil", "gui")
         initial = initial or InitialState(gear="N")
         # The loop runs in a process of its own (realtime/process.py says why); a scripted
@@ -99,6 +102,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self._held: set[int] = set()
         self._build()
         self._restore()
+        self.race: RaceDirector | None = None
+        if race is not None:
+            self.race = RaceDirector(self, race.course, race.campaign, race.driver)
+            self._side.insertWidget(1, self.race.panel)
+            if race.campaign is not None:  # blind: the law is shown only as its letter
+                for action in self._law_actions:
+                    action.setVisible(False)
+            self.race.begin()
         self._last_redraw = time.monotonic()
         self.frames = 0
         self._timer = QtCore.QTimer(self)
@@ -134,7 +145,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.turn_button.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
         self.turn_button.toggled.connect(lambda on: self.session.set_driver(turn_in_place=on))
 
-        side = QtWidgets.QVBoxLayout()
+        side = self._side = QtWidgets.QVBoxLayout()
         side.addWidget(self.wheel, 3)
         pedals = QtWidgets.QHBoxLayout()
         for title, slider in (("accelerator", self.accel), ("brake", self.brake)):
@@ -171,7 +182,9 @@ class MainWindow(QtWidgets.QMainWindow):
         bar.addAction("Reset (Backspace)", self.reset)
         bar.addSeparator()
         self.link_box = self._combo(bar, "link", LINKS, self.link_kind, self.switch_link)
+        before = len(bar.actions())
         self.law_box = self._combo(bar, "law", LAW_NAMES, self.config.law.name, self.switch_law)
+        self._law_actions = bar.actions()[before:]
         self.camera_box = self._combo(bar, "camera", CAMERAS, self.view.camera, self._camera)
         self.record_box = QtWidgets.QCheckBox("record")
         self.record_box.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
@@ -223,14 +236,14 @@ class MainWindow(QtWidgets.QMainWindow):
             accelerator=self.accel.value() / 100, brake=self.brake.value() / 100
         )
 
-    def _controller(self, law_name: str) -> Controller:
-        return Controller(self.config.with_law(law_name), self.cal)
+    def _controller(self, law: str | SteeringLaw) -> Controller:
+        return Controller(self.config.with_law(law), self.cal)
 
-    def _relink(self, kind: str, law_name: str) -> None:
+    def _relink(self, kind: str, law: str | SteeringLaw) -> None:
         if isinstance(self.session, ProcessSession):
-            self.session.switch_link(kind, law_name)  # the child opens it (errors as events)
+            self.session.switch_link(kind, law)  # the child opens it (errors as events)
         else:
-            new = open_link(kind, self._controller(law_name), bus=self.bus)
+            new = open_link(kind, self._controller(law), bus=self.bus)
             old, self.link = self.link, new
             self.session.switch_controller(new.source)
             if old is not None:
@@ -239,7 +252,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def switch_link(self, kind: str) -> None:
         try:
-            self._relink(kind, self.law_box.currentText())
+            self._relink(kind, self.law)
         except Exception as exc:  # an adapter that is not there: say so, keep the old link
             self.statusBar().showMessage(f"cannot switch to {kind}: {exc}", 8000)
             self.link_box.blockSignals(True)
@@ -247,7 +260,12 @@ class MainWindow(QtWidgets.QMainWindow):
             self.link_box.blockSignals(False)
 
     def switch_law(self, law_name: str) -> None:
-        self._relink(self.link_kind, law_name)
+        self.set_law(self.config.with_law(law_name).law)
+
+    def set_law(self, law: SteeringLaw) -> None:
+        """Drive with this law from now on (a campaign's laws carry their own parameters)."""
+        self._relink(self.link_kind, law)
+        self.law = law
 
     def _camera(self, mode: str) -> None:
         self.view.camera = mode
@@ -262,7 +280,7 @@ class MainWindow(QtWidgets.QMainWindow):
             f"GUI run on {self.vehicle.name}",
             {"vehicle": self.vehicle, "controller": self.config, "calibration": self.cal},
             link=self.link_kind,
-            law=self.law_box.currentText(),
+            law=self.law.name,
         )
         self.session.start_recording([path], meta)
         self.statusBar().showMessage(f"recording to {path}", 5000)
@@ -362,6 +380,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._last_redraw = now
         batch = self.session.read_since(self._seq)
         self._seq = batch.last_seq
+        if self.race is not None:
+            self.race.feed(batch.rows)
         self._append(batch.rows[-TRAIL_TICKS:])
         if self._n:
             self._draw(self._buf[: self._n])

@@ -23,9 +23,11 @@ from pathlib import Path
 
 from hstv_hil import __version__
 from hstv_hil.config import ConfigError, build
+from hstv_hil.control.controller import load_controller
 from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.race.measures import HandlingMeasures
 from hstv_hil.race.timing import LapResult
+from hstv_hil.scenarios.course import load_course
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -315,6 +317,81 @@ class Campaign:
             (stint,),
         ).fetchone()
         return Rating(*row) if row else None
+
+
+def parse_laws(text: str, base: SteeringLaw) -> list[SteeringLaw]:
+    """``linear,progressive:centre_to_lock_ratio=3,hard-link`` -> laws: each the controller's
+    law (``base``, with its k_max, dead zone ...) renamed, with the parameters given."""
+    laws = []
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, *params = item.split(":")
+        table = dataclasses.asdict(base) | {"name": name}
+        for param in params:
+            key, sep, value = param.partition("=")
+            if not sep:
+                raise ConfigError(f"--laws {item!r}: parameters are key=value, got {param!r}")
+            try:
+                table[key] = float(value)
+            except ValueError:
+                raise ConfigError(f"--laws {item!r}: {key} = {value!r} is not a number") from None
+        laws.append(build(SteeringLaw, table, f"--laws {item}"))
+    if not laws:
+        raise ConfigError("--laws: give at least one law, e.g. linear,progressive,hard-link")
+    return laws
+
+
+def law_label(law: SteeringLaw, base: SteeringLaw) -> str:
+    """The law's name, with the parameters that differ from the controller's own law."""
+    changed = [
+        f"{f.name}={getattr(law, f.name):g}"
+        for f in dataclasses.fields(law)
+        if f.name != "name" and getattr(law, f.name) != getattr(base, f.name)
+    ]
+    return ":".join([law.name, *changed])
+
+
+def open_or_create(
+    path: Path,
+    *,
+    course: str | None,
+    laws: str | None,
+    laps: int | None,
+    controller: str | None,
+    vehicle: str = "hstv-18t",
+    seed: int | None = None,
+) -> Campaign:
+    """An existing campaign (whose settings the arguments given must match: None = not
+    given), or a new one (which needs the course and the laws)."""
+    if path.exists():
+        campaign = Campaign.open(path)
+        s = campaign.settings
+        base = load_controller(s.controller)[0].law
+        for flag, value, stored in (
+            ("--course", course, s.course),
+            ("--laps", laps, s.laps),
+            ("--controller-config", controller, s.controller),
+        ):
+            if value is not None and value != stored:
+                campaign.close()
+                raise ConfigError(f"{path}: the campaign has {flag} {stored}, not {value}")
+        if laws is not None and set(parse_laws(laws, base)) != set(campaign.laws.values()):
+            campaign.close()
+            raise ConfigError(f"{path}: the campaign compares other laws than --laws {laws}")
+        return campaign
+    if course is None or laws is None:
+        raise ConfigError(f"{path}: a new campaign needs --course and --laws")
+    load_course(course)  # a bad course fails before the file is made
+    controller = controller or "paper"
+    base = load_controller(controller)[0].law
+    return Campaign.create(
+        path,
+        course=course,
+        laws=parse_laws(laws, base),
+        laps=laps or 2,
+        controller=controller,
+        vehicle=vehicle,
+        seed=seed,
+    )
 
 
 def check_laws(laws: Sequence[SteeringLaw]) -> None:

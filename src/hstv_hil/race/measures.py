@@ -61,7 +61,7 @@ def handling_measures(
     return HandlingMeasures(
         path_deviation_rms_m=float(np.sqrt(np.mean(lateral_m**2))),
         path_deviation_max_m=float(np.max(np.abs(lateral_m))),
-        steering_reversals_per_min=steering_reversals(steering_deg) / duration_min,
+        steering_reversals_per_min=float(steering_reversals(steering_deg) / duration_min),
         steering_rate_rms_deg_s=float(np.sqrt(np.mean(rate**2))),
         lateral_accel_peak_m_s2=float(np.max(np.abs(lateral_accel_m_s2))),
         mean_speed_kmh=float(np.mean(speed_m_s)) * 3.6,

@@ -13,9 +13,8 @@ from typing import Any
 import numpy as np
 
 from hstv_hil.control.controller import load_controller
-from hstv_hil.race.campaign import CRITERIA, Campaign
+from hstv_hil.race.campaign import CRITERIA, Campaign, law_label
 from hstv_hil.race.plots import draw_course, law_colour
-from hstv_hil.race.runner import law_label
 from hstv_hil.race.stats import LawSummary, Place, rank_by_rating, rank_by_score, summarise
 from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import load_course

@@ -10,8 +10,10 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
+import numpy as np
+
 from hstv_hil.closedloop import ClosedLoop
-from hstv_hil.config import ConfigError, build
+from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import SteeringLaw
@@ -22,37 +24,7 @@ from hstv_hil.race.campaign import Campaign
 from hstv_hil.race.driver import AutoDriver, AutoDriverConfig
 from hstv_hil.race.timing import Footprint, LapResult, LapTimer
 from hstv_hil.scenarios.course import Course
-
-
-def parse_laws(text: str, base: SteeringLaw) -> list[SteeringLaw]:
-    """``linear,progressive:centre_to_lock_ratio=3,hard-link`` -> laws: each the controller's
-    law (``base``, with its k_max, dead zone ...) renamed, with the parameters given."""
-    laws = []
-    for item in filter(None, (part.strip() for part in text.split(","))):
-        name, *params = item.split(":")
-        table = dataclasses.asdict(base) | {"name": name}
-        for param in params:
-            key, sep, value = param.partition("=")
-            if not sep:
-                raise ConfigError(f"--laws {item!r}: parameters are key=value, got {param!r}")
-            try:
-                table[key] = float(value)
-            except ValueError:
-                raise ConfigError(f"--laws {item!r}: {key} = {value!r} is not a number") from None
-        laws.append(build(SteeringLaw, table, f"--laws {item}"))
-    if not laws:
-        raise ConfigError("--laws: give at least one law, e.g. linear,progressive,hard-link")
-    return laws
-
-
-def law_label(law: SteeringLaw, base: SteeringLaw) -> str:
-    """The law's name, with the parameters that differ from the controller's own law."""
-    changed = [
-        f"{f.name}={getattr(law, f.name):g}"
-        for f in dataclasses.fields(law)
-        if f.name != "name" and getattr(law, f.name) != getattr(base, f.name)
-    ]
-    return ":".join([law.name, *changed])
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline
 
 
 def course_start(course: Course) -> InitialState:
@@ -85,7 +57,7 @@ def run_stint(
     is seeded by ``seed`` and the lap number, so a stint replays exactly."""
     if course.config.gear not in vehicle.gear_names():
         raise ConfigError(f"course {course.name}: gear {course.config.gear!r} not in this vehicle")
-    config = dataclasses.replace(controller, law=law)
+    config = controller.with_law(law)
     loop = ClosedLoop(vehicle, Controller(config, calibration), gyro=gyro)
     auto = AutoDriver(course, driver, course.config.gear)
     footprint = Footprint.of(vehicle)
@@ -116,6 +88,44 @@ def run_stint(
             if on_lap is not None:
                 on_lap(lap)
     return results
+
+
+def auto_timeline(
+    vehicle: VehicleParams,
+    controller: ControllerConfig,
+    calibration: Calibration,
+    course: Course,
+    driver: AutoDriverConfig,
+    seconds: float,
+    *,
+    seed: int = 0,
+) -> DriverTimeline:
+    """What the automatic driver does on the course from its start for ``seconds``, as a
+    script (``hstv-hil gui --course C --drive auto``: a lock-step replay drives the same
+    path, since the plant and the controller are deterministic)."""
+    loop = ClosedLoop(vehicle, Controller(controller, calibration))
+    loop.reset(course_start(course))
+    auto = AutoDriver(course, driver, course.config.gear)
+    auto.reset(seed)
+    n = round(seconds / CONTROL_TICK_S)
+    steering, accelerator, brake = np.zeros(n), np.zeros(n), np.zeros(n)
+    for i in range(n):
+        st = loop.plant.state
+        controls = auto.step(st[S.X], st[S.Y], st[S.THETA], st[S.VX])
+        loop.tick(controls)
+        steering[i], accelerator[i], brake[i] = (
+            controls.steering_angle_deg,
+            controls.accelerator,
+            controls.brake,
+        )
+    return DriverTimeline(
+        t_s=np.arange(n, dtype=np.float64) * CONTROL_TICK_S,
+        accelerator=accelerator,
+        brake=brake,
+        steering_deg=steering,
+        turn_in_place=np.zeros(n, dtype=bool),
+        gear=(course.config.gear,) * n,
+    )
 
 
 def drive_campaign(

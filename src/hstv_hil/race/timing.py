@@ -103,8 +103,9 @@ class LapTimer:
         return t_s - self._lap.start_s if self._lap is not None else 0.0
 
     @property
-    def cones_this_lap(self) -> int:
-        return len(self._lap.cones) if self._lap is not None else 0
+    def cones_this_lap(self) -> set[int]:
+        """Indices of the cones hit in the running lap."""
+        return set(self._lap.cones) if self._lap is not None else set()
 
     def feed(
         self,

@@ -24,6 +24,7 @@ from hstv_hil.canbus.bus import BusConfig
 from hstv_hil.closedloop import DriverControls, check_controls
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
 from hstv_hil.realtime.clock import LatenessStats
@@ -49,7 +50,7 @@ class SessionSpec:
     script: DriverTimeline | None = None
 
 
-def _controller(spec: SessionSpec, law: str) -> Controller:
+def _controller(spec: SessionSpec, law: str | SteeringLaw) -> Controller:
     return Controller(spec.config.with_law(law), spec.calibration)
 
 
@@ -178,7 +179,7 @@ class ProcessSession:
     def reset(self, initial: InitialState | None = None) -> None:
         self._send("reset", initial or self.spec.initial)
 
-    def switch_link(self, kind: str, law: str) -> None:
+    def switch_link(self, kind: str, law: str | SteeringLaw) -> None:
         self.link_kind = kind
         self._send("switch_link", kind, law)
 

@@ -1,0 +1,275 @@
+"""Racing in the window: the course in the view, live lap timing, and a campaign's stints.
+
+``RaceDirector`` feeds the telemetry the window pulls (60 Hz) to a ``LapTimer``. With a
+campaign it runs the driver's stints in the driver's own order: it sets the law (shown only
+as its letter), puts the vehicle at the start, records every lap in the campaign file as the
+lap ends, and after the stint's last lap pauses and asks for the rating. An open course
+(slalom, lane change) puts the vehicle back at its start after each lap; a circuit runs its
+laps one after another. A reset (Backspace) in the middle of a lap records it as a DNF.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+from PySide6 import QtCore, QtWidgets
+
+from hstv_hil.race.campaign import Campaign, Rating
+from hstv_hil.race.runner import course_start
+from hstv_hil.race.timing import Footprint, LapResult, LapTimer, TimingEvent
+from hstv_hil.realtime.telemetry import COLUMN
+from hstv_hil.scenarios.course import Course
+
+if TYPE_CHECKING:
+    from hstv_hil.gui.window import MainWindow
+
+CRITERIA_TEXT = (
+    ("controllability", "Controllability (10 = always under control)"),
+    ("predictability", "Predictability (10 = did what I expected)"),
+    ("effort", "Effort (10 = effortless)"),
+)
+_C = COLUMN
+
+
+@dataclass(frozen=True)
+class RaceSetup:
+    """What ``hstv-hil gui --course C [--campaign F --driver NAME]`` races."""
+
+    course: Course
+    campaign: Campaign | None = None
+    driver: str | None = None
+
+
+class RatingDialog(QtWidgets.QDialog):
+    """1-10 on each criterion and a comment, for the stint just driven (law by letter)."""
+
+    def __init__(self, letter: str, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.setWindowTitle(f"Rate law {letter}")
+        form = QtWidgets.QFormLayout(self)
+        form.addRow(QtWidgets.QLabel(f"<b>How did law {letter} drive?</b>"))
+        self.scores: dict[str, QtWidgets.QSpinBox] = {}
+        for key, text in CRITERIA_TEXT:
+            box = QtWidgets.QSpinBox()
+            box.setRange(1, 10)
+            box.setValue(5)
+            box.setObjectName(key)
+            form.addRow(text, box)
+            self.scores[key] = box
+        self.comment = QtWidgets.QLineEdit()
+        self.comment.setPlaceholderText("what stood out (optional)")
+        form.addRow("Comment", self.comment)
+        buttons = QtWidgets.QDialogButtonBox()
+        buttons.addButton("Save rating", QtWidgets.QDialogButtonBox.ButtonRole.AcceptRole)
+        buttons.addButton("Later", QtWidgets.QDialogButtonBox.ButtonRole.RejectRole)
+        buttons.accepted.connect(self.accept)
+        buttons.rejected.connect(self.reject)
+        form.addRow(buttons)
+
+    def rating(self) -> Rating:
+        s = self.scores
+        return Rating(
+            s["controllability"].value(),
+            s["predictability"].value(),
+            s["effort"].value(),
+            self.comment.text().strip(),
+        )
+
+
+class RacePanel(QtWidgets.QGroupBox):
+    """Live timing: the stint, the lap, its time, splits, penalties, the laps so far."""
+
+    def __init__(self, course: Course) -> None:
+        super().__init__(f"race: {course.name}")
+        grid = QtWidgets.QGridLayout(self)
+        self.values: dict[str, QtWidgets.QLabel] = {}
+        for i, (key, title) in enumerate(
+            (("stint", "stint"), ("lap", "lap"), ("time", "time"), ("penalty", "penalties"))
+        ):
+            value = QtWidgets.QLabel("-")
+            value.setObjectName(key)
+            value.setStyleSheet("font-size: 14px; font-weight: bold;")
+            grid.addWidget(QtWidgets.QLabel(title), i, 0)
+            grid.addWidget(value, i, 1)
+            self.values[key] = value
+        self.laps = QtWidgets.QListWidget()
+        self.laps.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
+        self.laps.setMaximumHeight(90)
+        grid.addWidget(self.laps, 4, 0, 1, 2)
+
+
+class RaceDirector(QtCore.QObject):
+    def __init__(
+        self,
+        window: MainWindow,
+        course: Course,
+        campaign: Campaign | None = None,
+        driver: str | None = None,
+    ) -> None:
+        super().__init__(window)
+        self.window, self.course, self.campaign, self.driver = window, course, campaign, driver
+        self.panel = RacePanel(course)
+        self.timer = LapTimer(course, Footprint.of(window.vehicle))
+        self.letter: str | None = None
+        self.stint: int | None = None
+        self.lap_number = 1  # the next lap to be recorded
+        self.dialog: RatingDialog | None = None
+        self.finished = False
+        self._last_tick = -1.0
+        self._skip_until_reset = False
+        self._marked: set[int] = set()
+        self._t_s = 0.0  # simulated time of the last row
+        window.view.show_course(course)
+
+    # ---- stints ----
+    def begin(self) -> None:
+        """Free practice without a campaign; else the driver's next stint."""
+        if self.campaign is None:
+            self._show("stint", "practice (no campaign)")
+            self._to_start()
+            return
+        if self.driver is None:
+            raise ValueError("a campaign needs the driver's name")
+        self.campaign.add_driver(self.driver)
+        todo = self.campaign.next_stint(self.driver)
+        if todo is None:
+            self._done()
+            return
+        self.letter, self.lap_number = todo
+        self.stint = self.campaign.stint_id(self.driver, self.letter)
+        position = self.campaign.order(self.driver).index(self.letter) + 1
+        self._show("stint", f"law {self.letter} ({position} of {len(self.campaign.laws)})")
+        self.window.setWindowTitle(f"hstv-hil - {self.driver} - law {self.letter}")
+        self.window.set_law(self.campaign.laws[self.letter])
+        self.panel.laps.clear()
+        for lap in next(s for s in self.campaign.stints(self.driver) if s.id == self.stint).laps:
+            self._list(lap)
+        if self.lap_number > self.campaign.settings.laps:  # laps driven, rating missing
+            self._ask_rating()
+            return
+        self._to_start()
+        self.window.statusBar().showMessage(
+            f"{self.driver}: law {self.letter}, lap {self.lap_number} of "
+            f"{self.campaign.settings.laps}: F5 / Start, then drive",
+            10000,
+        )
+
+    def _to_start(self) -> None:
+        """The vehicle at the course's start at its speed, accelerator half down."""
+        self.window.session.reset(course_start(self.course))
+        self.window.set_gear(self.course.config.gear)
+        self.window.accel.setValue(50)
+        self.window.wheel.set_angle(0.0)
+        self.timer = LapTimer(self.course, self.timer.footprint)
+        # rows still on their way from before the reset are not this lap's; with no row
+        # seen yet there is nothing to skip (the first row will not look like a reset)
+        self._skip_until_reset = self._last_tick >= 0
+
+    def _ask_rating(self) -> None:
+        if self.window.session.running and not self.window.session.paused:
+            self.window.session.pause()
+        assert self.letter is not None
+        self.dialog = RatingDialog(self.letter, self.window)
+        self.dialog.accepted.connect(self._rated)
+        self.dialog.rejected.connect(self._rating_later)
+        self.dialog.open()
+
+    def _rated(self) -> None:
+        assert self.campaign is not None and self.stint is not None and self.dialog is not None
+        self.campaign.rate(self.stint, self.dialog.rating())
+        self.dialog = None
+        if self.window.session.paused:
+            self.window.session.resume()
+        self.begin()
+
+    def _rating_later(self) -> None:
+        self.dialog = None
+        self.window.statusBar().showMessage(
+            "not rated: reopen the campaign to rate this law and go on", 10000
+        )
+
+    def _done(self) -> None:
+        self.finished = True
+        self._show("stint", "all laws driven - thank you")
+        self.window.statusBar().showMessage(f"{self.driver}: every stint done", 10000)
+        if self.window.session.running and not self.window.session.paused:
+            self.window.session.pause()
+
+    # ---- telemetry ----
+    def feed(self, rows: npt.NDArray[np.float64]) -> None:
+        for row in rows:
+            tick = row[_C["tick"]]
+            if tick < self._last_tick:  # the session was reset
+                self._reset_seen(row[_C["t_s"]])
+            self._last_tick = tick
+            if self._skip_until_reset or self.dialog is not None or self.finished:
+                continue
+            for event in self.timer.feed(
+                float(row[_C["t_s"]]),
+                float(row[_C["x_m"]]),
+                float(row[_C["y_m"]]),
+                float(row[_C["heading_rad"]]),
+                float(row[_C["steering_angle_deg"]]),
+                float(row[_C["ay_m_s2"]]),
+                float(row[_C["vx_m_s"]]),
+            ):
+                self._event(event)
+                if self.dialog is not None or self._skip_until_reset:
+                    break
+        if rows.shape[0]:
+            self._t_s = float(rows[-1][_C["t_s"]])
+        self._show_live()
+
+    def _reset_seen(self, t_s: float) -> None:
+        if self._skip_until_reset:  # the reset we asked for
+            self._skip_until_reset = False
+            return
+        if self.timer.lap_running:  # the driver restarted in the middle of a lap: a DNF
+            self._lap_done(self.timer.abandon(t_s))
+        self.timer = LapTimer(self.course, self.timer.footprint)
+
+    def _event(self, event: TimingEvent) -> None:
+        if event.kind in ("lap", "dnf") and event.lap is not None:
+            self._lap_done(event.lap)
+            again = self.dialog is None and not self.finished and not self.window.scripted
+            if again and not self.course.closed:
+                self._to_start()  # an open course: back to the start for the next lap
+        elif event.kind in ("split", "gate-missed", "cone"):
+            self.window.statusBar().showMessage(event.text, 3000)
+
+    def _lap_done(self, lap: LapResult) -> None:
+        lap = dataclasses.replace(lap, lap=self.lap_number)
+        self._list(lap)
+        if self.campaign is None or self.stint is None:
+            self.lap_number += 1
+            return
+        self.campaign.record_lap(self.stint, lap)  # committed now: nothing lost on a crash
+        self.lap_number += 1
+        if self.lap_number > self.campaign.settings.laps:
+            self._ask_rating()
+
+    def _list(self, lap: LapResult) -> None:
+        dnf = "" if lap.finished else " DNF"
+        self.panel.laps.addItem(
+            f"lap {lap.lap}: {lap.lap_time_s:.2f} s + {lap.penalty_s:.1f} s "
+            f"({lap.cones_hit} cones, {lap.gates_missed} missed){dnf}"
+        )
+        self.panel.laps.scrollToBottom()
+
+    def _show(self, key: str, text: str) -> None:
+        self.panel.values[key].setText(text)
+
+    def _show_live(self) -> None:
+        total = self.campaign.settings.laps if self.campaign else None
+        self._show("lap", f"{self.lap_number}" + (f" of {total}" if total else ""))
+        running = self.timer.lap_running
+        self._show("time", f"{self.timer.lap_time(self._t_s):.2f} s" if running else "-")
+        hit = self.timer.cones_this_lap
+        self._show("penalty", f"{len(hit)} cones" if running else "-")
+        if hit != self._marked:
+            self.window.view.mark_cones(hit)
+            self._marked = hit

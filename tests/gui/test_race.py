@@ -1,0 +1,207 @@
+"""Racing in the window: a campaign's stints driven, rated and stored; a restart is a DNF;
+the window times a replayed lap exactly as the headless runner does."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import astuple
+from pathlib import Path
+
+import pytest
+from PySide6 import QtCore
+
+from hstv_hil.cli import main
+from hstv_hil.control.controller import load_controller
+from hstv_hil.control.laws import SteeringLaw
+from hstv_hil.gui.race import RaceSetup
+from hstv_hil.gui.window import MainWindow
+from hstv_hil.model.params import VehicleParams
+from hstv_hil.race.campaign import Campaign, Rating
+from hstv_hil.race.driver import AutoDriverConfig
+from hstv_hil.race.runner import auto_timeline, course_start, run_stint
+from hstv_hil.scenarios.course import load_course
+
+STRAIGHT = """
+name = "straight"
+gear = "3"
+speed_kmh = 25.0
+lane_width_m = 10.0
+segments = [{ straight_m = 120.0 }]
+gates = [{ kind = "start", at_m = 10.0 }, { kind = "finish", at_m = 50.0 }]
+"""
+LAWS = [SteeringLaw(name="linear"), SteeringLaw(name="hard-link", hard_link_h_at_lock=0.8)]
+
+
+@pytest.fixture
+def campaign_window(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> Iterator[tuple[MainWindow, Path]]:
+    course_file = tmp_path / "straight.toml"
+    course_file.write_text(STRAIGHT)
+    path = tmp_path / "c.sqlite"
+    campaign = Campaign.create(path, course=str(course_file), laws=LAWS, laps=2, seed=4)
+    course = load_course(str(course_file))
+    config, cal = load_controller("paper")
+    settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
+    w = MainWindow(
+        vehicle,
+        config,
+        cal,
+        race=RaceSetup(course, campaign, "anna"),
+        initial=course_start(course),
+        settings=settings,
+        realtime=False,
+        own_process=False,
+    )
+    qtbot.addWidget(w)  # type: ignore[attr-defined]
+    w.show()
+    yield w, path
+    w.close()
+    campaign.close()
+
+
+def rate(window: MainWindow, scores: tuple[int, int, int], comment: str) -> None:
+    dialog = window.race.dialog  # type: ignore[union-attr]
+    assert dialog is not None and dialog.isVisible()
+    for box, value in zip(dialog.scores.values(), scores, strict=True):
+        box.setValue(value)
+    dialog.comment.setText(comment)
+    dialog.accept()
+
+
+def test_campaign_stints_driven_rated_and_stored(
+    qtbot: object, campaign_window: tuple[MainWindow, Path]
+) -> None:
+    window, path = campaign_window
+    race = window.race
+    assert race is not None
+    order = Campaign.open(path).order("anna")
+    assert not any(a.isVisible() for a in window._law_actions)  # blind
+    for n, letter in enumerate(order):
+        assert f"law {letter}" in window.windowTitle()
+        assert window.law == Campaign.open(path).laws[letter]
+        window.start()
+        qtbot.waitUntil(lambda: race.dialog is not None, timeout=60_000)  # type: ignore[attr-defined]
+        assert window.session.paused
+        with Campaign.open(path) as c:  # committed before the driver rates
+            (stint,) = [s for s in c.stints("anna") if s.letter == letter]
+            assert [lap.lap for lap in stint.laps] == [1, 2] and stint.rating is None
+            for lap in stint.laps:  # 40 m between the gates, driven straight
+                v = lap.measures.mean_speed_kmh / 3.6
+                assert lap.finished and lap.lap_time_s * v == pytest.approx(40.0, rel=0.01)
+        rate(window, (8 - n, 7, 6), f"stint {n + 1}")
+    qtbot.waitUntil(lambda: race.finished, timeout=10_000)  # type: ignore[attr-defined]
+    with Campaign.open(path) as c:
+        stints = c.stints("anna")
+        assert [s.letter for s in stints] == order
+        assert [s.rating for s in stints] == [
+            Rating(8, 7, 6, "stint 1"),
+            Rating(7, 7, 6, "stint 2"),
+        ]
+        assert c.next_stint("anna") is None
+
+
+def test_restart_in_the_middle_of_a_lap_is_a_dnf(
+    qtbot: object, campaign_window: tuple[MainWindow, Path]
+) -> None:
+    window, path = campaign_window
+    race = window.race
+    assert race is not None
+    window.start()
+    qtbot.waitUntil(lambda: race.timer.lap_running, timeout=30_000)  # type: ignore[attr-defined]
+    window.reset()
+    qtbot.waitUntil(lambda: race.lap_number == 2, timeout=30_000)  # type: ignore[attr-defined]
+    with Campaign.open(path) as c:
+        (stint,) = c.stints("anna")
+        assert [lap.finished for lap in stint.laps] == [False]
+
+
+def test_window_times_a_replayed_lap_as_the_headless_runner(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> None:
+    course = load_course("slalom")
+    config, cal = load_controller("paper")
+    quiet = AutoDriverConfig(steering_noise_deg=0.0)
+    (headless,) = run_stint(vehicle, config, cal, config.law, course, 1, quiet)
+    script = auto_timeline(vehicle, config, cal, course, quiet, 36.0)
+    settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
+    w = MainWindow(
+        vehicle,
+        config,
+        cal,
+        race=RaceSetup(course),
+        initial=course_start(course),
+        script=script,
+        settings=settings,
+        realtime=False,
+        own_process=False,
+    )
+    qtbot.addWidget(w)  # type: ignore[attr-defined]
+    w.show()
+    w.start()
+    assert w.race is not None
+    qtbot.waitUntil(lambda: len(w.race.timer.laps) == 1, timeout=60_000)  # type: ignore[attr-defined, union-attr]
+    (lap,) = w.race.timer.laps
+    assert lap.lap_time_s == pytest.approx(headless.lap_time_s, abs=1e-9)
+    assert astuple(lap.measures) == pytest.approx(astuple(headless.measures), rel=1e-9)
+    assert w.race.panel.laps.count() == 1
+    w.close()
+
+
+def test_gui_course_screenshot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    png = tmp_path / "race.png"
+    argv = [
+        "gui",
+        "--course",
+        "double-lane-change",
+        "--drive",
+        "auto",
+        "--seconds",
+        "8",
+        "--screenshot",
+        str(png),
+    ]
+    assert main(argv) == 0
+    assert png.stat().st_size > 20_000 and "800 ticks" in capsys.readouterr().out
+
+
+def test_campaign_with_the_loop_in_its_own_process_in_real_time(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> None:
+    """What a driver runs: the Session in a child process, paced on the wall clock; the law
+    of each stint goes to the child as a whole SteeringLaw (with its parameters)."""
+    course_file = tmp_path / "short.toml"
+    course_file.write_text(STRAIGHT.replace("at_m = 50.0", "at_m = 25.0"))
+    path = tmp_path / "c.sqlite"
+    campaign = Campaign.create(path, course=str(course_file), laws=LAWS, laps=1, seed=2)
+    course = load_course(str(course_file))
+    config, cal = load_controller("paper")
+    settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
+    w = MainWindow(
+        vehicle,
+        config,
+        cal,
+        race=RaceSetup(course, campaign, "ben"),
+        initial=course_start(course),
+        settings=settings,
+    )
+    qtbot.addWidget(w)  # type: ignore[attr-defined]
+    w.show()
+    race = w.race
+    assert race is not None
+    try:
+        w.start()
+        for n in range(2):
+            qtbot.waitUntil(lambda: race.dialog is not None, timeout=30_000)  # type: ignore[attr-defined]
+            rate(w, (5, 5 + n, 5), "")
+        qtbot.waitUntil(lambda: race.finished, timeout=10_000)  # type: ignore[attr-defined]
+    finally:
+        w.close()
+        campaign.close()
+    with Campaign.open(path) as c:
+        stints = c.stints("ben")
+        assert [len(s.laps) for s in stints] == [1, 1] and all(s.rating for s in stints)
+        for s in stints:  # 15 m between the gates in real time
+            lap = s.laps[0]
+            v = lap.measures.mean_speed_kmh / 3.6
+            assert lap.finished and lap.lap_time_s * v == pytest.approx(15.0, rel=0.02)
