@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -156,3 +157,31 @@ def test_existing_campaign_refuses_other_settings(
     )
     assert main(["race", "run", "--course", "circuit", "--campaign", path]) == 2
     assert "the campaign has --course slalom, not circuit" in capsys.readouterr().err
+
+
+def test_learning_the_steering_ratio_follows_a_law_with_another_gain(
+    vehicle: VehicleParams,
+) -> None:
+    """A linear law with half the curvature per degree (k_max 0.05 1/m): the driver that
+    learns its ratio keeps closer to the lane on a 40 m circle than the one with the fixed
+    ratio of the default law, which settles on a wider circle."""
+    course = lay_out(
+        CourseConfig(
+            name="ring",
+            closed=True,
+            gear="2",
+            speed_kmh=20.0,
+            segments=(Segment(arc_radius_m=40.0, angle_deg=360.0),),
+            gates=(Gate(kind="start-finish", at_m=120.0),),
+        )
+    )
+    config, cal = load_controller("paper")
+    soft = dataclasses.replace(config.law, k_max_1_m=0.05)
+    fixed = dataclasses.replace(QUIET, adapt_time_constant_s=0.0)
+    deviation = {
+        name: run_stint(vehicle, config, cal, soft, course, 2, driver)[1].measures
+        for name, driver in (("fixed", fixed), ("learning", QUIET))
+    }
+    assert (
+        deviation["learning"].path_deviation_rms_m < 0.5 * deviation["fixed"].path_deviation_rms_m
+    )

@@ -319,7 +319,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     else:
         if args.steps < 100:
             raise ConfigError(f"--steps {args.steps}: must be >= 100")
+        from hstv_hil.race.bench import bench_race
+
         result = bench_plant(vehicle, load_scenario("s-manoeuvre"), steps=args.steps)
+        result = {**result, **bench_race(vehicle)}
     if args.json:
         print(json.dumps(result))
     else:

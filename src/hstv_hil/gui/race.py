@@ -269,7 +269,8 @@ class RaceDirector(QtCore.QObject):
         running = self.timer.lap_running
         self._show("time", f"{self.timer.lap_time(self._t_s):.2f} s" if running else "-")
         hit = self.timer.cones_this_lap
-        self._show("penalty", f"{len(hit)} cones" if running else "-")
+        cones = f"{len(hit)} cone" + ("" if len(hit) == 1 else "s")
+        self._show("penalty", cones if running else "-")
         if hit != self._marked:
             self.window.view.mark_cones(hit)
             self._marked = hit

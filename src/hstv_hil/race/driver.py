@@ -14,6 +14,12 @@ Speed: the target is the course's speed, lowered to sqrt(a_y / |k|) for the shar
 within ``preview_s`` ahead; a PI on the speed error sets the accelerator, the brake acts
 when the vehicle is more than 0.5 m/s too fast.
 
+Learning: a driver learns how much the vehicle turns for a turn of the wheel. With
+``adapt_time_constant_s`` > 0 the ratio is the wheel angle over the curvature the vehicle
+is seen to make (yaw rate / speed), low-pass filtered with that time constant (starting
+from ``steering_ratio_deg_m``); without it the fixed ratio favours the law whose ratio it
+happens to equal (the linear law's, at the defaults).
+
 Imprecision: a human never steers the same lap twice. The wheel gets a random
 (Ornstein-Uhlenbeck) error of ``steering_noise_deg`` standard deviation and
 ``noise_time_constant_s``, seeded per lap, so repeated laps differ as a driver's would and a
@@ -51,7 +57,10 @@ class AutoDriverConfig:
     speed_gain_per_m_s: float = spec("1/(m/s)", ge=0, default=0.15)
     speed_integral_per_m: float = spec("1/m", ge=0, default=0.05)
     brake_gain_per_m_s: float = spec("1/(m/s)", ge=0, default=0.3)
-    steering_noise_deg: float = spec("deg", ge=0, default=0.5, doc="0 = exactly repeatable")
+    adapt_time_constant_s: float = spec(
+        "s", ge=0, default=2.0, doc="learning the steering ratio; 0 = fixed ratio"
+    )
+    steering_noise_deg: float = spec("deg", ge=0, default=0.2, doc="0 = exactly repeatable")
     noise_time_constant_s: float = spec("s", gt=0, default=0.5)
 
 
@@ -65,6 +74,12 @@ class AutoDriver:
         self.course = course
         self.config = config
         self.gear = gear
+        # the sharpest bend within the preview from each lane sample, once for the course
+        top = course.config.speed_kmh / 3.6
+        n = max(int(max(config.preview_s * top, 10.0) / SAMPLE_M), 1)
+        k = np.abs(course.curvature_1_m)
+        k = np.concatenate([k, k[: n - 1]] if course.closed else [k, np.full(n - 1, k[-1])])
+        self._k_ahead = np.lib.stride_tricks.sliding_window_view(k, n).max(axis=1)
         self.reset()
 
     def reset(self, seed: int = 0) -> None:
@@ -77,8 +92,11 @@ class AutoDriver:
         self._wheel = 0.0
         self._throttle_integral = 0.5
         self._index: int | None = None
+        self._ratio = self.config.steering_ratio_deg_m
 
-    def step(self, x: float, y: float, heading: float, speed: float) -> DriverControls:
+    def step(
+        self, x: float, y: float, heading: float, speed: float, yaw_rate: float = 0.0
+    ) -> DriverControls:
         cfg, course = self.config, self.course
         self._index, station, _ = course.locate(x, y, self._index)
         lookahead = max(cfg.lookahead_min_m, cfg.lookahead_s * abs(speed))
@@ -87,7 +105,8 @@ class AutoDriver:
         distance = max(math.hypot(tx - x, ty - y), 1e-3)
         k_wanted = 2.0 * math.sin(bearing) / distance
         lock = cfg.steering_max_deg
-        target = max(-lock, min(cfg.steering_ratio_deg_m * k_wanted, lock))
+        self._learn_ratio(speed, yaw_rate)
+        target = max(-lock, min(self._ratio * k_wanted, lock))
         self._pending.append(target)
         delayed = self._pending.popleft()
         step = cfg.steering_rate_deg_s * CONTROL_TICK_S
@@ -98,6 +117,21 @@ class AutoDriver:
         return DriverControls(
             steering_angle_deg=wheel, accelerator=accelerator, brake=brake, gear=self.gear
         )
+
+    def _learn_ratio(self, speed: float, yaw_rate: float) -> None:
+        """The wheel angle per curvature the vehicle is seen to make, learnt slowly, as a
+        driver learns a vehicle: only while turning clearly, and within 1/4..4 x the
+        configured ratio."""
+        cfg = self.config
+        if cfg.adapt_time_constant_s == 0.0 or abs(speed) < 1.0:
+            return
+        k_seen = yaw_rate / speed
+        if abs(k_seen) < 0.005 or abs(self._wheel) < 2.0 or k_seen * self._wheel <= 0:
+            return
+        a = CONTROL_TICK_S / cfg.adapt_time_constant_s
+        nominal = cfg.steering_ratio_deg_m
+        ratio = self._ratio + a * (self._wheel / k_seen - self._ratio)
+        self._ratio = min(max(ratio, 0.25 * nominal), 4.0 * nominal)
 
     def _ou_step(self, x: float) -> float:
         """One tick of an Ornstein-Uhlenbeck process with the configured SD and time constant."""
@@ -113,14 +147,9 @@ class AutoDriver:
         return self.course.index_at(station)
 
     def _speed(self, station: float, speed: float) -> tuple[float, float]:
-        cfg, course = self.config, self.course
-        top = course.config.speed_kmh / 3.6
-        preview = max(cfg.preview_s * top, 10.0)
-        n = int(preview / SAMPLE_M)
-        i0 = course.index_at(station)
-        idx = np.arange(i0, i0 + n)
-        idx = idx % course.xy.shape[0] if course.closed else idx[idx < course.xy.shape[0]]
-        k_max = float(np.max(np.abs(course.curvature_1_m[idx]))) if idx.size else 0.0
+        cfg = self.config
+        top = self.course.config.speed_kmh / 3.6
+        k_max = float(self._k_ahead[self.course.index_at(station)])
         target = min(top, math.sqrt(cfg.lateral_accel_m_s2 / k_max)) if k_max > 1e-6 else top
         error = target - speed
         self._throttle_integral = min(

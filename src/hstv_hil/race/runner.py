@@ -72,7 +72,7 @@ def run_stint(
         budget_s = course.length_m / 1.0 + laps_this_run * course.config.time_limit_s
         st = loop.plant.state
         while len(timer.laps) < laps_this_run and loop.t_s < budget_s:
-            controls = auto.step(st[S.X], st[S.Y], st[S.THETA], st[S.VX])
+            controls = auto.step(st[S.X], st[S.Y], st[S.THETA], st[S.VX], st[S.WZ])
             loop.tick(controls)
             st, ay = loop.plant.state, loop.plant.aux[A.AY]
             pose = (st[S.X], st[S.Y], st[S.THETA])
@@ -111,7 +111,7 @@ def auto_timeline(
     steering, accelerator, brake = np.zeros(n), np.zeros(n), np.zeros(n)
     for i in range(n):
         st = loop.plant.state
-        controls = auto.step(st[S.X], st[S.Y], st[S.THETA], st[S.VX])
+        controls = auto.step(st[S.X], st[S.Y], st[S.THETA], st[S.VX], st[S.WZ])
         loop.tick(controls)
         steering[i], accelerator[i], brake[i] = (
             controls.steering_angle_deg,

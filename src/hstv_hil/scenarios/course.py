@@ -157,7 +157,7 @@ class Course:
 
     def index_at(self, station_m: float) -> int:
         s = station_m % self.length_m if self.closed else station_m
-        return int(np.clip(round(s / SAMPLE_M), 0, self.xy.shape[0] - 1))
+        return min(max(round(s / SAMPLE_M), 0), int(self.xy.shape[0]) - 1)
 
     def start_pose(self) -> tuple[float, float, float]:
         """x, y, heading where the vehicle starts (station 0)."""
@@ -168,14 +168,20 @@ class Course:
         for within 40 m of ``hint`` (where the path crosses or touches itself, the nearest
         point of the whole course may belong to another part of the lap)."""
         n = self.xy.shape[0]
+        window = int(40.0 / SAMPLE_M)
         if hint is None:
-            idx = np.arange(n)
+            lo, hi = 0, n
         else:
-            window = int(40.0 / SAMPLE_M)
-            idx = np.arange(hint - window, hint + window + 1)
-            idx = idx % n if self.closed else idx[(idx >= 0) & (idx < n)]
-        d2 = (self.xy[idx, 0] - x) ** 2 + (self.xy[idx, 1] - y) ** 2
-        i = int(idx[int(np.argmin(d2))])
+            lo, hi = hint - window, hint + window + 1
+            if not self.closed:
+                lo, hi = max(lo, 0), min(hi, n)
+        if lo >= 0 and hi <= n:  # a slice (a view): the common case, and cheap
+            near = self.xy[lo:hi]
+            i = lo + int(np.argmin((near[:, 0] - x) ** 2 + (near[:, 1] - y) ** 2))
+        else:  # the window wraps round a circuit's start
+            idx = np.arange(lo, hi) % n
+            d2 = (self.xy[idx, 0] - x) ** 2 + (self.xy[idx, 1] - y) ** 2
+            i = int(idx[int(np.argmin(d2))])
         th = self.heading_rad[i]
         dx, dy = x - self.xy[i, 0], y - self.xy[i, 1]
         along = dx * math.cos(th) + dy * math.sin(th)
