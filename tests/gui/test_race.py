@@ -32,14 +32,20 @@ gates = [{ kind = "start", at_m = 10.0 }, { kind = "finish", at_m = 50.0 }]
 LAWS = [SteeringLaw(name="linear"), SteeringLaw(name="hard-link", hard_link_h_at_lock=0.8)]
 
 
-@pytest.fixture
-def campaign_window(
-    qtbot: object, vehicle: VehicleParams, tmp_path: Path
-) -> Iterator[tuple[MainWindow, Path]]:
-    course_file = tmp_path / "straight.toml"
-    course_file.write_text(STRAIGHT)
+def campaign_window_for(
+    qtbot: object,
+    vehicle: VehicleParams,
+    tmp_path: Path,
+    *,
+    course_text: str,
+    laps: int,
+    driver: str,
+    **window: object,
+) -> tuple[MainWindow, Campaign, Path]:
+    course_file = tmp_path / "course.toml"
+    course_file.write_text(course_text)
     path = tmp_path / "c.sqlite"
-    campaign = Campaign.create(path, course=str(course_file), laws=LAWS, laps=2, seed=4)
+    campaign = Campaign.create(path, course=str(course_file), laws=LAWS, laps=laps, seed=4)
     course = load_course(str(course_file))
     config, cal = load_controller("paper")
     settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
@@ -47,14 +53,31 @@ def campaign_window(
         vehicle,
         config,
         cal,
-        race=RaceSetup(course, campaign, "anna"),
+        race=RaceSetup(course, campaign, driver),
         initial=course_start(course),
         settings=settings,
-        realtime=False,
-        own_process=False,
+        **window,  # type: ignore[arg-type]
     )
     qtbot.addWidget(w)  # type: ignore[attr-defined]
     w.show()
+    return w, campaign, path
+
+
+@pytest.fixture
+def campaign_window(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> Iterator[tuple[MainWindow, Path]]:
+    """Lock-step, in this process: deterministic and as fast as the machine goes."""
+    w, campaign, path = campaign_window_for(
+        qtbot,
+        vehicle,
+        tmp_path,
+        course_text=STRAIGHT,
+        laps=2,
+        driver="anna",
+        realtime=False,
+        own_process=False,
+    )
     yield w, path
     w.close()
     campaign.close()
@@ -170,23 +193,14 @@ def test_campaign_with_the_loop_in_its_own_process_in_real_time(
 ) -> None:
     """What a driver runs: the Session in a child process, paced on the wall clock; the law
     of each stint goes to the child as a whole SteeringLaw (with its parameters)."""
-    course_file = tmp_path / "short.toml"
-    course_file.write_text(STRAIGHT.replace("at_m = 50.0", "at_m = 25.0"))
-    path = tmp_path / "c.sqlite"
-    campaign = Campaign.create(path, course=str(course_file), laws=LAWS, laps=1, seed=2)
-    course = load_course(str(course_file))
-    config, cal = load_controller("paper")
-    settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
-    w = MainWindow(
+    w, campaign, path = campaign_window_for(
+        qtbot,
         vehicle,
-        config,
-        cal,
-        race=RaceSetup(course, campaign, "ben"),
-        initial=course_start(course),
-        settings=settings,
+        tmp_path,
+        course_text=STRAIGHT.replace("at_m = 50.0", "at_m = 25.0"),
+        laps=1,
+        driver="ben",
     )
-    qtbot.addWidget(w)  # type: ignore[attr-defined]
-    w.show()
     race = w.race
     assert race is not None
     try:
@@ -205,3 +219,32 @@ def test_campaign_with_the_loop_in_its_own_process_in_real_time(
             lap = s.laps[0]
             v = lap.measures.mean_speed_kmh / 3.6
             assert lap.finished and lap.lap_time_s * v == pytest.approx(15.0, rel=0.02)
+
+
+def test_rating_later_stops_timing_and_reopening_asks_again(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> None:
+    w, campaign, path = campaign_window_for(
+        qtbot,
+        vehicle,
+        tmp_path,
+        course_text=STRAIGHT,
+        laps=1,
+        driver="anna",
+        realtime=False,
+        own_process=False,
+    )
+    race = w.race
+    assert race is not None
+    w.start()
+    qtbot.waitUntil(lambda: race.dialog is not None, timeout=60_000)  # type: ignore[attr-defined]
+    race.dialog.reject()  # type: ignore[union-attr]
+    assert race.finished
+    w.session.resume()
+    qtbot.wait(500)  # type: ignore[attr-defined]
+    w.close()
+    campaign.close()
+    with Campaign.open(path) as c:
+        (stint,) = c.stints("anna")
+        assert len(stint.laps) == 1 and stint.rating is None  # nothing more recorded
+        assert c.next_stint("anna") == (stint.letter, 2)  # the rating is still wanted

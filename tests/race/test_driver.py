@@ -15,9 +15,23 @@ from hstv_hil.model.params import VehicleParams
 from hstv_hil.race.campaign import law_label, parse_laws
 from hstv_hil.race.driver import AutoDriver, AutoDriverConfig
 from hstv_hil.race.runner import run_stint
-from hstv_hil.scenarios.course import CourseConfig, Gate, Segment, lay_out, load_course
+from hstv_hil.scenarios.course import Course, CourseConfig, Gate, Segment, lay_out, load_course
 
 QUIET = AutoDriverConfig(steering_noise_deg=0.0)
+
+
+def ring(radius_m: float) -> Course:
+    """A closed circle driven at 20 km/h in 2nd gear."""
+    return lay_out(
+        CourseConfig(
+            name="ring",
+            closed=True,
+            gear="2",
+            speed_kmh=20.0,
+            segments=(Segment(arc_radius_m=radius_m, angle_deg=360.0),),
+            gates=(Gate(kind="start-finish", at_m=120.0),),
+        )
+    )
 
 
 def test_reaction_delay_and_steering_rate_limit() -> None:
@@ -47,16 +61,7 @@ def test_steady_circle_matches_kinematics(vehicle: VehicleParams) -> None:
     the law gives less curvature than the driver's ratio expects), the peak lateral
     acceleration ~ v^2 / R, and the centre stays within 0.5 m of the lane."""
     r = 40.0
-    course = lay_out(
-        CourseConfig(
-            name="ring",
-            closed=True,
-            gear="2",
-            speed_kmh=20.0,
-            segments=(Segment(arc_radius_m=r, angle_deg=360.0),),
-            gates=(Gate(kind="start-finish", at_m=120.0),),
-        )
-    )
+    course = ring(r)
     config, cal = load_controller("paper")
     (_, second) = run_stint(vehicle, config, cal, config.law, course, 2, QUIET)
     v = second.measures.mean_speed_kmh / 3.6
@@ -165,16 +170,7 @@ def test_learning_the_steering_ratio_follows_a_law_with_another_gain(
     """A linear law with half the curvature per degree (k_max 0.05 1/m): the driver that
     learns its ratio keeps closer to the lane on a 40 m circle than the one with the fixed
     ratio of the default law, which settles on a wider circle."""
-    course = lay_out(
-        CourseConfig(
-            name="ring",
-            closed=True,
-            gear="2",
-            speed_kmh=20.0,
-            segments=(Segment(arc_radius_m=40.0, angle_deg=360.0),),
-            gates=(Gate(kind="start-finish", at_m=120.0),),
-        )
-    )
+    course = ring(40.0)
     config, cal = load_controller("paper")
     soft = dataclasses.replace(config.law, k_max_1_m=0.05)
     fixed = dataclasses.replace(QUIET, adapt_time_constant_s=0.0)

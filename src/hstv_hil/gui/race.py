@@ -187,7 +187,11 @@ class RaceDirector(QtCore.QObject):
         self.begin()
 
     def _rating_later(self) -> None:
+        """No more timing in this window (the stint's laps are done): reopening the campaign
+        asks for the rating again and goes on."""
         self.dialog = None
+        self.finished = True
+        self._show("stint", f"law {self.letter}: not rated")
         self.window.statusBar().showMessage(
             "not rated: reopen the campaign to rate this law and go on", 10000
         )

@@ -411,9 +411,3 @@ def _transaction(db: sqlite3.Connection) -> Iterator[None]:
         db.execute("ROLLBACK")
         raise
     db.execute("COMMIT")
-
-
-def iter_laps(campaign: Campaign) -> Iterator[tuple[Stint, LapResult]]:
-    for stint in campaign.stints():
-        for lap in stint.laps:
-            yield stint, lap

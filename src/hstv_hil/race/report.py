@@ -59,24 +59,27 @@ def _strip(ax: Any, laws: list[LawSummary], key: Callable[[LapResult], float], l
     ax.grid(axis="y", alpha=0.3)
 
 
-def _times_figure(laws: list[LawSummary]) -> str:
+def _strips_figure(
+    laws: list[LawSummary], panels: tuple[tuple[Callable[[LapResult], float], str], ...]
+) -> str:
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
-    _strip(axes[0], laws, lambda lap: lap.lap_time_s, "lap time, s")
-    _strip(axes[1], laws, lambda lap: lap.penalty_s, "penalties, s")
-    _strip(axes[2], laws, lambda lap: lap.total_s, "lap time + penalties, s")
+    fig, axes = plt.subplots(1, len(panels), figsize=(11, 3.2))
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        _strip(ax, laws, key, label)
     fig.tight_layout()
     return _png(fig)
 
 
-def _penalty_figure(laws: list[LawSummary]) -> str:
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.0))
-    _strip(axes[0], laws, lambda lap: lap.cones_hit, "cones hit per lap")
-    _strip(axes[1], laws, lambda lap: lap.gates_missed, "gates missed per lap")
-    _strip(axes[2], laws, lambda lap: lap.off_course_s, "time off the course per lap, s")
-    fig.tight_layout()
-    return _png(fig)
+TIME_PANELS: tuple[tuple[Callable[[LapResult], float], str], ...] = (
+    (lambda lap: lap.lap_time_s, "lap time, s"),
+    (lambda lap: lap.penalty_s, "penalties, s"),
+    (lambda lap: lap.total_s, "lap time + penalties, s"),
+)
+PENALTY_PANELS: tuple[tuple[Callable[[LapResult], float], str], ...] = (
+    (lambda lap: lap.cones_hit, "cones hit per lap"),
+    (lambda lap: lap.gates_missed, "gates missed per lap"),
+    (lambda lap: lap.off_course_s, "time off the course per lap, s"),
+)
 
 
 def _measure(name: str) -> Callable[[LapResult], float]:
@@ -220,8 +223,8 @@ def write_report(campaign: Campaign, out: Path) -> None:
         )
     parts += [
         "<h2>Lap times and penalties</h2>",
-        f'<img alt="lap times" src="{_times_figure(laws)}">',
-        f'<img alt="penalties" src="{_penalty_figure(laws)}">',
+        f'<img alt="lap times" src="{_strips_figure(laws, TIME_PANELS)}">',
+        f'<img alt="penalties" src="{_strips_figure(laws, PENALTY_PANELS)}">',
         "<h2>Handling measures</h2><p class=note>Every lap a dot, the mean a bar "
         "(docs/races.md defines each).</p>",
         f'<img alt="handling measures" src="{_measures_figure(laws)}">',
