@@ -224,3 +224,13 @@ def test_gui_without_a_display_runs_headless(
     assert main(["gui"]) == 0
     assert "no display here: running headless" in capsys.readouterr().err
     assert (tmp_path / "run.csv").stat().st_size > 100_000 and (tmp_path / "run.png").exists()
+
+
+def test_gui_campaign_without_a_display_says_how_to_race_headless(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM"):
+        monkeypatch.delenv(var, raising=False)
+    assert main(["gui", "--campaign", str(tmp_path / "c.sqlite")]) == 2
+    assert "hstv-hil race run --campaign" in capsys.readouterr().err
+    assert not (tmp_path / "c.sqlite").exists()

@@ -272,6 +272,11 @@ def _no_display() -> bool:
 
 
 def cmd_gui(args: argparse.Namespace) -> int:
+    if args.campaign is not None and not args.screenshot and _no_display():
+        raise ConfigError(
+            "no display here: people drive a campaign in the window; headless, the automatic "
+            f"driver drives it: hstv-hil race run --campaign {args.campaign}"
+        )
     if not (args.screenshot or args.bench) and _no_display():
         print(
             "hstv-hil: no display here: running headless instead (the steered S-manoeuvre, "
