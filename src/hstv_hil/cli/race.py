@@ -79,6 +79,7 @@ def cmd_race_run(args: argparse.Namespace) -> int:
                 "driver": driver.name,
                 "controller": s.controller,
                 "campaign": str(args.campaign) if args.campaign else None,
+                "seed": s.seed,
                 "laws": [
                     {
                         "letter": letter,
@@ -110,6 +111,18 @@ def _print_table(result: dict[str, Any]) -> None:
                 f" {m['path_deviation_rms_m']:5.2f} {m['steering_reversals_per_min']:7.1f}"
                 f" {m['lateral_accel_peak_m_s2']:7.2f}"
             )
+    print("mean per law (hstv-hil race report draws them with confidence intervals):")
+    for law in result["laws"]:
+        laps = law["laps"]
+        if not laps:
+            continue
+        total = sum(lap["total_s"] for lap in laps) / len(laps)
+        cones = sum(lap["cones_hit"] for lap in laps) / len(laps)
+        dev = sum(lap["measures"]["path_deviation_rms_m"] for lap in laps) / len(laps)
+        print(
+            f"  {law['letter']} {law['law']:26s} total {total:7.2f} s, {cones:.1f} cones a lap,"
+            f" path deviation {dev:.2f} m RMS, {len(laps)} laps"
+        )
 
 
 def cmd_race_report(args: argparse.Namespace) -> int:

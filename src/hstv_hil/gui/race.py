@@ -50,6 +50,7 @@ class RatingDialog(QtWidgets.QDialog):
     def __init__(self, letter: str, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
         self.setWindowTitle(f"Rate law {letter}")
+        self.setMinimumWidth(520)
         form = QtWidgets.QFormLayout(self)
         form.addRow(QtWidgets.QLabel(f"<b>How did law {letter} drive?</b>"))
         self.scores: dict[str, QtWidgets.QSpinBox] = {}
@@ -269,7 +270,12 @@ class RaceDirector(QtCore.QObject):
 
     def _show_live(self) -> None:
         total = self.campaign.settings.laps if self.campaign else None
-        self._show("lap", f"{self.lap_number}" + (f" of {total}" if total else ""))
+        if total is None:
+            self._show("lap", f"{self.lap_number}")
+        elif self.lap_number > total:
+            self._show("lap", f"all {total} driven")
+        else:
+            self._show("lap", f"{self.lap_number} of {total}")
         running = self.timer.lap_running
         self._show("time", f"{self.timer.lap_time(self._t_s):.2f} s" if running else "-")
         hit = self.timer.cones_this_lap

@@ -69,6 +69,7 @@ class VehicleView(pg.PlotWidget):
         legend.addItem(self.required, "required curvature, next 4 s")
         legend.addItem(self.actual, "actual curvature, next 4 s")
         self.camera = "follow"
+        self.course_range: tuple[float, float, float, float] | None = None
         self.setXRange(-30, 30)
         self.setYRange(-30, 30)
 
@@ -87,6 +88,15 @@ class VehicleView(pg.PlotWidget):
         self.addItem(self.cones)
         for item in (self.trail, self.hull, self.nose, *self.track_items):
             item.setZValue(10)  # the vehicle over the course
+        (x0, y0), (x1, y1) = course.xy.min(axis=0), course.xy.max(axis=0)
+        self.course_range = (x0 - 10, x1 + 10, y0 - 10, y1 + 10)
+
+    def frame_course(self) -> None:
+        """The whole course in view (the fixed camera, when a course is shown)."""
+        if self.course_range is not None:
+            x0, x1, y0, y1 = self.course_range
+            self.setXRange(x0, x1)
+            self.setYRange(y0, y1)
 
     def mark_cones(self, hit: set[int]) -> None:
         """Cones hit this lap drawn knocked over (grey)."""

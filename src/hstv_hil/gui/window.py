@@ -269,6 +269,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _camera(self, mode: str) -> None:
         self.view.camera = mode
+        if mode == "fixed":
+            self.view.frame_course()
 
     def set_recording(self, on: bool) -> None:
         if not on:

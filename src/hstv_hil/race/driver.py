@@ -100,7 +100,7 @@ class AutoDriver:
         cfg, course = self.config, self.course
         self._index, station, _ = course.locate(x, y, self._index)
         lookahead = max(cfg.lookahead_min_m, cfg.lookahead_s * abs(speed))
-        tx, ty = course.xy[self._ahead(station + lookahead)]
+        tx, ty = self._target(station + lookahead)
         bearing = math.atan2(ty - y, tx - x) - heading
         distance = max(math.hypot(tx - x, ty - y), 1e-3)
         k_wanted = 2.0 * math.sin(bearing) / distance
@@ -141,10 +141,16 @@ class AutoDriver:
         a = math.exp(-CONTROL_TICK_S / cfg.noise_time_constant_s)
         return a * x + cfg.steering_noise_deg * math.sqrt(1 - a * a) * self._rng.standard_normal()
 
-    def _ahead(self, station: float) -> int:
-        if not self.course.closed:
-            station = min(station, self.course.length_m)
-        return self.course.index_at(station)
+    def _target(self, station: float) -> tuple[float, float]:
+        """The lane-centre point at ``station``; past an open lane's end, straight on."""
+        course = self.course
+        beyond = station - course.length_m
+        if course.closed or beyond <= 0.0:
+            x, y = course.xy[course.index_at(station)]
+            return float(x), float(y)
+        th = float(course.heading_rad[-1])
+        x, y = course.xy[-1]
+        return float(x) + beyond * math.cos(th), float(y) + beyond * math.sin(th)
 
     def _speed(self, station: float, speed: float) -> tuple[float, float]:
         cfg = self.config
