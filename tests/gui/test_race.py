@@ -248,3 +248,26 @@ def test_rating_later_stops_timing_and_reopening_asks_again(
         (stint,) = c.stints("anna")
         assert len(stint.laps) == 1 and stint.rating is None  # nothing more recorded
         assert c.next_stint("anna") == (stint.letter, 2)  # the rating is still wanted
+
+
+def test_campaign_refuses_a_real_ecus_own_law(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [
+        "gui",
+        "--campaign",
+        str(tmp_path / "c.sqlite"),
+        "--course",
+        "slalom",
+        "--laws",
+        "linear",
+        "--controller",
+        "can",
+        "--interface",
+        "virtual",
+        "--channel",
+        "x",
+    ]
+    assert main(argv) == 2
+    assert "steers with its own law" in capsys.readouterr().err
+    assert not (tmp_path / "c.sqlite").exists()

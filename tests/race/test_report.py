@@ -103,3 +103,38 @@ def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "Laws (unblinded)" in page and "hard-link" in page and "linear" in page
     assert page.count("<tr>") > 8  # laws, rankings, every lap
     assert "against the next" in page
+
+
+def test_people_and_the_automatic_driver_are_ranked_apart(tmp_path: Path) -> None:
+    path = tmp_path / "c.sqlite"
+    assert (
+        main(
+            [
+                "race",
+                "run",
+                "--course",
+                "slalom",
+                "--laws",
+                "linear,hard-link",
+                "--laps",
+                "2",
+                "--campaign",
+                str(path),
+                "--seed",
+                "9",
+            ]
+        )
+        == 0
+    )
+    with Campaign.open(path) as c:
+        c.add_driver("anna")
+        for letter, t in (("A", 40.0), ("B", 41.0)):
+            stint = c.stint_id("anna", letter)
+            c.record_lap(stint, lap(1, t))
+            c.record_lap(stint, lap(2, t + 0.5))
+    out = tmp_path / "r.html"
+    assert main(["race", "report", str(path), "--out", str(out)]) == 0
+    page = out.read_text()
+    assert "Objective, people (anna)" in page and "Objective, the automatic driver (auto)" in page
+    people = page.split("Objective, people (anna)")[1].split("</table>")[0]
+    assert "42.75 ± " in people  # anna's A: (40 + 40.5) / 2 + 2.5 s penalties a lap

@@ -43,6 +43,11 @@ def _pump(app: QtWidgets.QApplication, seconds: float) -> None:
 
 
 def _race(args: argparse.Namespace) -> RaceSetup | None:
+    if args.campaign is not None and args.controller == "can":
+        raise ConfigError(
+            "--campaign with --controller can: the ECU on the bus steers with its own law, so "
+            "the campaign's laws would not be the ones driven; use in-process or virtual-ecu"
+        )
     if args.campaign is not None:
         campaign = open_or_create(
             args.campaign,

@@ -208,10 +208,17 @@ def write_report(campaign: Campaign, out: Path) -> None:
         "confidence interval; Welch's t-test against the next law), and by the drivers' "
         'overall rating (paired t-test across the drivers who rated both). "Not separated": '
         "the data cannot tell the two apart at the 5 % level.</p>",
-        "<h3>Objective: lap time + penalties, s (lower is better)</h3>",
-        _ranking_table(rank_by_score(laws), names, "mean ± CI, s"),
-        "<h3>Subjective: overall rating (higher is better)</h3>",
     ]
+    automatic = [d for d in drivers if campaign.is_automatic(d)]
+    for group, who in (("people", humans), ("the automatic driver", automatic)):
+        places = rank_by_score(summarise(campaign, set(who)))
+        if places:  # ranked apart: a model's laps are not a person's
+            parts += [
+                f"<h3>Objective, {group} ({html.escape(', '.join(who))}): lap time + "
+                "penalties, s (lower is better)</h3>",
+                _ranking_table(places, names, "mean ± CI, s"),
+            ]
+    parts.append("<h3>Subjective: overall rating (higher is better)</h3>")
     rating_places = rank_by_rating(laws)
     if rating_places:
         parts.append(_ranking_table(rating_places, names, "mean ± CI"))
@@ -225,8 +232,8 @@ def write_report(campaign: Campaign, out: Path) -> None:
         "<h2>Lap times and penalties</h2>",
         f'<img alt="lap times" src="{_strips_figure(laws, TIME_PANELS)}">',
         f'<img alt="penalties" src="{_strips_figure(laws, PENALTY_PANELS)}">',
-        "<h2>Handling measures</h2><p class=note>Every lap a dot, the mean a bar "
-        "(docs/races.md defines each).</p>",
+        "<h2>Handling measures</h2><p class=note>Every lap of every driver a dot, the mean a "
+        "bar (docs/races.md defines each).</p>",
         f'<img alt="handling measures" src="{_measures_figure(laws)}">',
         "<h2>Paths on the course</h2>",
         f'<img alt="paths" src="{_paths_figure(campaign, laws)}">',

@@ -71,9 +71,10 @@ class Place:
     versus_next: str  # how it compares with the law ranked after it
 
 
-def summarise(campaign: Campaign) -> list[LawSummary]:
+def summarise(campaign: Campaign, drivers: set[str] | None = None) -> list[LawSummary]:
+    """Per law, the laps and ratings of ``drivers`` (all when None)."""
     out = []
-    stints = campaign.stints()
+    stints = [s for s in campaign.stints() if drivers is None or s.driver in drivers]
     for letter in sorted(campaign.laws):
         mine = [s for s in stints if s.letter == letter]
         ratings = {
