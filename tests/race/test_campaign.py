@@ -173,3 +173,26 @@ def test_file_is_plain_sqlite(tmp_path: Path) -> None:
     db = sqlite3.connect(tmp_path / "c.sqlite")
     assert db.execute("SELECT count(*) FROM laps").fetchone() == (1,)
     assert db.execute("SELECT value FROM meta WHERE key = 'course'").fetchone() == ("slalom",)
+
+
+def test_the_campaign_keeps_its_own_copy_of_the_course(tmp_path: Path) -> None:
+    course_file = tmp_path / "mine.toml"
+    text = (
+        'name = "mine"\nsegments = [{ straight_m = 100.0 }]\n'
+        'gates = [{ kind = "start", at_m = 10.0 }, { kind = "finish", at_m = 90.0 }]\n'
+    )
+    course_file.write_text(text)
+    with Campaign.create(tmp_path / "c.sqlite", course=str(course_file), laws=LAWS, laps=1):
+        pass
+    course_file.write_text(text.replace("at_m = 90.0", "at_m = 50.0"))  # edited later
+    course_file.rename(tmp_path / "moved.toml")
+    with Campaign.open(tmp_path / "c.sqlite") as c:
+        assert [g.at_m for g in c.course().gates] == [10.0, 90.0]
+
+
+def test_a_person_cannot_take_the_automatic_drivers_name(tmp_path: Path) -> None:
+    with Campaign.create(tmp_path / "c.sqlite", course="slalom", laws=LAWS, laps=1) as c:
+        c.add_driver("auto", automatic=True)
+        with pytest.raises(ConfigError, match="automatic driver's"):
+            c.add_driver("auto")
+        c.add_driver("auto", automatic=True)  # the same again is fine

@@ -49,7 +49,7 @@ def cmd_race_run(args: argparse.Namespace) -> int:
             s = campaign.settings
             vehicle = load_vehicle(s.vehicle)
             config, calibration = load_controller(s.controller)
-            course = load_course(s.course)
+            course = campaign.course()
             labels = {k: law_label(law, config.law) for k, law in campaign.laws.items()}
 
             def progress(letter: str, lap: LapResult) -> None:

@@ -65,7 +65,7 @@ def _race(args: argparse.Namespace) -> RaceSetup | None:
                 campaign.close()
                 raise ConfigError("--campaign: no driver's name given")
             driver = name.strip()
-        return RaceSetup(load_course(campaign.settings.course), campaign, driver)
+        return RaceSetup(campaign.course(), campaign, driver)
     if args.course is not None:
         return RaceSetup(load_course(args.course))
     return None

@@ -27,7 +27,7 @@ from hstv_hil.control.controller import load_controller
 from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.race.measures import HandlingMeasures
 from hstv_hil.race.timing import LapResult
-from hstv_hil.scenarios.course import load_course
+from hstv_hil.scenarios.course import Course, course_from_text, course_text
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -92,7 +92,7 @@ class Stint:
 
 @dataclass(frozen=True)
 class Settings:
-    course: str
+    course: str  # the name given; the layout is the copy in the file (Campaign.course)
     laps: int
     seed: int
     controller: str
@@ -111,6 +111,7 @@ class Campaign:
             controller=meta["controller"],
             vehicle=meta["vehicle"],
         )
+        self._course_text = meta["course_toml"]
         self.laws = {
             letter: build(SteeringLaw, json.loads(law), f"{path}: law {letter}")
             for letter, law in db.execute("SELECT letter, law FROM laws ORDER BY letter")
@@ -149,6 +150,7 @@ class Campaign:
         if path.exists():
             raise ConfigError(f"{path}: exists already (open it, or choose a new file)")
         check_laws(laws)
+        text = course_text(course)
         if not 1 <= laps <= 100:
             raise ConfigError(f"laps = {laps}: must be 1 to 100")
         seed = random.SystemRandom().randrange(1 << 31) if seed is None else seed
@@ -159,6 +161,7 @@ class Campaign:
         with _transaction(db):
             meta = {
                 "course": course,
+                "course_toml": text,
                 "laps": str(laps),
                 "seed": str(seed),
                 "controller": controller,
@@ -176,6 +179,11 @@ class Campaign:
             )
         return cls(path, db)
 
+    def course(self) -> Course:
+        """The course as it was when the campaign began (its own copy: editing the course
+        file later changes nothing here)."""
+        return course_from_text(self._course_text, f"{self.path}: course {self.settings.course}")
+
     def close(self) -> None:
         self._db.close()
 
@@ -190,6 +198,10 @@ class Campaign:
         name = name.strip()
         if not name:
             raise ConfigError("driver name: must not be empty")
+        row = self._db.execute("SELECT automatic FROM drivers WHERE name = ?", (name,)).fetchone()
+        if row is not None and bool(row[0]) != automatic:
+            kind = "the automatic driver" if row[0] else "a person"
+            raise ConfigError(f"driver {name!r}: that name is {kind}'s here; choose another")
         with _transaction(self._db):
             self._db.execute(
                 "INSERT OR IGNORE INTO drivers VALUES (?, ?, ?)", (name, int(automatic), _now())
@@ -380,7 +392,6 @@ def open_or_create(
         return campaign
     if course is None or laws is None:
         raise ConfigError(f"{path}: a new campaign needs --course and --laws")
-    load_course(course)  # a bad course fails before the file is made
     controller = controller or "paper"
     base = load_controller(controller)[0].law
     return Campaign.create(

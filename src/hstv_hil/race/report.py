@@ -17,7 +17,6 @@ from hstv_hil.race.campaign import CRITERIA, Campaign, law_label
 from hstv_hil.race.plots import draw_course, law_colour
 from hstv_hil.race.stats import LawSummary, Place, rank_by_rating, rank_by_score, summarise
 from hstv_hil.race.timing import LapResult
-from hstv_hil.scenarios.course import load_course
 from hstv_hil.verify.plots import _pyplot
 
 MEASURE_PLOTS: tuple[tuple[str, str], ...] = (
@@ -117,7 +116,7 @@ def _ratings_figure(laws: list[LawSummary]) -> str:
 
 def _paths_figure(campaign: Campaign, laws: list[LawSummary]) -> str:
     plt = _pyplot()
-    course = load_course(campaign.settings.course)
+    course = campaign.course()
     n = len(laws)
     span = np.ptp(course.xy, axis=0) + 20
     cols = n if span[0] < 1.5 * span[1] else 1
@@ -187,7 +186,7 @@ def write_report(campaign: Campaign, out: Path) -> None:
     base = load_controller(s.controller)[0].law
     names = {k: law_label(law, base) for k, law in campaign.laws.items()}
     laws = summarise(campaign)
-    course = load_course(s.course)
+    course = campaign.course()
     drivers = campaign.drivers()
     humans = [d for d in drivers if not campaign.is_automatic(d)]
     parts = [

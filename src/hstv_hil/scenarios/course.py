@@ -17,6 +17,7 @@ heading, and has one ``start-finish`` gate; an open one has one ``start`` and on
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -302,3 +303,18 @@ def _gate(course: Course, g: Gate, i: int, source: str) -> GateGeometry:
 def load_course(name_or_path: str) -> Course:
     path = resolve("courses", name_or_path)
     return lay_out(build(CourseConfig, read_toml(path), str(path)), str(path))
+
+
+def course_text(name_or_path: str) -> str:
+    """The course file's text (a campaign keeps its own copy)."""
+    path = resolve("courses", name_or_path)
+    load_course(name_or_path)  # a bad course fails here, with its file named
+    return path.read_text(encoding="utf-8")
+
+
+def course_from_text(text: str, source: str) -> Course:
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+    return lay_out(build(CourseConfig, table, source), source)
