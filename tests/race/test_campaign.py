@@ -196,3 +196,25 @@ def test_a_person_cannot_take_the_automatic_drivers_name(tmp_path: Path) -> None
         with pytest.raises(ConfigError, match="automatic driver's"):
             c.add_driver("auto")
         c.add_driver("auto", automatic=True)  # the same again is fine
+
+
+def test_the_campaign_keeps_the_controller_and_vehicle_it_began_with(tmp_path: Path) -> None:
+    shipped = Path(__file__).resolve().parents[2] / "configs"
+    controller = tmp_path / "ctl.toml"
+    controller.write_text((shipped / "controller" / "paper.toml").read_text())
+    vehicle = tmp_path / "veh.toml"
+    vehicle.write_text((shipped / "vehicle" / "hstv-18t.toml").read_text())
+    with Campaign.create(
+        tmp_path / "c.sqlite",
+        course="slalom",
+        laws=LAWS,
+        laps=1,
+        controller=str(controller),
+        vehicle=str(vehicle),
+    ) as c:
+        before = c.controller(), c.vehicle()
+    controller.write_text("this file is gone")  # retuned (here: broken) after the campaign began
+    vehicle.unlink()
+    with Campaign.open(tmp_path / "c.sqlite") as c:
+        assert (c.controller(), c.vehicle()) == before
+        assert c.vehicle().body.mass_kg == 18700.0

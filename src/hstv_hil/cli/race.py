@@ -11,8 +11,6 @@ from pathlib import Path
 from typing import Any
 
 from hstv_hil.config import ConfigError
-from hstv_hil.control.controller import load_controller
-from hstv_hil.model.params import load_vehicle
 from hstv_hil.race.campaign import Campaign, law_label, open_or_create
 from hstv_hil.race.driver import AutoDriverConfig, load_driver
 from hstv_hil.race.runner import drive_campaign
@@ -47,8 +45,8 @@ def cmd_race_run(args: argparse.Namespace) -> int:
         )
         with campaign:
             s = campaign.settings
-            vehicle = load_vehicle(s.vehicle)
-            config, calibration = load_controller(s.controller)
+            vehicle = campaign.vehicle()
+            config, calibration = campaign.controller()
             course = campaign.course()
             labels = {k: law_label(law, config.law) for k, law in campaign.laws.items()}
 

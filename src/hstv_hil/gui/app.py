@@ -78,12 +78,11 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
     existing = QtWidgets.QApplication.instance()
     app = existing if isinstance(existing, QtWidgets.QApplication) else QtWidgets.QApplication([])
     race = _race(args)
-    controller = args.controller_config or "paper"
-    vehicle_name = args.vehicle
-    if race is not None and race.campaign is not None:
-        controller, vehicle_name = race.campaign.settings.controller, race.campaign.settings.vehicle
-    vehicle = load_vehicle(vehicle_name)
-    config, cal = load_controller(controller)
+    if race is not None and race.campaign is not None:  # as it was when the campaign began
+        vehicle, (config, cal) = race.campaign.vehicle(), race.campaign.controller()
+    else:
+        vehicle = load_vehicle(args.vehicle)
+        config, cal = load_controller(args.controller_config or "paper")
     settings = QtCore.QSettings("hstv-hil", "gui")
     kw: dict[str, object] = {"link_kind": args.controller, "bus": bus, "settings": settings}
     if race is not None:

@@ -23,8 +23,10 @@ from pathlib import Path
 
 from hstv_hil import __version__
 from hstv_hil.config import ConfigError, build
-from hstv_hil.control.controller import load_controller
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import ControllerConfig, load_controller
 from hstv_hil.control.laws import SteeringLaw
+from hstv_hil.model.params import VehicleParams, load_vehicle
 from hstv_hil.race.measures import HandlingMeasures
 from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import Course, course_from_text, course_text
@@ -112,6 +114,9 @@ class Campaign:
             vehicle=meta["vehicle"],
         )
         self._course_text = meta["course_toml"]
+        self._configs = {
+            k: json.loads(meta[k]) for k in ("controller_json", "calibration_json", "vehicle_json")
+        }
         self.laws = {
             letter: build(SteeringLaw, json.loads(law), f"{path}: law {letter}")
             for letter, law in db.execute("SELECT letter, law FROM laws ORDER BY letter")
@@ -151,6 +156,12 @@ class Campaign:
             raise ConfigError(f"{path}: exists already (open it, or choose a new file)")
         check_laws(laws)
         text = course_text(course)
+        config, calibration = load_controller(controller)
+        configs = {  # kept whole: retuning a config later changes nothing here
+            "controller_json": json.dumps(dataclasses.asdict(config)),
+            "calibration_json": json.dumps(dataclasses.asdict(calibration)),
+            "vehicle_json": json.dumps(dataclasses.asdict(load_vehicle(vehicle))),
+        }
         if not 1 <= laps <= 100:
             raise ConfigError(f"laps = {laps}: must be 1 to 100")
         seed = random.SystemRandom().randrange(1 << 31) if seed is None else seed
@@ -162,6 +173,7 @@ class Campaign:
             meta = {
                 "course": course,
                 "course_toml": text,
+                **configs,
                 "laps": str(laps),
                 "seed": str(seed),
                 "controller": controller,
@@ -183,6 +195,18 @@ class Campaign:
         """The course as it was when the campaign began (its own copy: editing the course
         file later changes nothing here)."""
         return course_from_text(self._course_text, f"{self.path}: course {self.settings.course}")
+
+    def controller(self) -> tuple[ControllerConfig, Calibration]:
+        """The controller and its calibration as they were when the campaign began."""
+        c = self._configs
+        return (
+            build(ControllerConfig, c["controller_json"], f"{self.path}: controller"),
+            build(Calibration, c["calibration_json"], f"{self.path}: calibration"),
+        )
+
+    def vehicle(self) -> VehicleParams:
+        """The simulated vehicle as it was when the campaign began."""
+        return build(VehicleParams, self._configs["vehicle_json"], f"{self.path}: vehicle")
 
     def close(self) -> None:
         self._db.close()
@@ -377,7 +401,7 @@ def open_or_create(
     if path.exists():
         campaign = Campaign.open(path)
         s = campaign.settings
-        base = load_controller(s.controller)[0].law
+        base = campaign.controller()[0].law
         for flag, value, stored in (
             ("--course", course, s.course),
             ("--laps", laps, s.laps),

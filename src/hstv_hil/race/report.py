@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from hstv_hil.control.controller import load_controller
 from hstv_hil.race.campaign import CRITERIA, Campaign, law_label
 from hstv_hil.race.plots import draw_course, law_colour
 from hstv_hil.race.stats import LawSummary, Place, rank_by_rating, rank_by_score, summarise
@@ -183,7 +182,7 @@ def _laps_table(campaign: Campaign) -> str:
 
 def write_report(campaign: Campaign, out: Path) -> None:
     s = campaign.settings
-    base = load_controller(s.controller)[0].law
+    base = campaign.controller()[0].law
     names = {k: law_label(law, base) for k, law in campaign.laws.items()}
     laws = summarise(campaign)
     course = campaign.course()
