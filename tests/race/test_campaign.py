@@ -218,3 +218,21 @@ def test_the_campaign_keeps_the_controller_and_vehicle_it_began_with(tmp_path: P
     with Campaign.open(tmp_path / "c.sqlite") as c:
         assert (c.controller(), c.vehicle()) == before
         assert c.vehicle().body.mass_kg == 18700.0
+
+
+def test_status_says_who_has_driven_what(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hstv_hil.cli import main
+
+    path = tmp_path / "c.sqlite"
+    with Campaign.create(path, course="slalom", laws=LAWS, laps=2, seed=1) as c:
+        c.add_driver("anna")
+        first = c.order("anna")[0]
+        stint = c.stint_id("anna", first)
+        c.record_lap(stint, lap(1))
+        c.record_lap(stint, lap(2))
+    assert main(["race", "status", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"1. law {first}: 2/2 laps, not rated" in out
+    assert f"next: rate law {first}" in out

@@ -31,6 +31,7 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "run": race.cmd_race_run,
             "report": race.cmd_race_report,
             "course": race.cmd_race_course,
+            "status": race.cmd_race_status,
         }[args.race_command]
     return {
         "simulate": batch.cmd_simulate,

@@ -196,6 +196,8 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     rep = race_sub.add_parser("report", help="write a campaign's HTML report with plots")
     rep.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
     rep.add_argument("--out", type=Path, help="HTML file (default: beside the campaign)")
+    st = race_sub.add_parser("status", help="who has driven what in a campaign, what is next")
+    st.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
     crs = race_sub.add_parser("course", help="describe a course, draw it")
     crs.add_argument("course", help="course name (configs/courses) or a .toml path")
     crs.add_argument("--png", type=Path, help="draw it to this PNG")

@@ -150,3 +150,27 @@ def cmd_race_course(args: argparse.Namespace) -> int:
         course_figure(course, args.png)
         print(f"wrote {args.png}")
     return 0
+
+
+def cmd_race_status(args: argparse.Namespace) -> int:
+    """Who has driven what: per driver, each stint's laps and rating, and what is next."""
+    with Campaign.open(args.campaign) as campaign:
+        s = campaign.settings
+        print(
+            f"{args.campaign}: course {s.course}, {len(campaign.laws)} laws, {s.laps} laps each,"
+            f" controller {s.controller}"
+        )
+        for driver in campaign.drivers():
+            kind = " (automatic)" if campaign.is_automatic(driver) else ""
+            print(f"  {driver}{kind}")
+            for st in campaign.stints(driver):
+                rated = "rated" if st.rating else ("-" if kind else "not rated")
+                print(f"    {st.position}. law {st.letter}: {len(st.laps)}/{s.laps} laps, {rated}")
+            todo = campaign.next_stint(driver)
+            if todo is None:
+                print("    done")
+            elif todo[1] > s.laps:
+                print(f"    next: rate law {todo[0]}")
+            else:
+                print(f"    next: law {todo[0]}, lap {todo[1]}")
+    return 0

@@ -134,11 +134,18 @@ class Campaign:
     def open(cls, path: Path) -> Campaign:
         if not path.exists():
             raise ConfigError(f"{path}: no such campaign file")
+        db = cls._connect(path)
         try:
-            db = cls._connect(path)
             return cls(path, db)
-        except (sqlite3.DatabaseError, KeyError) as exc:
+        except sqlite3.DatabaseError as exc:
+            db.close()
             raise ConfigError(f"{path}: not a race campaign ({exc})") from None
+        except KeyError as exc:
+            db.close()
+            raise ConfigError(
+                f"{path}: not a race campaign of this hstv-hil ({__version__}): its meta table "
+                f"has no {exc}"
+            ) from None
 
     @classmethod
     def create(
