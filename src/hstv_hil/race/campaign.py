@@ -124,18 +124,17 @@ class Campaign:
 
     # ---- opening ----
     @staticmethod
-    def _connect(path: Path) -> sqlite3.Connection:
-        db = sqlite3.connect(path, isolation_level=None)  # explicit transactions below
-        db.execute("PRAGMA synchronous = FULL")
+    def _configure(db: sqlite3.Connection) -> None:
+        db.execute("PRAGMA synchronous = FULL")  # a commit is on the disk when it returns
         db.execute("PRAGMA foreign_keys = ON")
-        return db
 
     @classmethod
     def open(cls, path: Path) -> Campaign:
         if not path.exists():
             raise ConfigError(f"{path}: no such campaign file")
-        db = cls._connect(path)
+        db = sqlite3.connect(path, isolation_level=None)
         try:
+            cls._configure(db)
             return cls(path, db)
         except sqlite3.DatabaseError as exc:
             db.close()
@@ -174,7 +173,8 @@ class Campaign:
         seed = random.SystemRandom().randrange(1 << 31) if seed is None else seed
         shuffled = list(laws)
         random.Random(seed).shuffle(shuffled)  # the letters say nothing of the order given
-        db = cls._connect(path)
+        db = sqlite3.connect(path, isolation_level=None)  # explicit transactions below
+        cls._configure(db)
         db.executescript(SCHEMA)
         with _transaction(db):
             meta = {
