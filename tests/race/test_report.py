@@ -61,27 +61,16 @@ def test_one_value_each_is_never_separated(tmp_path: Path) -> None:
         assert all("too few values" in p.versus_next for p in places[:-1])
 
 
-def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def auto_campaign(tmp_path: Path) -> Path:
+    """A campaign the automatic driver has driven: 2 laws x 2 laps of the slalom."""
     path = tmp_path / "c.sqlite"
-    assert (
-        main(
-            [
-                "race",
-                "run",
-                "--course",
-                "slalom",
-                "--laws",
-                "linear,hard-link",
-                "--laps",
-                "2",
-                "--campaign",
-                str(path),
-                "--seed",
-                "9",
-            ]
-        )
-        == 0
-    )
+    argv = ["race", "run", "--course", "slalom", "--laws", "linear,hard-link", "--laps", "2"]
+    assert main([*argv, "--campaign", str(path), "--seed", "9"]) == 0
+    return path
+
+
+def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = auto_campaign(tmp_path)
     with Campaign.open(path) as c:  # two people rate what the automatic driver drove
         for driver, scores in (("anna", (6, 4)), ("ben", (7, 5))):
             c.add_driver(driver)
@@ -106,26 +95,7 @@ def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 
 def test_people_and_the_automatic_driver_are_ranked_apart(tmp_path: Path) -> None:
-    path = tmp_path / "c.sqlite"
-    assert (
-        main(
-            [
-                "race",
-                "run",
-                "--course",
-                "slalom",
-                "--laws",
-                "linear,hard-link",
-                "--laps",
-                "2",
-                "--campaign",
-                str(path),
-                "--seed",
-                "9",
-            ]
-        )
-        == 0
-    )
+    path = auto_campaign(tmp_path)
     with Campaign.open(path) as c:
         c.add_driver("anna")
         for letter, t in (("A", 40.0), ("B", 41.0)):
