@@ -236,3 +236,18 @@ def test_status_says_who_has_driven_what(
     out = capsys.readouterr().out
     assert f"1. law {first}: 2/2 laps, not rated" in out
     assert f"next: rate law {first}" in out
+
+
+def test_a_failed_creation_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import hstv_hil.race.campaign as campaign_module
+
+    def broken() -> str:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(campaign_module, "_now", broken)
+    path = tmp_path / "c.sqlite"
+    with pytest.raises(OSError, match="disk full"):
+        Campaign.create(path, course="slalom", laws=LAWS, laps=1)
+    assert not path.exists()
+    monkeypatch.undo()
+    Campaign.create(path, course="slalom", laws=LAWS, laps=1).close()  # a retry works

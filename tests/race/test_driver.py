@@ -44,7 +44,7 @@ def test_reaction_delay_and_steering_rate_limit() -> None:
             gates=(Gate(kind="start", at_m=1), Gate(kind="finish", at_m=150)),
         )
     )
-    driver = AutoDriver(course, QUIET, "3")
+    driver = AutoDriver(course, QUIET)
     angles = [driver.step(50.0, -3.0, 0.0, 7.0).steering_angle_deg for _ in range(60)]
     assert angles[:20] == [0.0] * 20
     lookahead = 8.0  # max(8 m, 1 s x 7 m/s)
@@ -181,3 +181,11 @@ def test_learning_the_steering_ratio_follows_a_law_with_another_gain(
     assert (
         deviation["learning"].path_deviation_rms_m < 0.5 * deviation["fixed"].path_deviation_rms_m
     )
+
+
+def test_the_shipped_driver_file_is_the_documented_default() -> None:
+    """configs/drivers/auto.toml documents every parameter; `race run` and `gui --drive auto`
+    read it: it must say what the defaults say, or the two would drift apart."""
+    from hstv_hil.race.driver import load_driver
+
+    assert load_driver("auto") == AutoDriverConfig()

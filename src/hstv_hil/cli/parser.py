@@ -63,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
         "run", help="run a scenario through the real-time Session (paced or lock-step)"
     )
     run.add_argument("scenario", help="a scenario the controller can drive (steering_deg)")
-    run.add_argument("--vehicle", default="hstv-18t")
+    run.add_argument(
+        "--vehicle", default="hstv-18t", help="new campaign: the vehicle (a campaign keeps its own)"
+    )
     run.add_argument(
         "--realtime",
         action="store_true",
@@ -182,11 +184,17 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     )
     run.add_argument("--laps", type=int, help="laps per law (2)")
     run.add_argument("--driver", default="auto", help="auto (the only headless driver)")
-    run.add_argument("--driver-config", help="automatic driver: configs/drivers name or path")
+    run.add_argument(
+        "--driver-config",
+        default="auto",
+        help="the automatic driver's parameters: configs/drivers name or a .toml path (auto)",
+    )
     run.add_argument(
         "--campaign", type=Path, help="store in this SQLite file; an existing one is resumed"
     )
-    run.add_argument("--vehicle", default="hstv-18t")
+    run.add_argument(
+        "--vehicle", default="hstv-18t", help="new campaign: the vehicle (a campaign keeps its own)"
+    )
     run.add_argument(
         "--controller-config", help="controller name or .toml path whose law is varied (paper)"
     )

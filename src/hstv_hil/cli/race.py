@@ -12,7 +12,7 @@ from typing import Any
 
 from hstv_hil.config import ConfigError
 from hstv_hil.race.campaign import Campaign, law_label, open_or_create
-from hstv_hil.race.driver import AutoDriverConfig, load_driver
+from hstv_hil.race.driver import load_driver
 from hstv_hil.race.runner import drive_campaign
 from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import load_course
@@ -31,7 +31,7 @@ def cmd_race_run(args: argparse.Namespace) -> int:
             f"--driver {args.driver}: headless races are driven by the automatic driver "
             "(--driver auto); people drive in the GUI: hstv-hil gui --campaign FILE"
         )
-    driver = load_driver(args.driver_config) if args.driver_config else AutoDriverConfig()
+    driver = load_driver(args.driver_config)
     with tempfile.TemporaryDirectory() as tmp:
         path = args.campaign or Path(tmp) / "campaign.sqlite"
         campaign = open_or_create(
@@ -45,9 +45,7 @@ def cmd_race_run(args: argparse.Namespace) -> int:
         )
         with campaign:
             s = campaign.settings
-            vehicle = campaign.vehicle()
-            config, calibration = campaign.controller()
-            course = campaign.course()
+            config, course = campaign.controller()[0], campaign.course()
             labels = {k: law_label(law, config.law) for k, law in campaign.laws.items()}
 
             def progress(letter: str, lap: LapResult) -> None:
@@ -59,16 +57,7 @@ def cmd_race_run(args: argparse.Namespace) -> int:
                     file=sys.stderr,
                 )
 
-            drive_campaign(
-                campaign,
-                vehicle,
-                config,
-                calibration,
-                course,
-                driver,
-                gyro=not args.no_gyro,
-                on_lap=progress,
-            )
+            drive_campaign(campaign, driver, gyro=not args.no_gyro, on_lap=progress)
             stints = {st.letter: st for st in campaign.stints(driver.name)}
             result = {
                 "course": course.name,

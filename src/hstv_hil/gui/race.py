@@ -114,7 +114,8 @@ class RaceDirector(QtCore.QObject):
         super().__init__(window)
         self.window, self.course, self.campaign, self.driver = window, course, campaign, driver
         self.panel = RacePanel(course)
-        self.timer = LapTimer(course, Footprint.of(window.vehicle))
+        self._footprint = Footprint.of(window.vehicle)
+        self.timer = self._new_timer()
         self.letter: str | None = None
         self.stint: int | None = None
         self.lap_number = 1  # the next lap to be recorded
@@ -125,6 +126,9 @@ class RaceDirector(QtCore.QObject):
         self._marked: set[int] = set()
         self._t_s = 0.0  # simulated time of the last row
         window.view.show_course(course)
+
+    def _new_timer(self) -> LapTimer:
+        return LapTimer(self.course, self._footprint)
 
     # ---- stints ----
     def begin(self) -> None:
@@ -165,7 +169,7 @@ class RaceDirector(QtCore.QObject):
         self.window.set_gear(self.course.config.gear)
         self.window.accel.setValue(50)
         self.window.wheel.set_angle(0.0)
-        self.timer = LapTimer(self.course, self.timer.footprint)
+        self.timer = self._new_timer()
         # rows still on their way from before the reset are not this lap's; with no row
         # seen yet there is nothing to skip (the first row will not look like a reset)
         self._skip_until_reset = self._last_tick >= 0
@@ -235,7 +239,7 @@ class RaceDirector(QtCore.QObject):
             return
         if self.timer.lap_running:  # the driver restarted in the middle of a lap: a DNF
             self._lap_done(self.timer.abandon(t_s))
-        self.timer = LapTimer(self.course, self.timer.footprint)
+        self.timer = self._new_timer()
 
     def _event(self, event: TimingEvent) -> None:
         if event.kind in ("lap", "dnf") and event.lap is not None:
@@ -249,13 +253,11 @@ class RaceDirector(QtCore.QObject):
     def _lap_done(self, lap: LapResult) -> None:
         lap = dataclasses.replace(lap, lap=self.lap_number)
         self._list(lap)
-        if self.campaign is None or self.stint is None:
-            self.lap_number += 1
-            return
-        self.campaign.record_lap(self.stint, lap)  # committed now: nothing lost on a crash
         self.lap_number += 1
-        if self.lap_number > self.campaign.settings.laps:
-            self._ask_rating()
+        if self.campaign is not None and self.stint is not None:
+            self.campaign.record_lap(self.stint, lap)  # committed now: nothing lost on a crash
+            if self.lap_number > self.campaign.settings.laps:
+                self._ask_rating()
 
     def _list(self, lap: LapResult) -> None:
         dnf = "" if lap.finished else " DNF"

@@ -24,7 +24,7 @@ def bench_race(vehicle: VehicleParams) -> dict[str, float]:
     course = load_course("double-lane-change")
     n = 2000
     x = 25.0 + 0.0972 * np.arange(n)  # 35 km/h along the lane, through the coned sections
-    timer, auto = LapTimer(course, Footprint.of(vehicle)), AutoDriver(course, driver, "3")
+    timer, auto = LapTimer(course, Footprint.of(vehicle)), AutoDriver(course, driver)
     timer_ns, driver_ns = np.empty(n), np.empty(n)
     clock = time.perf_counter_ns
     for i in range(n):

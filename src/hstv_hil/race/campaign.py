@@ -174,29 +174,34 @@ class Campaign:
         shuffled = list(laws)
         random.Random(seed).shuffle(shuffled)  # the letters say nothing of the order given
         db = sqlite3.connect(path, isolation_level=None)  # explicit transactions below
-        cls._configure(db)
-        db.executescript(SCHEMA)
-        with _transaction(db):
-            meta = {
-                "course": course,
-                "course_toml": text,
-                **configs,
-                "laps": str(laps),
-                "seed": str(seed),
-                "controller": controller,
-                "vehicle": vehicle,
-                "created": _now(),
-                "hstv_hil_version": __version__,
-            }
-            db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
-            db.executemany(
-                "INSERT INTO laws VALUES (?, ?)",
-                [
-                    (string.ascii_uppercase[i], json.dumps(dataclasses.asdict(law)))
-                    for i, law in enumerate(shuffled)
-                ],
-            )
-        return cls(path, db)
+        try:
+            cls._configure(db)
+            db.executescript(SCHEMA)
+            with _transaction(db):
+                meta = {
+                    "course": course,
+                    "course_toml": text,
+                    **configs,
+                    "laps": str(laps),
+                    "seed": str(seed),
+                    "controller": controller,
+                    "vehicle": vehicle,
+                    "created": _now(),
+                    "hstv_hil_version": __version__,
+                }
+                db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+                db.executemany(
+                    "INSERT INTO laws VALUES (?, ?)",
+                    [
+                        (string.ascii_uppercase[i], json.dumps(dataclasses.asdict(law)))
+                        for i, law in enumerate(shuffled)
+                    ],
+                )
+            return cls(path, db)
+        except BaseException:  # no half-made file left to trip the next attempt
+            db.close()
+            path.unlink(missing_ok=True)
+            raise
 
     def course(self) -> Course:
         """The course as it was when the campaign began (its own copy: editing the course

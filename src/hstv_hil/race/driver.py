@@ -70,10 +70,9 @@ def load_driver(name_or_path: str) -> AutoDriverConfig:
 
 
 class AutoDriver:
-    def __init__(self, course: Course, config: AutoDriverConfig, gear: str) -> None:
+    def __init__(self, course: Course, config: AutoDriverConfig) -> None:
         self.course = course
         self.config = config
-        self.gear = gear
         # the sharpest bend within the preview from each lane sample, once for the course
         top = course.config.speed_kmh / 3.6
         n = max(int(max(config.preview_s * top, 10.0) / SAMPLE_M), 1)
@@ -115,7 +114,10 @@ class AutoDriver:
         wheel = self._wheel + self._noise
         accelerator, brake = self._speed(station, speed)
         return DriverControls(
-            steering_angle_deg=wheel, accelerator=accelerator, brake=brake, gear=self.gear
+            steering_angle_deg=wheel,
+            accelerator=accelerator,
+            brake=brake,
+            gear=self.course.config.gear,
         )
 
     def _learn_ratio(self, speed: float, yaw_rate: float) -> None:

@@ -59,7 +59,7 @@ def run_stint(
         raise ConfigError(f"course {course.name}: gear {course.config.gear!r} not in this vehicle")
     config = controller.with_law(law)
     loop = ClosedLoop(vehicle, Controller(config, calibration), gyro=gyro)
-    auto = AutoDriver(course, driver, course.config.gear)
+    auto = AutoDriver(course, driver)
     footprint = Footprint.of(vehicle)
     results: list[LapResult] = []
     todo = laps - first_lap + 1
@@ -105,7 +105,7 @@ def auto_timeline(
     path, since the plant and the controller are deterministic)."""
     loop = ClosedLoop(vehicle, Controller(controller, calibration))
     loop.reset(course_start(course))
-    auto = AutoDriver(course, driver, course.config.gear)
+    auto = AutoDriver(course, driver)
     auto.reset(seed)
     n = round(seconds / CONTROL_TICK_S)
     steering, accelerator, brake = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -130,17 +130,18 @@ def auto_timeline(
 
 def drive_campaign(
     campaign: Campaign,
-    vehicle: VehicleParams,
-    controller: ControllerConfig,
-    calibration: Calibration,
-    course: Course,
     driver: AutoDriverConfig,
     *,
     gyro: bool = True,
     on_lap: Callable[[str, LapResult], None] | None = None,
 ) -> None:
-    """The automatic driver's stints of a campaign, in its order, resuming where a killed
-    run stopped; every lap is committed as it ends."""
+    """The automatic driver's stints of a campaign (its vehicle, controller and course), in
+    its order, resuming where a killed run stopped; every lap is committed as it ends."""
+    vehicle, (controller, calibration), course = (
+        campaign.vehicle(),
+        campaign.controller(),
+        campaign.course(),
+    )
     campaign.add_driver(driver.name, automatic=True)
     while (todo := campaign.next_stint(driver.name)) is not None:
         letter, first = todo

@@ -13,7 +13,7 @@ when the data cannot separate two laws.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +53,6 @@ class Estimate:
 class LawSummary:
     letter: str
     laps: tuple[LapResult, ...]
-    drivers: tuple[str, ...]
     ratings: dict[str, dict[str, float]]  # driver -> criterion (and "overall") -> value
     comments: tuple[tuple[str, str], ...]  # (driver, comment)
 
@@ -87,7 +86,6 @@ def summarise(campaign: Campaign, drivers: set[str] | None = None) -> list[LawSu
             LawSummary(
                 letter=letter,
                 laps=tuple(lap for s in mine for lap in s.laps),
-                drivers=tuple(s.driver for s in mine),
                 ratings=ratings,
                 comments=tuple(
                     (s.driver, s.rating.comment)
@@ -116,44 +114,53 @@ def _compare(a: list[float], b: list[float], paired: bool) -> tuple[bool, str]:
 
 
 def rank_by_score(laws: list[LawSummary]) -> list[Place]:
-    """Lowest mean lap time + penalties first."""
+    """Lowest mean lap time + penalties first; neighbours compared on their laps (Welch)."""
     values = {s.letter: s.lap_values(lambda lap: lap.total_s) for s in laws if s.laps}
     order = sorted(values, key=lambda k: float(np.mean(values[k])))
-    return _places(order, values, paired=False, better="faster")
+    return _places(
+        order,
+        lambda k: Estimate.of(values[k]),
+        lambda a, b: (values[a], values[b], ""),
+        paired=False,
+        better="faster",
+    )
 
 
 def rank_by_rating(laws: list[LawSummary]) -> list[Place]:
-    """Highest mean overall rating first; neighbours compared on the drivers who rated both."""
+    """Highest mean overall rating first; neighbours compared on the drivers who rated both
+    (paired)."""
     rated = {s.letter: s.ratings for s in laws if s.ratings}
-    order = sorted(rated, key=lambda k: -float(np.mean([r["overall"] for r in rated[k].values()])))
-    places = []
-    for i, letter in enumerate(order):
-        mine = rated[letter]
-        estimate = Estimate.of([r["overall"] for r in mine.values()])
-        if i + 1 == len(order):
-            places.append(Place(letter, estimate, ""))
-            continue
-        nxt = order[i + 1]
-        both = sorted(set(mine) & set(rated[nxt]))
-        separated, why = _compare(
-            [mine[d]["overall"] for d in both], [rated[nxt][d]["overall"] for d in both], True
-        )
-        verdict = f"rated higher than {nxt}" if separated else f"not separated from {nxt}"
-        places.append(Place(letter, estimate, f"{verdict} ({why}, {len(both)} drivers)"))
-    return places
+
+    def overall(letter: str, drivers: Iterable[str] | None = None) -> list[float]:
+        r = rated[letter]
+        return [r[d]["overall"] for d in (r if drivers is None else drivers)]
+
+    def pair(a: str, b: str) -> tuple[list[float], list[float], str]:
+        both = sorted(set(rated[a]) & set(rated[b]))
+        return overall(a, both), overall(b, both), f", {len(both)} drivers"
+
+    order = sorted(rated, key=lambda k: -float(np.mean(overall(k))))
+    return _places(
+        order, lambda k: Estimate.of(overall(k)), pair, paired=True, better="rated higher"
+    )
 
 
 def _places(
-    order: list[str], values: dict[str, list[float]], paired: bool, better: str
+    order: list[str],
+    estimate: Callable[[str], Estimate],
+    pair: Callable[[str, str], tuple[list[float], list[float], str]],
+    paired: bool,
+    better: str,
 ) -> list[Place]:
+    """Each law's place, and whether the data separate it from the one ranked after it."""
     places = []
     for i, letter in enumerate(order):
-        estimate = Estimate.of(values[letter])
-        if i + 1 == len(order):
-            places.append(Place(letter, estimate, ""))
+        nxt = order[i + 1] if i + 1 < len(order) else None
+        if nxt is None:
+            places.append(Place(letter, estimate(letter), ""))
             continue
-        nxt = order[i + 1]
-        separated, why = _compare(values[letter], values[nxt], paired)
+        a, b, note = pair(letter, nxt)
+        separated, why = _compare(a, b, paired)
         verdict = f"{better} than {nxt}" if separated else f"not separated from {nxt}"
-        places.append(Place(letter, estimate, f"{verdict} ({why})"))
+        places.append(Place(letter, estimate(letter), f"{verdict} ({why}{note})"))
     return places

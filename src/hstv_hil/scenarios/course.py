@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
-from hstv_hil.config import ConfigError, build, read_toml, resolve, spec
+from hstv_hil.config import ConfigError, build, resolve, spec
 
 FloatArray = npt.NDArray[np.float64]
 SAMPLE_M = 0.25  # spacing of the resampled lane centre
@@ -193,7 +193,7 @@ class Course:
 def _lay_out(segments: tuple[Segment, ...]) -> tuple[FloatArray, list[int]]:
     """Dense points of the lane centre (not yet evenly spaced), and where each segment ends."""
     points = [np.zeros((1, 2))]
-    ends = []
+    ends, count = [], 1
     x, y, th = 0.0, 0.0, 0.0
     fine = SAMPLE_M / 4
     for seg in segments:
@@ -217,7 +217,8 @@ def _lay_out(segments: tuple[Segment, ...]) -> tuple[FloatArray, list[int]]:
             [x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]]
         )
         points.append(world)
-        ends.append(sum(p.shape[0] for p in points) - 1)
+        count += world.shape[0]
+        ends.append(count - 1)
         x, y, th = float(world[-1, 0]), float(world[-1, 1]), th + dth
     return np.vstack(points), ends
 
@@ -301,15 +302,14 @@ def _gate(course: Course, g: Gate, i: int, source: str) -> GateGeometry:
 
 
 def load_course(name_or_path: str) -> Course:
-    path = resolve("courses", name_or_path)
-    return lay_out(build(CourseConfig, read_toml(path), str(path)), str(path))
+    return course_from_text(*_read(name_or_path))
 
 
 def course_text(name_or_path: str) -> str:
-    """The course file's text (a campaign keeps its own copy)."""
-    path = resolve("courses", name_or_path)
-    load_course(name_or_path)  # a bad course fails here, with its file named
-    return path.read_text(encoding="utf-8")
+    """The course file's text (a campaign keeps its own copy), checked by laying it out."""
+    text, source = _read(name_or_path)
+    course_from_text(text, source)
+    return text
 
 
 def course_from_text(text: str, source: str) -> Course:
@@ -318,3 +318,11 @@ def course_from_text(text: str, source: str) -> Course:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from None
     return lay_out(build(CourseConfig, table, source), source)
+
+
+def _read(name_or_path: str) -> tuple[str, str]:
+    path = resolve("courses", name_or_path)
+    try:
+        return path.read_text(encoding="utf-8"), str(path)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot be read: {exc}") from None
