@@ -7,6 +7,7 @@ the composition the real-time Session reuses; here it runs as fast as the CPU al
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,8 +18,17 @@ import numpy.typing as npt
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.model.plant import ActuatorCommand, DriverInput, InitialState, Plant, Trajectory
-from hstv_hil.model.state import N_INPUT
+from hstv_hil.model.plant import (
+    REAL_TIME,
+    ActuatorCommand,
+    DriverInput,
+    InitialState,
+    IntegratorSettings,
+    Plant,
+    Trajectory,
+)
+from hstv_hil.model.state import N_INPUT, N_STATS, S
+from hstv_hil.scenarios.speed_keeper import SpeedKeeper
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline, Scenario
 from hstv_hil.signals import (
     ALL_SENSORS,
@@ -40,6 +50,7 @@ class DriverControls:
     accelerator: float = 0.0
     brake: float = 0.0
     gear: str = "N"
+    target_speed_m_s: float = math.nan  # a scripted driver's speed keeper works the pedal
 
 
 def check_controls(d: DriverControls, gears: set[str]) -> None:
@@ -62,6 +73,7 @@ def driver_at(timeline: DriverTimeline, i: int) -> DriverControls:
         accelerator=float(timeline.accelerator[i]),
         brake=float(timeline.brake[i]),
         gear=timeline.gear[i],
+        target_speed_m_s=float(timeline.target_speed_m_s[i]),
     )
 
 
@@ -136,38 +148,46 @@ class ClosedLoop:
         self,
         vehicle: VehicleParams,
         controller: CommandSource,
-        plant_dt_s: float = CONTROL_TICK_S,
+        integrator: IntegratorSettings = REAL_TIME,
         gyro: bool = True,
     ) -> None:
-        n = round(CONTROL_TICK_S / plant_dt_s)
-        if n < 1 or abs(n * plant_dt_s - CONTROL_TICK_S) > 1e-12:
-            raise ConfigError(f"dt = {plant_dt_s}: must divide the 10 ms control tick")
-        self.plant = Plant(vehicle, plant_dt_s)
+        self.plant = Plant(vehicle, CONTROL_TICK_S, integrator)
         self.controller = controller
-        self.steps_per_tick = n
         self.gyro = gyro
+        self.keeper = SpeedKeeper(vehicle, CONTROL_TICK_S)
+        self.applied = DriverControls()  # the last tick's controls, the keeper's pedal in
         self.t_s = 0.0
         self._ticks = 0
 
     def reset(self, initial: InitialState | None = None) -> None:
         self.plant.reset(initial)
         self.controller.reset()
+        self.keeper.reset()
         self.t_s = 0.0
         self._ticks = 0
 
     def tick(self, driver: DriverControls) -> tuple[Measurements, Command]:
         """Measure, let the controller decide, integrate one tick with its command."""
+        driver = with_kept_speed(driver, self.keeper, self.plant)
         m = measure(self.plant.sensors(), driver, self.gyro)
         command = self.controller.step(m, self.t_s)
         self.plant.set_inputs(
             actuate(command),
             DriverInput(accelerator=driver.accelerator, brake=driver.brake, gear=driver.gear),
         )
-        for _ in range(self.steps_per_tick):
-            self.plant.advance()
+        self.plant.advance()
+        self.applied = driver
         self._ticks += 1
         self.t_s = self._ticks * CONTROL_TICK_S
         return m, command
+
+
+def with_kept_speed(driver: DriverControls, keeper: SpeedKeeper, plant: Plant) -> DriverControls:
+    """The driver's controls with the speed keeper's pedal where a target speed is given."""
+    if math.isnan(driver.target_speed_m_s):
+        return driver
+    pedal = keeper.pedal(driver.target_speed_m_s, float(plant.state[S.VX]), driver.gear)
+    return dataclasses.replace(driver, accelerator=pedal)
 
 
 #: Per-tick controller channels a closed-loop run records (name -> unit).
@@ -193,25 +213,50 @@ class ClosedLoopRun:
     channels: dict[str, FloatArray]  # CONTROLLER_CHANNELS, one value per tick
 
 
+class _Recorder:
+    """States, auxiliaries, applied inputs and integrator statistics of a run, per tick."""
+
+    def __init__(self, plant: Plant, n_ticks: int) -> None:
+        self.plant = plant
+        self.states = np.zeros((n_ticks + 1, plant.state.shape[0]))
+        self.aux = np.zeros((n_ticks + 1, plant.aux.shape[0]))
+        self.inputs = np.zeros((n_ticks, N_INPUT))
+        self.stats = np.zeros((n_ticks, N_STATS))
+        self.states[0], self.aux[0] = plant.state, plant.aux
+
+    def record(self, i: int) -> None:
+        p = self.plant
+        self.states[i + 1], self.aux[i + 1], self.inputs[i] = p.state, p.aux, p.inputs
+        self.stats[i] = p.tick_stats
+
+    def trajectory(self, vehicle: VehicleParams) -> Trajectory:
+        n = self.inputs.shape[0]
+        return Trajectory(  # sampled at the tick
+            t_s=np.arange(n + 1) * CONTROL_TICK_S,
+            states=self.states,
+            aux=self.aux,
+            inputs=self.inputs,
+            half_gauge_m=0.5 * vehicle.body.track_gauge_m,
+            eps_v=vehicle.smoothing.speed_m_s,
+            stats=self.stats,
+        )
+
+
 def run_scenario(
     vehicle: VehicleParams,
     controller: CommandSource,
     scenario: Scenario,
-    plant_dt_s: float = CONTROL_TICK_S,
+    integrator: IntegratorSettings = REAL_TIME,
     gyro: bool = True,
     progress: Callable[[int, int], None] | None = None,
 ) -> ClosedLoopRun:
-    """Drive a steering-angle scenario with the controller in the loop, recording every step."""
-    loop = ClosedLoop(vehicle, controller, plant_dt_s, gyro)
-    loop.reset(scenario.initial_state())
+    """Drive a steering-angle scenario with the controller in the loop, recording every tick."""
+    loop = ClosedLoop(vehicle, controller, integrator, gyro)
+    loop.reset(scenario.initial_state(vehicle))
     timeline = scenario.driver_timeline(vehicle)
     n_ticks = timeline.t_s.shape[0]
-    plant = loop.plant
-    states = np.zeros((n_ticks + 1, plant.state.shape[0]))
-    aux = np.zeros((n_ticks + 1, plant.aux.shape[0]))
-    inputs = np.zeros((n_ticks, N_INPUT))
+    rec = _Recorder(loop.plant, n_ticks)
     channels = {name: np.zeros(n_ticks) for name in CONTROLLER_CHANNELS}
-    states[0], aux[0] = plant.state, plant.aux
     for i in range(n_ticks):
         driver = driver_at(timeline, i)
         _, cmd = loop.tick(driver)
@@ -233,15 +278,50 @@ def run_scenario(
         )
         for name, value in zip(CONTROLLER_CHANNELS, row, strict=True):
             channels[name][i] = value
-        states[i + 1], aux[i + 1], inputs[i] = plant.state, plant.aux, plant.inputs
+        rec.record(i)
         if progress is not None:
             progress(i + 1, n_ticks)
-    traj = Trajectory(  # sampled at the tick, whatever the plant's own step
-        t_s=np.arange(n_ticks + 1) * CONTROL_TICK_S,
-        states=states,
-        aux=aux,
-        inputs=inputs,
-        half_gauge_m=0.5 * vehicle.body.track_gauge_m,
-        eps_v=vehicle.smoothing.speed_m_s,
-    )
-    return ClosedLoopRun(trajectory=traj, channels=channels)
+    return ClosedLoopRun(trajectory=rec.trajectory(vehicle), channels=channels)
+
+
+def run_open_loop(
+    vehicle: VehicleParams,
+    scenario: Scenario,
+    integrator: IntegratorSettings = REAL_TIME,
+) -> Trajectory:
+    """A scripted-pump scenario tick by tick (its speed keeper needs the vehicle's speed);
+    for a scenario without one this equals ``simulate(..., scenario.tick_inputs(vehicle))``."""
+    if scenario.needs_controller:
+        raise ConfigError(f"scenario {scenario.name!r} steers with steering_deg: it needs a controller")
+    plant = Plant(vehicle, CONTROL_TICK_S, integrator)
+    plant.reset(scenario.initial_state(vehicle))
+    keeper = SpeedKeeper(vehicle, CONTROL_TICK_S)
+    timeline = scenario.driver_timeline(vehicle)
+    pump_h, gb_brake = scenario.scripted_actuators()
+    n_ticks = timeline.t_s.shape[0]
+    rec = _Recorder(plant, n_ticks)
+    for i in range(n_ticks):
+        driver = with_kept_speed(driver_at(timeline, i), keeper, plant)
+        plant.set_inputs(
+            ActuatorCommand(pump_h=float(pump_h[i]), gearbox_brake=float(gb_brake[i])),
+            DriverInput(accelerator=driver.accelerator, brake=driver.brake, gear=driver.gear),
+        )
+        plant.advance()
+        rec.record(i)
+    return rec.trajectory(vehicle)
+
+
+def run_any(
+    vehicle: VehicleParams,
+    scenario: Scenario,
+    controller: CommandSource | None,
+    integrator: IntegratorSettings = REAL_TIME,
+    gyro: bool = True,
+) -> Trajectory:
+    """Open or closed loop, whichever the scenario needs (closed loop needs ``controller``)."""
+    if scenario.needs_controller:
+        if controller is None:
+            raise ConfigError(f"scenario {scenario.name!r} needs a controller")
+        return run_scenario(vehicle, controller, scenario, integrator, gyro).trajectory
+    return run_open_loop(vehicle, scenario, integrator)
+

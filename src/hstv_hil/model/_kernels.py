@@ -1,4 +1,4 @@
-"""numba kernels of the plant: derivatives, fixed-step integrator, batch simulation.
+"""numba kernels of the plant: the derivatives (the integrator is in ``_integrator``).
 
 Pure, allocation-free functions on float64 arrays; ``kp`` is a :class:`KernelParams`.
 docs/model.md maps each block below to the paper's equation it implements.
@@ -12,15 +12,14 @@ import numpy as np
 from numba import njit
 
 from hstv_hil.model.params import KernelParams
-from hstv_hil.model.state import N_DYN, N_STATE, A, S, U
+from hstv_hil.model.state import N_STATE, A, S, U
 
 GRAVITY = 9.80665
-ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
-#: Typical magnitude of each state: the floor of the finite-difference Jacobian's step.
+#: Typical magnitude of each state: the floor of the Jacobian's difference step and of the
+#: error control's absolute tolerance (atol = rtol * this), also the reference's atol.
 STATE_SCALE = np.array(
     [1.0, 1.0, 0.1, 10.0, 10.0, 10.0, 1e6, 1e6, 0.01, 1.0, 1.0, 0.1], dtype=np.float64
 )
-FD_REL_STEP = 1e-7
 
 
 @njit(cache=True)
@@ -96,6 +95,12 @@ def unpack(pv):  # type: ignore[no-untyped-def]
         s[51],
         s[52],
         s[53],
+        s[54],
+        s[55],
+        s[56],
+        s[57],
+        s[58],
+        s[59],
     )
 
 
@@ -122,6 +127,17 @@ def _clip(x, lo, hi):  # type: ignore[no-untyped-def]
 @njit(cache=True, nogil=True)
 def _relu(x):  # type: ignore[no-untyped-def]
     return x if x > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _valve_ramp(x, w):  # type: ignore[no-untyped-def]
+    """A valve's opening: 0 below its setting (x <= 0), a quadratic blend over w, then
+    x - w/2. Exactly closed below the setting, with a continuous slope (continuous Jacobian)."""
+    if x <= 0.0:
+        return 0.0
+    if x < w:
+        return 0.5 * x * x / w
+    return x - 0.5 * w
 
 
 @njit(cache=True, nogil=True)
@@ -285,11 +301,18 @@ def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
     t_r = tg_r + trr_r + tsb_r + tfd_r
 
     # ---- engine with all-speed governor ----
+    # A stalled engine gets no fuel and coasts down; it is not turned backwards by the pump
+    # (compression: a stiff one-way hold below zero speed). The starter cranks it to idle.
     pedal = _clip(u[U.ACCEL], 0.0, 1.0)
     w_set = kp.w_idle + pedal * kp.w_gov_span
-    fuel = _clip((w_set - w_e) / kp.w_droop, 0.0, 1.0)
+    running = u[U.ENGINE_ON] > 0.5
+    fuel = _clip((w_set - w_e) / kp.w_droop, 0.0, 1.0) if running else 0.0
     t_fric = (kp.fric0 + kp.fric1 * abs(w_e)) * math.tanh(w_e / kp.eps_w)
     t_eng = fuel * (_interp(kp.eng_w, kp.eng_t, w_e) + t_fric) - t_fric
+    if u[U.STARTER] > 0.5:
+        t_eng += kp.starter_torque * _clip((kp.w_idle - w_e) / kp.w_droop, 0.0, 1.0)
+    elif not running:
+        t_eng += kp.c_hold * _valve_ramp(-w_e, kp.eps_w)
 
     # ---- launch clutch, gearbox, gearbox brake ----
     i_g = u[U.GEAR_RATIO]
@@ -310,28 +333,34 @@ def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
     q_p = kp.d_p * e_p * w_p
     q_m = kp.d_m * w_m
     q_leak = sp * (kp.nv_p * abs(q_p) + kp.nv_m / (1.0 - kp.nv_m) * abs(q_m)) + kp.c_leak * dp
-    q_r1 = kp.k_valve * _relu(p_pr - kp.p_relief)
-    q_r2 = kp.k_valve * _relu(p_ret - kp.p_relief)
-    # Make-up check valves from the charge circuit into whichever line falls below charge
-    # pressure; case-drain leakage (linear in line pressure) bleeds trapped pressure off.
-    q_c1 = kp.k_valve * _relu(kp.p_charge - p_pr)
-    q_c2 = kp.k_valve * _relu(kp.p_charge - p_ret)
+    # Relief valves (stiff: full pump flow at relief_override_pa above the setting) and
+    # make-up check valves from the charge circuit, both closed below their setting and
+    # opening over eps_p with a continuous slope; case drain bleeds trapped pressure off.
+    q_r1 = kp.k_relief * _valve_ramp(p_pr - kp.p_relief, kp.eps_p)
+    q_r2 = kp.k_relief * _valve_ramp(p_ret - kp.p_relief, kp.eps_p)
+    q_c1 = kp.k_valve * _valve_ramp(kp.p_charge - p_pr, kp.eps_p)
+    q_c2 = kp.k_valve * _valve_ramp(kp.p_charge - p_ret, kp.eps_p)
     q_d1 = kp.c_case * p_pr
     q_d2 = kp.c_case * p_ret
-    q_net = q_p - q_m - q_leak - q_r1 + q_r2
+    q_net = (q_p - q_m - q_leak) - (q_r1 - q_r2)  # grouped so that mirroring is exact
     dx[S.P_PR] = kp.e_over_v * (q_net + q_c1 - q_d1)
     dx[S.P_RET] = kp.e_over_v * (-q_net + q_c2 - q_d2)
-    m_p_loss = kp.nm_p * kp.d_p * abs(e_p) * abs(dp) * math.tanh(w_p / kp.eps_w)
+    # |dp| as dp tanh(dp / eps_p): the losses turn over smoothly where the lines cross, as
+    # the leakage does (an abs() kink there defeats the step's error estimate)
+    adp = dp * sp
+    m_p_loss = kp.nm_p * kp.d_p * abs(e_p) * adp * math.tanh(w_p / kp.eps_w)
     m_p = kp.d_p * e_p * dp + m_p_loss
-    m_m_loss = kp.nm_m * kp.d_m * abs(dp) * math.tanh(w_m / kp.eps_w)
+    m_m_loss = kp.nm_m * kp.d_m * adp * math.tanh(w_m / kp.eps_w)
     m_m = kp.d_m * dp - m_m_loss
+    # i_add gear train between motor and sun wheels: eta_add of the motor torque passes
+    m_add_loss = (1.0 - kp.eta_add) * abs(m_m) * math.tanh(w_m / kp.eps_w)
 
     # ---- shafts: engine, carriers, motor (mass matrix diagonal for the symmetric layout) ----
     j_car = kp.j_c + 2.0 * a_k * a_k * kp.j_dw
     j_mot = kp.j_m + 2.0 * b_k * b_k * kp.j_dw
     dx[S.W_ICE] = (t_eng - t_cl - m_p / kp.i_pto) / kp.j_e
     dx[S.W_CAR] = (i_g * t_cl + t_gb_loss + t_gbb + a_k * (t_l + t_r)) / j_car
-    dx[S.W_M] = (m_m + b_k * (t_r - t_l)) / j_mot
+    dx[S.W_M] = (m_m - m_add_loss + b_k * (t_r - t_l)) / j_mot
 
     # ---- swashplate actuator: first-order lag, rate-limited ----
     h = _clip(u[U.PUMP_H], -1.0, 1.0)
@@ -365,6 +394,7 @@ def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
             - (t_gb_loss + t_gbb) * w_c
             + m_p_loss * w_p
             + m_m_loss * w_m
+            + m_add_loss * w_m
             + q_leak * dp
             + (q_r1 - q_r2) * dp
             + q_d1 * p_pr
@@ -381,136 +411,40 @@ def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
         )
         aux[A.E_FLUID] = 0.5 * kp.line_capacitance * (p_pr * p_pr + p_ret * p_ret)
         aux[A.FUEL] = fuel
+        aux[A.Q_RELIEF] = q_r1 - q_r2
 
 
-# ------------------------------------------------------------------------------------------
-# Fixed-step integrator: ROS2, the two-stage L-stable Rosenbrock-W method of Verwer et al.
-# (1999). Second order for any Jacobian approximation, so the finite-difference Jacobian of
-# the dynamic states is enough; cost per step is fixed: N_DYN + 2 derivative evaluations, one
-# LU factorisation of a 12 x 12 matrix, two triangular solves. No allocation.
-# ------------------------------------------------------------------------------------------
+N_SWITCHES = 6  # relief valves (2), make-up check valves (2), a stalled engine's hold, the
+# leakage's turn-over where the lines cross
 
 
 @njit(cache=True, nogil=True)
-def _lu_factor(a, piv):  # type: ignore[no-untyped-def]
-    n = a.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(a[k, k])
-        for i in range(k + 1, n):
-            if abs(a[i, k]) > big:
-                big = abs(a[i, k])
-                p = i
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                t = a[k, j]
-                a[k, j] = a[p, j]
-                a[p, j] = t
-        inv = 1.0 / a[k, k]
-        for i in range(k + 1, n):
-            a[i, k] *= inv
-            f = a[i, k]
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    a[i, j] -= f * a[k, j]
+def switch_openings(x, u, kp, out):  # type: ignore[no-untyped-def]
+    """How far each stiff switching element of ``rhs`` is into its transition band, 0 (closed)
+    .. 1 (fully open): the integrator's event detection (``_integrator.advance``)."""
+    out[0] = _clip((x[S.P_PR] - kp.p_relief) / kp.eps_p, 0.0, 1.0)
+    out[1] = _clip((x[S.P_RET] - kp.p_relief) / kp.eps_p, 0.0, 1.0)
+    out[2] = _clip((kp.p_charge - x[S.P_PR]) / kp.eps_p, 0.0, 1.0)
+    out[3] = _clip((kp.p_charge - x[S.P_RET]) / kp.eps_p, 0.0, 1.0)
+    stopped = u[U.ENGINE_ON] <= 0.5 and u[U.STARTER] <= 0.5
+    out[4] = _clip(-x[S.W_ICE] / kp.eps_w, 0.0, 1.0) if stopped else 0.0
+    sp = math.tanh((x[S.P_PR] - x[S.P_RET]) / kp.eps_p)
+    out[5] = 1.0 - sp * sp  # the slope of tanh: 1 where the lines cross
 
 
 @njit(cache=True, nogil=True)
-def _lu_solve(a, piv, b):  # type: ignore[no-untyped-def]
-    n = a.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            t = b[k]
-            b[k] = b[p]
-            b[p] = t
-    for i in range(n):
-        s = b[i]
-        for j in range(i):
-            s -= a[i, j] * b[j]
-        b[i] = s
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= a[i, j] * b[j]
-        b[i] = s / a[i, i]
-
-
-@njit(cache=True, nogil=True)
-def jacobian(x, u, kp, f0, jac, xt, ft, wk):  # type: ignore[no-untyped-def]
-    """Forward-difference Jacobian; columns of the position states are zero (no feedback)."""
-    no_aux = wk[:0]
-    for i in range(N_STATE):
-        xt[i] = x[i]
-        for j in range(N_STATE):
-            jac[i, j] = 0.0
-    for j in range(N_DYN):
-        d = FD_REL_STEP * max(abs(x[j]), STATE_SCALE[j])
-        xt[j] = x[j] + d
-        rhs(xt, u, kp, ft, no_aux, wk)
-        for i in range(N_STATE):
-            jac[i, j] = (ft[i] - f0[i]) / d
-        xt[j] = x[j]
-
-
-def make_workspace(n_wheels_per_side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Scratch arrays of :func:`step`: (matrices, vectors, pivots), plus rhs scratch inside."""
-    mats = np.zeros((2, N_STATE, N_STATE))
-    vecs = np.zeros((6 + 1, max(N_STATE, work_size(n_wheels_per_side))))
-    piv = np.zeros(N_STATE, dtype=np.int64)
-    return mats, vecs, piv
-
-
-@njit(cache=True, nogil=True)
-def step(x, u, kp, dt, x_out, mats, vecs, piv):  # type: ignore[no-untyped-def]
-    """One ROS2 step of length dt from x (inputs u held), result in x_out. kp: KernelParams."""
-    no_aux = vecs[0, :0]
-    jac = mats[0]
-    w = mats[1]
-    f0 = vecs[0, :N_STATE]
-    k1 = vecs[1, :N_STATE]
-    k2 = vecs[2, :N_STATE]
-    xt = vecs[3, :N_STATE]
-    ft = vecs[4, :N_STATE]
-    xs = vecs[5, :N_STATE]
-    wk = vecs[6]
-    rhs(x, u, kp, f0, no_aux, wk)
-    jacobian(x, u, kp, f0, jac, xs, ft, wk)
-    gh = ROS2_GAMMA * dt
-    for i in range(N_STATE):
-        for j in range(N_STATE):
-            w[i, j] = -gh * jac[i, j]
-        w[i, i] += 1.0
-    _lu_factor(w, piv)
-    for i in range(N_STATE):
-        k1[i] = f0[i]
-    _lu_solve(w, piv, k1)
-    for i in range(N_STATE):
-        xt[i] = x[i] + dt * k1[i]
-    rhs(xt, u, kp, ft, no_aux, wk)
-    for i in range(N_STATE):
-        k2[i] = ft[i] - 2.0 * k1[i]
-    _lu_solve(w, piv, k2)
-    for i in range(N_STATE):
-        x_out[i] = x[i] + dt * (1.5 * k1[i] + 0.5 * k2[i])
-
-
-@njit(cache=True, nogil=True)
-def simulate(x0, inputs, pv, dt, states, auxs, mats, vecs, piv):  # type: ignore[no-untyped-def]
-    """Run len(inputs) steps from x0 (pv: packed parameters). states/auxs have one more row
-    than inputs: row k is the state at t = k*dt and the auxiliaries evaluated there with
-    inputs[min(k, n-1)]."""
-    kp = unpack(pv)
-    n = inputs.shape[0]
-    ft = np.empty(N_STATE)
-    wk = np.empty(vecs.shape[1])
-    for i in range(N_STATE):
-        states[0, i] = x0[i]
-    for k in range(n):
-        rhs(states[k], inputs[k], kp, ft, auxs[k], wk)
-        step(states[k], inputs[k], kp, dt, states[k + 1], mats, vecs, piv)
-    rhs(states[n], inputs[n - 1], kp, ft, auxs[n], wk)
+def switch_time_constant(kp, j):  # type: ignore[no-untyped-def]
+    """Time constant (s) of switching element j once open: a step must be no longer than
+    about this to cross its opening accurately."""
+    if j < 2:
+        return 1.0 / (kp.k_relief * kp.e_over_v)
+    if j < 4:
+        return 1.0 / (kp.k_valve * kp.e_over_v)
+    if j == 4:
+        return kp.j_e / kp.c_hold
+    # leakage switching over eps_p, at full pump flow (the shortest it can be)
+    leak = kp.nv_p + kp.nv_m / (1.0 - kp.nv_m)
+    return kp.eps_p / (2.0 * kp.e_over_v * leak * kp.d_p * kp.w_full_pump)
 
 
 @njit(cache=True, nogil=True)
@@ -521,26 +455,6 @@ def rhs_alloc(x, u, pv):  # type: ignore[no-untyped-def]
     wk = np.empty(work_size(kp.wheel_x.shape[0]))
     rhs(x, u, kp, dx, dx[:0], wk)
     return dx
-
-
-@njit(cache=True, nogil=True)
-def jacobian_alloc(x, u, pv):  # type: ignore[no-untyped-def]
-    """Jacobian into a new array: for the scipy reference."""
-    kp = unpack(pv)
-    f0 = rhs_alloc(x, u, pv)
-    jac = np.empty((N_STATE, N_STATE))
-    wk = np.empty(work_size(kp.wheel_x.shape[0]))
-    jacobian(x, u, kp, f0, jac, np.empty(N_STATE), np.empty(N_STATE), wk)
-    return jac
-
-
-@njit(cache=True, nogil=True)
-def tick(x, u, pv, dt, x_out, aux, mats, vecs, piv):  # type: ignore[no-untyped-def]
-    """One step from x into x_out, then the auxiliaries at x_out (per-wheel data in vecs[6]).
-    pv: packed parameters."""
-    kp = unpack(pv)
-    step(x, u, kp, dt, x_out, mats, vecs, piv)
-    rhs(x_out, u, kp, vecs[4, :N_STATE], aux, vecs[6])
 
 
 @njit(cache=True, nogil=True)

@@ -20,6 +20,7 @@ GRAVITY_M_S2 = 9.80665
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 CM3_PER_REV = 1e-6 / (2.0 * math.pi)  # m^3/rad per cm^3/rev
 LPM_PER_MPA = 1e-3 / 60.0 / 1e6  # (m^3/s)/Pa per (L/min)/MPa
+AUTO_GEAR_MIN_ENGINE_FRACTION = 0.6
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,8 @@ class Engine:
     friction_torque_nm: float = spec("N m", ge=0, doc="motoring friction at 0 rpm")
     friction_torque_per_krpm_nm: float = spec("N m", ge=0, doc="motoring friction slope")
     inertia_kg_m2: float = spec("kg m^2", gt=0, doc="crankshaft, flywheel, pump drive")
+    stall_rpm: float = spec("rpm", gt=0, doc="below this the engine dies (until restarted)")
+    starter_torque_nm: float = spec("N m", gt=0, doc="starter motor while cranking")
 
     def __post_init__(self) -> None:
         rpm, nm = self.torque_curve_rpm, self.torque_curve_nm
@@ -88,6 +91,10 @@ class Engine:
             )
         if any(b <= a for a, b in itertools.pairwise(rpm)):
             raise ConfigError(f"torque_curve_rpm = {list(rpm)}: must be strictly increasing")
+        if self.stall_rpm >= self.idle_rpm:
+            raise ConfigError(
+                f"stall_rpm = {self.stall_rpm}: must be < idle_rpm ({self.idle_rpm})"
+            )
         if not rpm[0] <= self.idle_rpm < self.rated_rpm <= rpm[-1]:
             raise ConfigError(
                 f"idle_rpm = {self.idle_rpm}, rated_rpm = {self.rated_rpm}: need "
@@ -141,7 +148,13 @@ class Hydrostatics:
     motor_inertia_kg_m2: float = spec("kg m^2", gt=0)
     laminar_leakage_lpm_per_mpa: float = spec("L/min/MPa", ge=0)
     case_leakage_lpm_per_mpa: float = spec("L/min/MPa", ge=0, doc="each line to the case")
-    valve_gain_lpm_per_mpa: float = spec("L/min/MPa", gt=0, doc="make-up check and relief")
+    valve_gain_lpm_per_mpa: float = spec("L/min/MPa", gt=0, doc="make-up check valves")
+    relief_override_pa: float = spec(
+        "Pa", gt=0, doc="relief valve: pressure above relief_pressure_pa at full pump flow"
+    )
+    add_gear_efficiency: float = spec(
+        "", gt=0, le=1, doc="eta_add: motor -> sun wheels gear train (i_add)"
+    )
 
     def __post_init__(self) -> None:
         if self.relief_pressure_pa <= self.charge_pressure_pa:
@@ -201,6 +214,27 @@ class VehicleParams:
 
     def gear_names(self) -> tuple[str, ...]:
         return ("R", "N", *(str(i + 1) for i in range(len(self.transmission.forward_ratios))))
+
+    @property
+    def forward_gears(self) -> tuple[str, ...]:
+        return self.gear_names()[2:]
+
+    def engine_speed_at(self, speed_m_s: float, gear: str) -> float:
+        """Engine speed (rad/s) with the clutch closed and the tracks rolling without slip."""
+        tr = self.transmission
+        carrier = speed_m_s * tr.planetary_k * tr.final_drive_ratio / (
+            (tr.planetary_k + 1.0) * self.running_gear.drive_wheel_radius_m
+        )
+        return abs(self.gear_ratio(gear) * carrier)
+
+    def gear_for_speed(self, speed_m_s: float) -> str:
+        """The gear a driver picks for a speed ('auto' in scenarios): reverse backwards, else
+        the highest forward gear that keeps the engine at >= 60 % of rated speed."""
+        if speed_m_s < 0.0:
+            return "R"
+        floor = AUTO_GEAR_MIN_ENGINE_FRACTION * self.engine.rated_rpm * RPM
+        ok = [g for g in self.forward_gears if self.engine_speed_at(speed_m_s, g) >= floor]
+        return ok[-1] if ok else "1"
 
 
 def load_vehicle(name_or_path: str = "hstv-18t") -> VehicleParams:
@@ -268,6 +302,12 @@ class KernelParams(NamedTuple):
     eps_clutch: float
     eps_wz: float
     eps_p: float
+    k_relief: float  # relief valve gain (m^3/s)/Pa: full pump flow / override
+    eta_add: float
+    w_stall: float
+    starter_torque: float
+    c_hold: float  # N m s: a stalled engine's crank held (compression), 2 ms time constant
+    w_full_pump: float  # rad/s: pump speed at rated engine speed
 
 
 def to_kernel(p: VehicleParams) -> KernelParams:
@@ -341,6 +381,13 @@ def to_kernel(p: VehicleParams) -> KernelParams:
         eps_clutch=p.smoothing.clutch_slip_rad_s,
         eps_wz=p.smoothing.yaw_rate_rad_s,
         eps_p=p.smoothing.pressure_pa,
+        k_relief=hy.pump_displacement_cm3 * CM3_PER_REV * w_rated / hy.pto_ratio
+        / hy.relief_override_pa,
+        eta_add=hy.add_gear_efficiency,
+        w_stall=en.stall_rpm * RPM,
+        starter_torque=en.starter_torque_nm,
+        c_hold=en.inertia_kg_m2 / 0.002,
+        w_full_pump=w_rated / hy.pto_ratio,
     )
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import numpy.typing as npt
 
 from hstv_hil.config import ConfigError
-from hstv_hil.model import _kernels
+from hstv_hil.model import _integrator, _kernels
 from hstv_hil.model.params import VehicleParams, pack, to_kernel
-from hstv_hil.model.state import N_AUX, N_INPUT, N_STATE, A, S, U
+from hstv_hil.model.state import N_AUX, N_CFG, N_INPUT, N_STATE, N_STATS, A, C, M, S, T, U
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -23,6 +23,53 @@ class DriverInput:
     accelerator: float = 0.0  # 0..1
     brake: float = 0.0  # 0..1, service brake
     gear: str = "N"  # 'R', 'N', '1'..'n'
+    starter: bool = False  # crank the engine (restarts it after a stall)
+
+
+@dataclass(frozen=True)
+class IntegratorSettings:
+    """How the plant integrates one tick (docs/model.md, "Integrator").
+
+    Default: error-controlled sub-steps with relative tolerance ``rtol`` (absolute tolerance
+    rtol x each state's typical magnitude). ``rtol = 0`` gives ``fixed_substeps`` equal
+    sub-steps with a fresh Jacobian every tick and no error control (the old fixed step).
+    """
+
+    rtol: float = 1e-3
+    max_attempts: int = 64  # sub-step attempts per tick before the tick is forced through
+    max_jacobians: int = 4  # Jacobians per tick (each costs 18 derivative evaluations)
+    jacobian_max_age_ticks: int = 10
+    fixed_substeps: int = 1
+
+    def __post_init__(self) -> None:
+        if not (self.rtol >= 0.0 and min(self.max_attempts, self.max_jacobians) >= 1):
+            raise ConfigError(f"integrator {self}: need rtol >= 0, max_attempts/jacobians >= 1")
+        if self.fixed_substeps < 1:
+            raise ConfigError("integrator: fixed_substeps must be >= 1")
+        if self.jacobian_max_age_ticks < 1:
+            raise ConfigError("integrator: jacobian_max_age_ticks must be >= 1")
+
+    def as_array(self) -> npt.NDArray[np.float64]:
+        cfg = np.zeros(N_CFG)
+        cfg[C.RTOL] = self.rtol
+        cfg[C.MAX_ATTEMPTS] = self.max_attempts
+        cfg[C.MAX_JACOBIANS] = self.max_jacobians
+        cfg[C.JAC_MAX_AGE] = self.jacobian_max_age_ticks
+        cfg[C.FIXED_SUBSTEPS] = self.fixed_substeps
+        return cfg
+
+    def describe(self) -> str:
+        if self.rtol == 0.0:
+            return f"fixed {self.fixed_substeps} sub-step(s) a tick"
+        return f"error-controlled sub-steps, rtol {self.rtol:g}"
+
+
+REAL_TIME = IntegratorSettings()
+
+
+def offline(rtol: float) -> IntegratorSettings:
+    """Settings for a convergence study: the tolerance alone decides (no real-time caps)."""
+    return IntegratorSettings(rtol=rtol, max_attempts=1_000_000, max_jacobians=1_000_000)
 
 
 @dataclass(frozen=True)
@@ -69,6 +116,8 @@ class PlantOutputs:
     engine_torque_nm: float
     motor_torque_nm: float
     fuel: float
+    engine_running: bool
+    substeps: int  # sub-steps the integrator took in the last tick
     contact_fx_n: tuple[float, ...]  # per road wheel, left front..rear then right front..rear
     contact_fy_n: tuple[float, ...]
     contact_fz_n: tuple[float, ...]
@@ -95,7 +144,7 @@ def theoretical_curvature(w_left: float, w_right: float, half_gauge: float) -> f
     return (w_right - w_left) * s / (half_gauge * (s * s + 1e-6))
 
 
-MAX_DT_S = 0.05  # beyond this the 10 ms actuator and pressure dynamics are not resolved
+MAX_DT_S = 0.05  # a longer tick would hold the driver's and ECU's inputs too long
 
 
 def check_dt(dt_s: float) -> None:
@@ -104,18 +153,28 @@ def check_dt(dt_s: float) -> None:
 
 
 class Plant:
-    """The vehicle model at a fixed step; ``step`` is allocation-free apart from its outputs."""
+    """The vehicle model, one tick of ``dt_s`` at a time (inputs held over the tick, the
+    integrator's sub-steps inside it); ``step`` allocates nothing but its outputs."""
 
-    def __init__(self, params: VehicleParams, dt_s: float = 0.01) -> None:
+    def __init__(
+        self,
+        params: VehicleParams,
+        dt_s: float = 0.01,
+        integrator: IntegratorSettings = REAL_TIME,
+    ) -> None:
         check_dt(dt_s)
         self.params = params
         self.dt_s = dt_s
+        self.integrator = integrator
         self._kp = to_kernel(params)
         self._pv = pack(self._kp)
+        self._cfg = integrator.as_array()
         self._gear_ratio = {g: params.gear_ratio(g) for g in params.gear_names()}
-        self._mats, self._vecs, self._piv = _kernels.make_workspace(
+        self._mats, self._vecs, self._piv = _integrator.make_workspace(
             params.body.road_wheels_per_side
         )
+        self._mem = _integrator.new_memory()
+        self._stats = np.zeros(N_STATS)
         self._x = np.zeros(N_STATE)
         self._x_next = np.zeros(N_STATE)
         self._u = np.zeros(N_INPUT)
@@ -127,10 +186,28 @@ class Plant:
         initial = initial or InitialState()
         self._x[:] = initial_state_vector(self.params, initial)
         self._t = 0.0
+        self._mem[:] = _integrator.new_memory()
+        self._stats[:] = 0.0
         self._u[:] = 0.0
         self._u[U.GEAR_RATIO] = self._gear_ratio[initial.gear]
-        _kernels.evaluate(self._x, self._u, self._pv, self._x_next, self._aux, self._vecs[6])
+        self._u[U.ENGINE_ON] = 1.0
+        _kernels.evaluate(self._x, self._u, self._pv, self._x_next, self._aux, self.per_wheel)
         return self.outputs()
+
+    @property
+    def per_wheel(self) -> FloatArray:
+        """Per-road-wheel scratch of the last evaluation (see ``_kernels.rhs``)."""
+        return self._vecs[_integrator.WK]
+
+    @property
+    def tick_stats(self) -> FloatArray:
+        """The last tick's integrator statistics, indexed by ``state.T``."""
+        return self._stats.copy()
+
+    @property
+    def engine_running(self) -> bool:
+        """False from the tick the engine stalled in until the starter is used."""
+        return bool(self._mem[M.ENGINE_ON] > 0.5)
 
     @property
     def state(self) -> FloatArray:
@@ -171,6 +248,7 @@ class Plant:
         u[U.GB_BRAKE] = command.gearbox_brake
         u[U.PUMP_H] = command.pump_h
         u[U.GEAR_RATIO] = ratio
+        u[U.STARTER] = 1.0 if driver.starter else 0.0
 
     def step(self, command: ActuatorCommand, driver: DriverInput) -> PlantOutputs:
         self.set_inputs(command, driver)
@@ -178,8 +256,8 @@ class Plant:
         return self.outputs()
 
     def advance(self) -> None:
-        """One step with the inputs last set (no output object built)."""
-        _kernels.tick(
+        """One tick with the inputs last set (no output object built)."""
+        _integrator.tick(
             self._x,
             self._u,
             self._pv,
@@ -189,14 +267,18 @@ class Plant:
             self._mats,
             self._vecs,
             self._piv,
+            self._mem,
+            self._cfg,
+            self._stats,
         )
+        self._u[U.ENGINE_ON] = self._stats[T.ENGINE_ON]  # as applied, for a replay
         self._x, self._x_next = self._x_next, self._x
         self._t += self.dt_s
 
     def outputs(self) -> PlantOutputs:
         x, aux, kp = self._x.tolist(), self._aux.tolist(), self._kp
         nw = 2 * kp.wheel_x.shape[0]
-        per_wheel = self._vecs[6]
+        per_wheel = self.per_wheel
         rz = per_wheel[3 * nw : 4 * nw]
         return PlantOutputs(
             t_s=self._t,
@@ -224,6 +306,8 @@ class Plant:
             engine_torque_nm=aux[A.T_ENGINE],
             motor_torque_nm=aux[A.T_MOTOR],
             fuel=aux[A.FUEL],
+            engine_running=self.engine_running,
+            substeps=int(self._stats[T.SUBSTEPS]),
             contact_fx_n=tuple((per_wheel[:nw] * rz).tolist()),
             contact_fy_n=tuple((per_wheel[nw : 2 * nw] * rz).tolist()),
             contact_fz_n=tuple(rz.tolist()),
@@ -239,14 +323,15 @@ def actual_curvature(vx: float, vy: float, wz: float, eps_v: float) -> float:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A batch run: states and auxiliaries at t = 0, dt, 2 dt, ..."""
+    """A batch run: states and auxiliaries at t = 0, dt, 2 dt, ... (one row per tick)."""
 
     t_s: FloatArray
     states: FloatArray  # (n + 1, N_STATE)
     aux: FloatArray  # (n + 1, N_AUX)
-    inputs: FloatArray  # (n, N_INPUT)
+    inputs: FloatArray  # (n, N_INPUT), the engine state as the plant applied it
     half_gauge_m: float
     eps_v: float
+    stats: FloatArray  # (n, N_STATS): the integrator's work per tick (state.T)
 
     def curvature_actual(self) -> FloatArray:
         vx, vy, wz = (self.states[:, s] for s in (S.VX, S.VY, S.WZ))
@@ -257,31 +342,50 @@ class Trajectory:
         return np.asarray(theoretical_curvature(wl, wr, self.half_gauge_m))  # type: ignore[arg-type]
 
 
-def simulate(params: VehicleParams, x0: FloatArray, inputs: FloatArray, dt_s: float) -> Trajectory:
-    """Batch run inside numba: ``inputs`` has one row (N_INPUT values) per step."""
+def simulate(
+    params: VehicleParams,
+    x0: FloatArray,
+    inputs: FloatArray,
+    dt_s: float = 0.01,
+    integrator: IntegratorSettings = REAL_TIME,
+    replay_engine: bool = False,
+) -> Trajectory:
+    """Batch run inside numba: ``inputs`` has one row (N_INPUT values) per tick of dt_s.
+    ``replay_engine``: follow the inputs' ENGINE_ON column (a recorded run) instead of the
+    plant's own stall detection."""
     n = inputs.shape[0]
     if inputs.ndim != 2 or inputs.shape[1] != N_INPUT or n == 0:
         raise ValueError(f"inputs must have shape (n >= 1, {N_INPUT}), got {inputs.shape}")
+    check_dt(dt_s)
     kp = to_kernel(params)
     states = np.zeros((n + 1, N_STATE))
     aux = np.zeros((n + 1, N_AUX))
-    mats, vecs, piv = _kernels.make_workspace(params.body.road_wheels_per_side)
-    _kernels.simulate(
+    stats = np.zeros((n, N_STATS))
+    mats, vecs, piv = _integrator.make_workspace(params.body.road_wheels_per_side)
+    applied = np.array(inputs, dtype=np.float64, order="C")
+    cfg = integrator.as_array()
+    cfg[C.REPLAY_ENGINE] = 1.0 if replay_engine else 0.0
+    _integrator.simulate(
         np.ascontiguousarray(x0, dtype=np.float64),
-        np.ascontiguousarray(inputs, dtype=np.float64),
+        applied,
         pack(kp),
         dt_s,
+        cfg,
         states,
         aux,
+        stats,
         mats,
         vecs,
         piv,
+        _integrator.new_memory(),
     )
+    applied[:, U.ENGINE_ON] = stats[:, T.ENGINE_ON]
     return Trajectory(
         t_s=np.arange(n + 1) * dt_s,
         states=states,
         aux=aux,
-        inputs=inputs,
+        inputs=applied,
         half_gauge_m=kp.half_gauge,
         eps_v=kp.eps_v,
+        stats=stats,
     )

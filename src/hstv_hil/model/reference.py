@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.integrate import solve_ivp
 
-from hstv_hil.model import _kernels
+from hstv_hil.model import _integrator, _kernels
 from hstv_hil.model.params import VehicleParams, pack, to_kernel
 
 FloatArray = npt.NDArray[np.float64]
@@ -50,7 +50,7 @@ def reference_states(
             rtol=rtol,
             atol=atol,
             t_eval=t_eval,
-            jac=lambda _t, y, u=u: _kernels.jacobian_alloc(y, u, pv),
+            jac=lambda _t, y, u=u: _integrator.jacobian_alloc(y, u, pv),
         )
         if not sol.success:
             raise RuntimeError(f"reference integration failed at tick {k}: {sol.message}")

@@ -35,6 +35,8 @@ class U(IntEnum):
     GB_BRAKE = 2  # gearbox output-shaft brake 0..1
     PUMP_H = 3  # swashplate command h in [-1, 1] (clipped)
     GEAR_RATIO = 4  # gearbox ratio of the engaged gear, 0 in neutral
+    STARTER = 5  # > 0.5: the starter cranks the engine (and it is fuelled again after a stall)
+    ENGINE_ON = 6  # set by the plant, not the driver: 0 after a stall until the starter runs
 
 
 N_INPUT = len(U)
@@ -65,6 +67,50 @@ class A(IntEnum):
     E_KINETIC = 19  # J, bodies and shafts
     E_FLUID = 20  # J, elastic energy of the compressed fluid
     FUEL = 21  # governor fuel fraction 0..1
+    Q_RELIEF = 22  # m^3/s through the relief valves (pressure line -> return line, signed)
 
 
 N_AUX = len(A)
+
+
+class M(IntEnum):
+    """The integrator's memory between ticks (deterministic: cleared by ``Plant.reset``)."""
+
+    H_NEXT = 0  # s, sub-step the error control proposes for the next tick (0 = one whole tick)
+    JAC_AGE = 1  # ticks since the Jacobian was taken
+    JAC_VALID = 2  # 1 once a Jacobian exists
+    JAC_GEAR = 3  # gear ratio it was taken with (a shift takes a new one)
+    ENGINE_ON = 4  # 1 running, 0 stalled
+    JAC_SWITCHES = 5  # 6 slots: the switching elements' openings where J was taken
+
+
+N_MEM = len(M) + 5  # JAC_SWITCHES spans _kernels.N_SWITCHES = 6 slots
+
+
+class C(IntEnum):
+    """Integrator settings (``IntegratorSettings.as_array``)."""
+
+    RTOL = 0  # relative error tolerance of one sub-step; <= 0: fixed sub-steps, no control
+    MAX_ATTEMPTS = 1  # cap on sub-step attempts (accepted + rejected) per tick
+    JAC_MAX_AGE = 2  # a Jacobian is reused for at most this many ticks
+    FIXED_SUBSTEPS = 3  # sub-steps per tick when RTOL <= 0
+    REPLAY_ENGINE = 4  # 1: the engine state comes from the inputs (a replay), not a stall check
+    MAX_JACOBIANS = 5  # cap on Jacobians taken per tick
+
+
+N_CFG = len(C)
+
+
+class T(IntEnum):
+    """Per-tick integrator statistics."""
+
+    RHS_EVALS = 0  # derivative evaluations, Jacobian columns and output evaluation included
+    SUBSTEPS = 1  # accepted sub-steps
+    REJECTED = 2  # rejected sub-step attempts
+    JACOBIANS = 3  # Jacobians taken
+    CAP_HIT = 4  # 1 when the attempt cap forced the tick through
+    STALLED = 5  # 1 when the engine stalled in this tick
+    ENGINE_ON = 6  # the engine state the tick was integrated with (a reference replays it)
+
+
+N_STATS = len(T)

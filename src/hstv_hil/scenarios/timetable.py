@@ -11,9 +11,12 @@ A scenario file::
                             # loop) or steering_deg / turn_in_place (closed loop)
     t_s = [0.0, 2.0, 3.0]   # breakpoints, non-decreasing; linear in between, held outside
     value = [0.0, 0.0, 0.25]
-    [channels.gear]         # gear changes at the given times (step, not interpolated)
-    t_s = [0.0]
+    [channels.gear]         # gear changes at the given times (step, not interpolated);
+    t_s = [0.0]             # "auto": the vehicle's gear for the target (or initial) speed
     value = ["3"]
+    [channels.speed_kmh]    # instead of accelerator: a target speed held by a speed keeper
+    t_s = [0.0]             # (scenarios/speed_keeper.py), so that the manoeuvre means the
+    value = [30.0]          # same on any vehicle
 
 Inputs are sampled once per control tick (10 ms) and held over the tick, as an ECU's output
 would be: every integration step inside a tick sees the same inputs.
@@ -33,6 +36,7 @@ from hstv_hil.model.plant import InitialState
 from hstv_hil.model.state import N_INPUT, U
 
 CONTROL_TICK_S = 0.01
+AUTO_GEAR = "auto"
 FloatArray = npt.NDArray[np.float64]
 
 
@@ -73,6 +77,7 @@ class GearChannel:
 @dataclass(frozen=True)
 class Channels:
     accelerator: Channel | None = spec(default=None)
+    speed_kmh: Channel | None = spec(default=None, doc="target speed for the speed keeper")
     brake: Channel | None = spec(default=None)
     gearbox_brake: Channel | None = spec(default=None)
     pump_h: Channel | None = spec(default=None)
@@ -89,6 +94,7 @@ class Initial:
 
 _RANGES = {
     "accelerator": (0.0, 1.0),
+    "speed_kmh": (-30.0, 120.0),
     "brake": (0.0, 1.0),
     "gearbox_brake": (0.0, 1.0),
     "pump_h": (-1.0, 1.0),
@@ -110,6 +116,19 @@ class DriverTimeline:
     steering_deg: FloatArray
     turn_in_place: npt.NDArray[np.bool_]
     gear: tuple[str, ...]
+    target_speed_m_s: FloatArray  # NaN where the accelerator channel is followed instead
+
+    def truncated(self, n: int) -> DriverTimeline:
+        """The first n ticks."""
+        return DriverTimeline(
+            t_s=self.t_s[:n],
+            accelerator=self.accelerator[:n],
+            brake=self.brake[:n],
+            steering_deg=self.steering_deg[:n],
+            turn_in_place=self.turn_in_place[:n],
+            gear=self.gear[:n],
+            target_speed_m_s=self.target_speed_m_s[:n],
+        )
 
 
 @dataclass(frozen=True)
@@ -129,6 +148,11 @@ class Scenario:
                 )
         open_ = [n for n in OPEN_LOOP_CHANNELS if getattr(self.channels, n) is not None]
         closed = [n for n in CLOSED_LOOP_CHANNELS if getattr(self.channels, n) is not None]
+        if self.channels.speed_kmh is not None and self.channels.accelerator is not None:
+            raise ConfigError(
+                "channels: accelerator and speed_kmh cannot be mixed: the speed keeper works "
+                "the accelerator"
+            )
         if open_ and closed:
             raise ConfigError(
                 f"channels: {', '.join(open_)} (scripted pump) and {', '.join(closed)} (for a "
@@ -140,17 +164,30 @@ class Scenario:
         """The scenario steers with the steering wheel, so a controller must close the loop."""
         return any(getattr(self.channels, n) is not None for n in CLOSED_LOOP_CHANNELS)
 
-    def initial_state(self) -> InitialState:
-        return InitialState(speed_m_s=self.initial.speed_kmh / 3.6, gear=self.initial.gear)
+    def initial_state(self, params: VehicleParams) -> InitialState:
+        return InitialState(
+            speed_m_s=self.initial.speed_kmh / 3.6, gear=self.initial_gear(params)
+        )
+
+    @property
+    def holds_speed(self) -> bool:
+        """A speed keeper works the accelerator (the inputs depend on the vehicle's speed)."""
+        return self.channels.speed_kmh is not None
 
     def check_gears(self, params: VehicleParams) -> None:
-        allowed = params.gear_names()
+        allowed = (*params.gear_names(), AUTO_GEAR)
         gears = [self.initial.gear, *(self.channels.gear.value if self.channels.gear else ())]
         for g in gears:
             if g not in allowed:
                 raise ConfigError(
                     f"scenario {self.name!r}: gear {g!r} unknown; allowed: {', '.join(allowed)}"
                 )
+
+    def initial_gear(self, params: VehicleParams) -> str:
+        return self._resolve(self.initial.gear, self.initial.speed_kmh, params)
+
+    def _resolve(self, gear: str, speed_kmh: float, params: VehicleParams) -> str:
+        return params.gear_for_speed(speed_kmh / 3.6) if gear == AUTO_GEAR else gear
 
     def tick_times(self) -> FloatArray:
         n = round(self.duration_s / CONTROL_TICK_S)
@@ -160,9 +197,14 @@ class Scenario:
         ch = getattr(self.channels, name)
         return np.zeros_like(t) if ch is None else ch.sample(t)
 
-    def _gears(self, t: FloatArray) -> list[str]:
+    def _gears(self, t: FloatArray, params: VehicleParams) -> list[str]:
         gears = self.channels.gear
-        return [self.initial.gear if gears is None else gears.at(tk) for tk in t]
+        speed = self.channels.speed_kmh
+        speeds = speed.sample(t) if speed is not None else np.full(t.shape, self.initial.speed_kmh)
+        return [
+            self._resolve(self.initial.gear if gears is None else gears.at(tk), v, params)
+            for tk, v in zip(t, speeds, strict=True)
+        ]
 
     def driver_timeline(self, params: VehicleParams) -> DriverTimeline:
         """The driver's inputs per tick (closed loop: the controller makes pump and brake)."""
@@ -174,8 +216,18 @@ class Scenario:
             brake=self._sample("brake", t),
             steering_deg=self._sample("steering_deg", t),
             turn_in_place=self._sample("turn_in_place", t) > 0.5,
-            gear=tuple(self._gears(t)),
+            gear=tuple(self._gears(t, params)),
+            target_speed_m_s=(
+                self.channels.speed_kmh.sample(t) / 3.6
+                if self.channels.speed_kmh is not None
+                else np.full(t.shape, np.nan)
+            ),
         )
+
+    def scripted_actuators(self) -> tuple[FloatArray, FloatArray]:
+        """Open loop: the scripted pump command and gearbox brake per tick."""
+        t = self.tick_times()
+        return self._sample("pump_h", t), self._sample("gearbox_brake", t)
 
     def tick_inputs(self, params: VehicleParams) -> FloatArray:
         """One input row per 10 ms control tick over the scenario's duration (open loop)."""
@@ -183,6 +235,11 @@ class Scenario:
             raise ConfigError(
                 f"scenario {self.name!r} steers with steering_deg: run it with a controller "
                 "(--controller in-process)"
+            )
+        if self.holds_speed:
+            raise ConfigError(
+                f"scenario {self.name!r} holds a target speed: its pedal depends on the "
+                "vehicle's speed, so it runs tick by tick (closedloop.run_open_loop)"
             )
         self.check_gears(params)
         t = self.tick_times()
@@ -195,7 +252,8 @@ class Scenario:
             ("pump_h", U.PUMP_H),
         ):
             u[:, idx] = self._sample(name, t)
-        u[:, U.GEAR_RATIO] = [params.gear_ratio(g) for g in self._gears(t)]
+        u[:, U.GEAR_RATIO] = [params.gear_ratio(g) for g in self._gears(t, params)]
+        u[:, U.ENGINE_ON] = 1.0
         return u
 
 

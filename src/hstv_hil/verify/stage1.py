@@ -1,142 +1,207 @@
-"""Paper stage 1: the real-time model (dt = 0.01 s) against a half step and a tight reference.
+"""Paper stage 1: the real-time plant against a tight Radau reference, on every scenario.
 
-Error of a signal a against a reference r, both on the 10 ms tick grid:
-    max_t |a(t) - r(t)| / max_t |r(t)|
+Each scenario is first driven as a user would drive it: open loop (the scripted pump) or with
+the controller in the loop, the plant with its real-time integrator settings. The inputs the
+plant applied in each 10 ms tick (the controller's commands, the speed keeper's pedal, the
+engine's state) are recorded and replayed, held over each tick, into
+
+- scipy's Radau at rtol 1e-8 (the reference),
+- the plant's own integrator along a ladder of error tolerances,
+- nothing else: the comparison is of integration, for the same inputs.
+
+The mirrored scenario (pump command and steering angle negated) is driven the same way;
+left/right symmetry means it must give the same vx, opposite vy and wz, swapped pressures.
+
+Error of a signal a against a reference r on the tick grid, normalised by the reference's
+range over the run with a floor (a signal that barely moves is not divided by ~0):
+
+    max_t |a(t) - r(t)| / max(max_t r - min_t r, floor)
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
+from hstv_hil.closedloop import run_any
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.model.plant import initial_state_vector, simulate
+from hstv_hil.model.plant import REAL_TIME, Trajectory, offline, simulate
 from hstv_hil.model.reference import reference_states
-from hstv_hil.model.state import S
-from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, step_inputs
+from hstv_hil.model.state import S, T
+from hstv_hil.scenarios.timetable import Channel, Scenario
+from hstv_hil.signals import CommandSource
 
 FloatArray = npt.NDArray[np.float64]
-SIGNALS = (("vx", S.VX), ("vy", S.VY), ("wz", S.WZ))
+#: (name, state, floor of the normalisation in the state's unit)
+SIGNALS = (("vx", S.VX, 0.1), ("vy", S.VY, 0.05), ("wz", S.WZ, 0.01))
+PRESSURES = (("p_pr", S.P_PR), ("p_ret", S.P_RET))
+PRESSURE_FLOOR_PA = 1e6
+#: Error tolerances of the convergence ladder, loosest first; the real-time one is among them.
+LADDER_RTOL = (1e-2, 1e-3, 1e-4, 1e-5)
+#: Below this the ladder's error is at the reference's own accuracy and no longer has to fall.
+CONVERGED_FLOOR = 1e-6
+#: Mirror images: (state, sign, the state it maps onto, floor)
+MIRROR = (
+    (S.VX, 1.0, S.VX, 0.1),
+    (S.VY, -1.0, S.VY, 0.05),
+    (S.WZ, -1.0, S.WZ, 0.01),
+    (S.P_PR, 1.0, S.P_RET, PRESSURE_FLOOR_PA),
+    (S.P_RET, 1.0, S.P_PR, PRESSURE_FLOOR_PA),
+)
 
 
-def relative_error(a: FloatArray, ref: FloatArray) -> float:
-    scale = float(np.max(np.abs(ref)))
-    if scale == 0.0:
-        return float(np.max(np.abs(a)))
+def normalised_error(a: FloatArray, ref: FloatArray, floor: float) -> float:
+    scale = max(float(np.ptp(ref)), floor)
     return float(np.max(np.abs(a - ref)) / scale)
+
+
+def mirrored(scenario: Scenario) -> Scenario:
+    """The same scenario turning the other way: pump command and steering angle negated."""
+    ch = scenario.channels
+    flip = {
+        name: Channel(t_s=c.t_s, value=tuple(-v for v in c.value))
+        for name in ("pump_h", "steering_deg")
+        if (c := getattr(ch, name)) is not None
+    }
+    return dataclasses.replace(
+        scenario, name=f"{scenario.name} (mirrored)", channels=dataclasses.replace(ch, **flip)
+    )
+
+
+def motion_error(states: FloatArray, ref: FloatArray) -> float:
+    """The worst of vx, vy, wz."""
+    return max(normalised_error(states[:, s], ref[:, s], f) for _, s, f in SIGNALS)
+
+
+def signal_errors(states: FloatArray, ref: FloatArray) -> dict[str, float]:
+    out = {name: normalised_error(states[:, s], ref[:, s], f) for name, s, f in SIGNALS}
+    for name, s in PRESSURES:
+        out[name] = normalised_error(states[:, s], ref[:, s], PRESSURE_FLOOR_PA)
+    return out
+
+
+def mirror_difference(states: FloatArray, mirror: FloatArray) -> float:
+    """Largest normalised difference between a run and its mirror image's mirror image."""
+    return max(
+        normalised_error(sign * mirror[:, t], states[:, s], floor)
+        for s, sign, t, floor in MIRROR
+    )
 
 
 @dataclass(frozen=True)
 class Stage1Result:
     scenario: str
+    closed_loop: bool
     t_s: FloatArray
-    real_time: FloatArray  # states at dt = 0.01 s on the tick grid
-    half_step: FloatArray  # dt = 0.005 s
+    real_time: Trajectory  # as driven, real-time integrator settings
+    ladder: dict[float, FloatArray]  # rtol -> states on the tick grid (same inputs)
     reference: FloatArray  # Radau
+    mirror: FloatArray  # the mirrored scenario's states, real-time settings
     reference_rtol: float
+    relief_pa: float
     wall_s: dict[str, float]
 
     def errors(self) -> dict[str, float]:
-        out: dict[str, float] = {}
-        for name, s in SIGNALS:
-            out[f"{name}_rel_err"] = relative_error(self.real_time[:, s], self.reference[:, s])
-        for name, s in SIGNALS:
-            out[f"{name}_rel_err_vs_half_step"] = relative_error(
-                self.real_time[:, s], self.half_step[:, s]
-            )
-        for name, s in SIGNALS:
-            out[f"{name}_rel_err_half_step_vs_reference"] = relative_error(
-                self.half_step[:, s], self.reference[:, s]
-            )
-        return out
+        return signal_errors(self.real_time.states, self.reference)
+
+    def ladder_errors(self) -> list[float]:
+        """Worst of vx, vy, wz against the reference at each rung, loosest first."""
+        return [
+            motion_error(self.ladder[r], self.reference) for r in sorted(self.ladder, reverse=True)
+        ]
+
+    def monotone(self) -> bool:
+        e = self.ladder_errors()
+        return all(b < a or b <= CONVERGED_FLOOR for a, b in zip(e, e[1:], strict=False))
+
+    def row(self) -> dict[str, object]:
+        st = self.real_time.stats
+        p = self.real_time.states[:, [S.P_PR, S.P_RET]]
+        e = self.errors()
+        return {
+            "scenario": self.scenario,
+            "closed_loop": self.closed_loop,
+            **{f"{k}_rel_err": v for k, v in e.items()},
+            "ladder_rtol": sorted(self.ladder, reverse=True),
+            "ladder_rel_err": self.ladder_errors(),
+            "convergence_monotone": self.monotone(),
+            "mirror_rel_diff": mirror_difference(self.real_time.states, self.mirror),
+            "pressure_min_pa": float(p.min()),
+            "pressure_max_pa": float(p.max()),
+            "pressure_max_reference_pa": float(self.reference[:, [S.P_PR, S.P_RET]].max()),
+            "pressure_over_relief_pa": max(0.0, float(p.max()) - self.relief_pa),
+            "substeps_max_per_tick": int(st[:, T.SUBSTEPS].max()),
+            "rhs_evals_median_per_tick": float(np.median(st[:, T.RHS_EVALS])),
+            "rhs_evals_p99_per_tick": float(np.percentile(st[:, T.RHS_EVALS], 99)),
+            "cap_hit_ticks": int(st[:, T.CAP_HIT].sum()),
+            "engine_stalls": int(st[:, T.STALLED].sum()),
+            "wall_s": {k: round(v, 2) for k, v in self.wall_s.items()},
+        }
 
 
 def run_stage1(
     params: VehicleParams,
     scenario: Scenario,
+    controller: Callable[[], CommandSource] | None = None,
     rtol: float = 1e-8,
+    ladder: Sequence[float] = LADDER_RTOL,
     progress: Callable[[int, int], None] | None = None,
 ) -> Stage1Result:
-    ticks = scenario.tick_inputs(params)
-    x0 = initial_state_vector(params, scenario.initial_state())
+    """``controller`` makes a fresh controller (closed-loop scenarios need one)."""
     wall: dict[str, float] = {}
-    runs: dict[str, FloatArray] = {}
-    for label, dt in (("real_time", CONTROL_TICK_S), ("half_step", CONTROL_TICK_S / 2)):
-        t0 = time.perf_counter()
-        traj = simulate(params, x0, step_inputs(ticks, dt), dt)
-        wall[label] = time.perf_counter() - t0
-        stride = round(CONTROL_TICK_S / dt)
-        runs[label] = traj.states[::stride]
     t0 = time.perf_counter()
-    ref = reference_states(params, x0, ticks, CONTROL_TICK_S, rtol=rtol, progress=progress)
+    driven = run_any(params, scenario, controller() if controller else None)
+    mirror = run_any(params, mirrored(scenario), controller() if controller else None)
+    wall["driven"] = time.perf_counter() - t0
+    x0, inputs = driven.states[0], driven.inputs
+    runs: dict[float, FloatArray] = {}
+    t0 = time.perf_counter()
+    for r in ladder:
+        runs[r] = simulate(params, x0, inputs, integrator=offline(r), replay_engine=True).states
+    wall["ladder"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ref = reference_states(params, x0, inputs, driven.t_s[1], rtol=rtol, progress=progress)
     wall["reference"] = time.perf_counter() - t0
     return Stage1Result(
         scenario=scenario.name,
-        t_s=np.arange(ticks.shape[0] + 1) * CONTROL_TICK_S,
-        real_time=runs["real_time"],
-        half_step=runs["half_step"],
+        closed_loop=scenario.needs_controller,
+        t_s=driven.t_s,
+        real_time=driven,
+        ladder=runs,
         reference=ref,
+        mirror=mirror.states,
         reference_rtol=rtol,
+        relief_pa=params.hydrostatics.relief_pressure_pa,
         wall_s=wall,
     )
 
 
-def plot_stage1(result: Stage1Result, path: Path) -> None:
-    """Longitudinal and lateral speed (the paper's Figs. 9-10) and yaw rate, with the error."""
-    import matplotlib
+def summarise(params: VehicleParams, results: Sequence[Stage1Result]) -> dict[str, object]:
+    """The top-level figures of ``verify stage1 --all --json`` (targets in docs/model.md)."""
+    rows = [r.row() for r in results]
+    hy = params.hydrostatics
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    def worst(key: str) -> float:
+        return max(float(row[key]) for row in rows)  # type: ignore[arg-type]
 
-    fig, axes = plt.subplots(3, 2, figsize=(12, 9), sharex=True, width_ratios=(3, 2))
-    labels = (
-        ("vx", S.VX, "longitudinal speed v_x, m/s"),
-        ("vy", S.VY, "transverse speed v_y, m/s"),
-        ("wz", S.WZ, "yaw rate ω_z, rad/s"),
-    )
-    t = result.t_s
-    for row, (_name, s, title) in enumerate(labels):
-        ax = axes[row, 0]
-        ax.plot(t, result.reference[:, s], "k-", lw=2.5, alpha=0.35, label="Radau reference")
-        ax.plot(t, result.half_step[:, s], "b--", lw=1.2, label="dt = 0.005 s")
-        ax.plot(t, result.real_time[:, s], "r-", lw=0.9, label="dt = 0.01 s (real time)")
-        ax.set_ylabel(title)
-        ax.grid(alpha=0.3)
-        err = axes[row, 1]
-        scale = np.max(np.abs(result.reference[:, s])) or 1.0
-        err.plot(
-            t,
-            100 * (result.real_time[:, s] - result.reference[:, s]) / scale,
-            "r-",
-            lw=0.9,
-            label="0.01 s - reference",
-        )
-        err.plot(
-            t,
-            100 * (result.half_step[:, s] - result.reference[:, s]) / scale,
-            "b--",
-            lw=0.9,
-            label="0.005 s - reference",
-        )
-        err.set_ylabel("error, % of max |ref|")
-        err.grid(alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize=8)
-    axes[0, 1].legend(loc="best", fontsize=8)
-    axes[2, 0].set_xlabel("t, s")
-    axes[2, 1].set_xlabel("t, s")
-    e = result.errors()
-    fig.suptitle(
-        f"Stage 1, {result.scenario}: real-time step against Radau "
-        f"(rtol {result.reference_rtol:g}); "
-        f"max error vx {100 * e['vx_rel_err']:.3f} %, vy {100 * e['vy_rel_err']:.3f} %, "
-        f"wz {100 * e['wz_rel_err']:.3f} %"
-    )
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return {
+        "vehicle": params.name,
+        "integrator": REAL_TIME.describe(),
+        "worst_rel_err": max(worst(f"{n}_rel_err") for n, _, _ in SIGNALS),
+        "worst_pressure_rel_err": max(worst(f"{n}_rel_err") for n, _ in PRESSURES),
+        "pressure_min_pa": min(float(row["pressure_min_pa"]) for row in rows),  # type: ignore[arg-type]
+        "pressure_over_relief_max_pa": worst("pressure_over_relief_pa"),
+        "relief_override_pa": hy.relief_override_pa,
+        "mirror_max_rel_diff": worst("mirror_rel_diff"),
+        "convergence_monotone": all(bool(row["convergence_monotone"]) for row in rows),
+        "substeps_max_per_tick": int(worst("substeps_max_per_tick")),
+        "cap_hit_ticks": int(sum(int(row["cap_hit_ticks"]) for row in rows)),  # type: ignore[call-overload]
+        "scenarios": rows,
+    }
+
