@@ -3,8 +3,9 @@ from __future__ import annotations
 import pytest
 
 from hstv_hil.model.params import VehicleParams, load_vehicle
-from hstv_hil.model.plant import Trajectory, initial_state_vector, simulate
-from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
+from hstv_hil.closedloop import run_open_loop
+from hstv_hil.model.plant import REAL_TIME, IntegratorSettings, Trajectory
+from hstv_hil.scenarios.timetable import Scenario, load_scenario
 
 
 @pytest.fixture(scope="session")
@@ -12,7 +13,17 @@ def vehicle() -> VehicleParams:
     return load_vehicle("hstv-18t")
 
 
-def run(vehicle: VehicleParams, scenario: Scenario | str, dt: float = 0.01) -> Trajectory:
+@pytest.fixture(scope="session")
+def vehicle32() -> VehicleParams:
+    return load_vehicle("hstv-32t")
+
+
+def run(
+    vehicle: VehicleParams,
+    scenario: Scenario | str,
+    integrator: IntegratorSettings = REAL_TIME,
+) -> Trajectory:
+    """An open-loop scenario as a user runs it (tick by tick: its speed keeper needs the
+    vehicle's speed)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    x0 = initial_state_vector(vehicle, sc.initial_state())
-    return simulate(vehicle, x0, step_inputs(sc.tick_inputs(vehicle), dt), dt)
+    return run_open_loop(vehicle, sc, integrator)

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hstv_hil.config import ConfigError
-from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.calibration import Calibration, load_calibration
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import (
     REAL_TIME,
@@ -98,47 +98,67 @@ def actuate(command: Command) -> ActuatorCommand:
     return ActuatorCommand(pump_h=command.pump_h, gearbox_brake=float(command.gearbox_brake))
 
 
+def calibration_from_vehicle(vehicle: VehicleParams, slip_correction: float = 1.0) -> Calibration:
+    """The ECU's calibration as the vehicle file says (``hstv-hil calibrate`` adds the fitted
+    slip correction)."""
+    tr, hy, body = vehicle.transmission, vehicle.hydrostatics, vehicle.body
+    return Calibration(
+        track_gauge_m=body.track_gauge_m,
+        track_base_m=body.track_base_m,
+        drive_wheel_radius_m=vehicle.running_gear.drive_wheel_radius_m,
+        planetary_k=tr.planetary_k,
+        final_drive_ratio=tr.final_drive_ratio,
+        forward_ratios=tr.forward_ratios,
+        reverse_ratio=tr.reverse_ratio,
+        pto_ratio=hy.pto_ratio,
+        add_ratio=hy.add_ratio,
+        pump_displacement_cm3=hy.pump_displacement_cm3,
+        motor_displacement_cm3=hy.motor_displacement_cm3,
+        pump_volumetric_efficiency=1.0 - hy.pump_volumetric_loss,
+        motor_volumetric_efficiency=1.0 - hy.motor_volumetric_loss,
+        slip_correction=slip_correction,
+        vehicle=vehicle.name,
+    )
+
+
 def calibration_mismatches(vehicle: VehicleParams, cal: Calibration) -> list[str]:
     """Where the controller's calibration differs from the simulated vehicle by more than
-    0.5 % (a warning for the user, not an error: mistuned ECUs are worth simulating)."""
-    tr, hy, body = vehicle.transmission, vehicle.hydrostatics, vehicle.body
-    pairs = {
-        "track_gauge_m": (cal.track_gauge_m, body.track_gauge_m),
-        "track_base_m": (cal.track_base_m, body.track_base_m),
-        "drive_wheel_radius_m": (
-            cal.drive_wheel_radius_m,
-            vehicle.running_gear.drive_wheel_radius_m,
-        ),
-        "planetary_k": (cal.planetary_k, tr.planetary_k),
-        "final_drive_ratio": (cal.final_drive_ratio, tr.final_drive_ratio),
-        "reverse_ratio": (cal.reverse_ratio, tr.reverse_ratio),
-        "pto_ratio": (cal.pto_ratio, hy.pto_ratio),
-        "add_ratio": (cal.add_ratio, hy.add_ratio),
-        "pump_displacement_cm3": (cal.pump_displacement_cm3, hy.pump_displacement_cm3),
-        "motor_displacement_cm3": (cal.motor_displacement_cm3, hy.motor_displacement_cm3),
-        "pump_volumetric_efficiency": (
-            cal.pump_volumetric_efficiency,
-            1.0 - hy.pump_volumetric_loss,
-        ),
-        "motor_volumetric_efficiency": (
-            cal.motor_volumetric_efficiency,
-            1.0 - hy.motor_volumetric_loss,
-        ),
-    }
-    out = [
-        f"{name}: calibration {c:g}, vehicle {v:g}"
-        for name, (c, v) in pairs.items()
-        if not math.isclose(c, v, rel_tol=5e-3)
-    ]
-    if len(cal.forward_ratios) != len(tr.forward_ratios) or not all(
-        math.isclose(a, b, rel_tol=5e-3)
-        for a, b in zip(cal.forward_ratios, tr.forward_ratios, strict=True)
-    ):
-        out.append(
-            f"forward_ratios: calibration {list(cal.forward_ratios)}, "
-            f"vehicle {list(tr.forward_ratios)}"
-        )
+    0.5 % (mistuned ECUs are worth simulating: a warning for runs, a refusal for verify)."""
+    own = calibration_from_vehicle(vehicle)
+    out = []
+    for f in dataclasses.fields(Calibration):
+        if f.name in ("slip_correction", "vehicle"):
+            continue
+        c, v = getattr(cal, f.name), getattr(own, f.name)
+        if isinstance(c, tuple):
+            same = len(c) == len(v) and all(
+                math.isclose(a, b, rel_tol=5e-3) for a, b in zip(c, v, strict=True)
+            )
+            if not same:
+                out.append(f"{f.name}: calibration {list(c)}, vehicle {list(v)}")
+        elif not math.isclose(c, v, rel_tol=5e-3):
+            out.append(f"{f.name}: calibration {c:g}, vehicle {v:g}")
     return out
+
+
+def calibration_for(
+    vehicle: VehicleParams, config_calibration: str, override: str | None = None
+) -> Calibration:
+    """The calibration the ECU runs with: ``override`` (--calibration), else the one the
+    vehicle file names, else the controller config's."""
+    return load_calibration(override or vehicle.calibration or config_calibration)
+
+
+def mismatch_line(vehicle: VehicleParams, cal: Calibration) -> str | None:
+    """One line naming what differs, or None when the calibration fits the vehicle."""
+    diffs = calibration_mismatches(vehicle, cal)
+    if not diffs:
+        return None
+    made_for = f" (made for {cal.vehicle})" if cal.vehicle else ""
+    return (
+        f"calibration{made_for} does not match vehicle {vehicle.name}: {'; '.join(diffs)} "
+        f"(hstv-hil calibrate --vehicle {vehicle.name} --out C.toml writes one)"
+    )
 
 
 class ClosedLoop:

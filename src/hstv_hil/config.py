@@ -160,6 +160,11 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot be read: {exc.strerror}") from None
 
 
+def shipped(kind: str) -> list[str]:
+    """Names of the shipped ``configs/<kind>/*.toml``."""
+    return sorted({p.stem for root in CONFIG_ROOTS for p in (root / kind).glob("*.toml")})
+
+
 def resolve(kind: str, name_or_path: str) -> Path:
     """A config file given as a path, or by name from the shipped ``configs/<kind>/``."""
     candidate = Path(name_or_path)
@@ -171,7 +176,7 @@ def resolve(kind: str, name_or_path: str) -> Path:
         path = root / kind / f"{name_or_path}.toml"
         if path.exists():
             return path
-    known = sorted({p.stem for root in CONFIG_ROOTS for p in (root / kind).glob("*.toml")})
+    known = shipped(kind)
     raise ConfigError(
         f"{kind} {name_or_path!r}: no such file or shipped {kind}; known: {', '.join(known)}"
     )

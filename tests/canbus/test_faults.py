@@ -104,7 +104,7 @@ def test_sensor_frame_timeout_sends_the_ecu_to_safe_mode(
             vehicle,
             link.source,
             realtime=True,
-            initial=scenario.initial_state(),
+            initial=scenario.initial_state(vehicle),
             script=scenario.driver_timeline(vehicle),
         )
         with session:
@@ -206,7 +206,7 @@ def test_an_ecu_that_restarts_mid_run_is_survived(vehicle: VehicleParams) -> Non
     link = CanLink(plant_bus, lockstep=True, reply_timeout_s=0.05)
     scenario: Scenario = load_scenario("step-steer-wheel")
     loop = ClosedLoop(vehicle, link)
-    loop.reset(scenario.initial_state())
+    loop.reset(scenario.initial_state(vehicle))
     timeline = scenario.driver_timeline(vehicle)
 
     def start_ecu() -> tuple[EcuNode, object]:

@@ -6,9 +6,16 @@ import pytest
 from hstv_hil.config import ConfigError
 from hstv_hil.model import _kernels
 from hstv_hil.model.params import KernelParams, VehicleParams, pack, to_kernel
-from hstv_hil.model.plant import ActuatorCommand, DriverInput, InitialState, Plant
+from hstv_hil.model.plant import (
+    ActuatorCommand,
+    DriverInput,
+    InitialState,
+    IntegratorSettings,
+    Plant,
+    simulate,
+)
 from hstv_hil.model.state import S
-from hstv_hil.scenarios.timetable import load_scenario, step_inputs
+from hstv_hil.scenarios.timetable import load_scenario
 from tests.conftest import run
 
 
@@ -20,25 +27,24 @@ def test_pack_unpack_round_trip(vehicle: VehicleParams) -> None:
 
 
 def test_plant_steps_bit_identical_to_batch(vehicle: VehicleParams) -> None:
+    """Deterministic: ticking the Plant and replaying its recorded inputs in batch (numba)
+    give the same states, bit for bit."""
     sc = load_scenario("s-manoeuvre")
-    traj = run(vehicle, sc)
-    ticks = step_inputs(sc.tick_inputs(vehicle), 0.01)
-    plant = Plant(vehicle, 0.01)
-    plant.reset(sc.initial_state())
-    assert sc.channels.accelerator is not None and sc.channels.pump_h is not None
-    for k in range(ticks.shape[0]):
-        t = k * 0.01
-        out = plant.step(
-            ActuatorCommand(pump_h=float(sc.channels.pump_h.sample(np.array([t]))[0])),
-            DriverInput(
-                accelerator=float(sc.channels.accelerator.sample(np.array([t]))[0]), gear="3"
-            ),
-        )
+    driven = run(vehicle, sc)
+    traj = simulate(vehicle, driven.states[0], driven.inputs, replay_engine=True)
+    np.testing.assert_array_equal(traj.states, driven.states)
+    np.testing.assert_array_equal(traj.stats, driven.stats)
+    plant = Plant(vehicle)
+    plant.reset(sc.initial_state(vehicle))
+    for k in range(driven.inputs.shape[0]):
+        plant.set_input_vector(driven.inputs[k])
+        plant.advance()
+    out = plant.outputs()
     np.testing.assert_array_equal(plant.state, traj.states[-1])
     assert out.t_s == pytest.approx(sc.duration_s)
     assert len(out.contact_fz_n) == 2 * vehicle.body.road_wheels_per_side
     assert sum(out.contact_fz_n) == pytest.approx(vehicle.body.mass_kg * 9.80665, rel=1e-9)
-    assert out.vx_m_s == traj.states[-1, S.VX]
+    assert out.vx_m_s == traj.states[-1, S.VX] and out.engine_running
 
 
 def test_plant_rejects_unknown_gear_and_bad_dt(vehicle: VehicleParams) -> None:
@@ -47,6 +53,8 @@ def test_plant_rejects_unknown_gear_and_bad_dt(vehicle: VehicleParams) -> None:
         plant.step(ActuatorCommand(), DriverInput(gear="7"))
     with pytest.raises(ConfigError, match="dt"):
         Plant(vehicle, dt_s=0.0)
+    with pytest.raises(ConfigError, match="rtol"):
+        IntegratorSettings(rtol=-1.0)
 
 
 def test_reset_restores_initial_conditions(vehicle: VehicleParams) -> None:

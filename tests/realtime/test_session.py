@@ -46,7 +46,7 @@ def lockstep(vehicle: VehicleParams, scenario: Scenario, **kw: object) -> Sessio
         vehicle,
         controller(),
         realtime=False,
-        initial=scenario.initial_state(),
+        initial=scenario.initial_state(vehicle),
         script=scenario.driver_timeline(vehicle),
         **kw,  # type: ignore[arg-type]
     )
@@ -201,7 +201,7 @@ def test_the_session_in_its_own_process_gives_the_same_telemetry(vehicle: Vehicl
         config,
         cal,
         realtime=False,
-        initial=scenario.initial_state(),
+        initial=scenario.initial_state(vehicle),
         script=scenario.driver_timeline(vehicle),
     )
     remote = ProcessSession(spec)

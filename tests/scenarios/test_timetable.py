@@ -5,29 +5,34 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hstv_hil.config import CONFIG_ROOTS, ConfigError
+from hstv_hil.config import ConfigError, shipped
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.state import U
-from hstv_hil.scenarios.timetable import load_scenario, step_inputs
+from hstv_hil.scenarios.timetable import load_scenario
 
-SHIPPED = sorted({p.stem for r in CONFIG_ROOTS for p in (r / "scenarios").glob("*.toml")})
+SHIPPED = shipped("scenarios")
+STIFF = {"bang-bang-steer", "pivot-breakaway", "reverse-at-speed", "brake-full-pump"}
 
 
 def test_required_scenarios_are_shipped() -> None:
-    assert {"s-manoeuvre", "step-steer", "pivot-turn", "straight-accel"} <= set(SHIPPED)
+    assert {"s-manoeuvre", "step-steer", "pivot-turn", "straight-accel"} | STIFF <= set(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_scenarios_load_and_sample(vehicle: VehicleParams, name: str) -> None:
     sc = load_scenario(name)
     n = round(sc.duration_s / 0.01)
+    timeline = sc.driver_timeline(vehicle)
+    assert timeline.t_s.shape == (n,)
+    if sc.holds_speed:
+        assert np.isfinite(timeline.target_speed_m_s).all()
     if sc.needs_controller:
         timeline = sc.driver_timeline(vehicle)
         assert timeline.steering_deg.shape == (n,) and len(timeline.gear) == n
         assert np.isfinite(timeline.steering_deg).all()
         with pytest.raises(ConfigError, match="run it with a controller"):
             sc.tick_inputs(vehicle)
-    else:
+    elif not sc.holds_speed:
         ticks = sc.tick_inputs(vehicle)
         assert ticks.shape[0] == n
         assert np.isfinite(ticks).all()
@@ -42,15 +47,33 @@ def test_driver_timeline_of_a_steering_scenario(vehicle: VehicleParams) -> None:
     assert (gears[999], gears[1000], gears[2000]) == ("2", "3", "4")
 
 
-def test_inputs_are_held_over_each_tick(vehicle: VehicleParams) -> None:
-    ticks = load_scenario("s-manoeuvre").tick_inputs(vehicle)
-    half = step_inputs(ticks, 0.005)
-    np.testing.assert_array_equal(half[0::2], ticks)
-    np.testing.assert_array_equal(half[1::2], ticks)
-    # the pump ramp of the S-manoeuvre: 0 at 2 s, 0.25 from 3 s, -0.25 from 8 s
-    assert ticks[200, U.PUMP_H] == 0.0
-    assert ticks[250, U.PUMP_H] == pytest.approx(0.125)
-    assert ticks[400, U.PUMP_H] == 0.25 and ticks[900, U.PUMP_H] == -0.25
+def test_inputs_are_sampled_once_per_tick(vehicle: VehicleParams) -> None:
+    ticks = load_scenario("pivot-turn").tick_inputs(vehicle)
+    # the pump ramp of the pivot turn: 0 at 1 s, 0.5 from 2 s, back to 0 at 11 s
+    assert ticks.shape[0] == 1400
+    assert ticks[100, U.PUMP_H] == 0.0
+    assert ticks[150, U.PUMP_H] == pytest.approx(0.25)
+    assert ticks[400, U.PUMP_H] == 0.5 and ticks[1150, U.PUMP_H] == 0.0
+    assert (ticks[:, U.ENGINE_ON] == 1.0).all()
+
+
+def test_speed_scenarios_choose_the_vehicles_gear_and_hold_the_speed(
+    vehicle: VehicleParams, vehicle32: VehicleParams
+) -> None:
+    """'30 km/h' means 30 km/h on both vehicles: the speed keeper works the pedal and 'auto'
+    picks each vehicle's gear for the speed."""
+    from tests.conftest import run
+
+    sc = load_scenario("s-manoeuvre")
+    assert sc.initial_gear(vehicle) == "3" and sc.initial_gear(vehicle32) == "3"
+    with pytest.raises(ConfigError, match="tick by tick"):
+        sc.tick_inputs(vehicle)
+    for v in (vehicle, vehicle32):
+        speed = np.hypot(*run(v, sc).states[:, :2].T) * 3.6
+        assert abs(speed[200] - 30.0) < 0.5, v.name  # straight, before the turns
+        assert 27.0 < speed.min() and speed.max() < 31.0, v.name
+    assert vehicle.gear_for_speed(40 / 3.6) == "3" and vehicle32.gear_for_speed(60 / 3.6) == "5"
+    assert vehicle.gear_for_speed(-2.0) == "R"
 
 
 def test_gear_schedule_steps(vehicle: VehicleParams) -> None:
@@ -82,11 +105,9 @@ def test_bad_scenarios_are_rejected(tmp_path: Path, body: str, message: str) -> 
     assert message in str(exc.value)
 
 
-def test_unknown_gear_and_indivisible_dt(vehicle: VehicleParams, tmp_path: Path) -> None:
+def test_unknown_gear(vehicle: VehicleParams, tmp_path: Path) -> None:
     path = tmp_path / "gear.toml"
     path.write_text('name = "g"\nduration_s = 1.0\n[initial]\ngear = "5"\n')
     with pytest.raises(ConfigError, match="gear '5' unknown"):
         load_scenario(str(path)).tick_inputs(vehicle)
-    ticks = load_scenario("step-steer").tick_inputs(vehicle)
-    with pytest.raises(ConfigError, match="must divide"):
-        step_inputs(ticks, 0.0033)
+

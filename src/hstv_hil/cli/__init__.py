@@ -35,6 +35,7 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
         }[args.race_command]
     return {
         "simulate": batch.cmd_simulate,
+        "calibrate": batch.cmd_calibrate,
         "fsm": batch.cmd_fsm,
         "bench": batch.cmd_bench,
         "run": live.cmd_run,

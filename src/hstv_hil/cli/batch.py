@@ -12,9 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hstv_hil.closedloop import calibration_mismatches, run_scenario
-from hstv_hil.config import ConfigError
-from hstv_hil.control.controller import Controller, load_controller
+from hstv_hil.closedloop import calibration_for, mismatch_line, run_open_loop, run_scenario
+from hstv_hil.config import ConfigError, shipped
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import Controller, ControllerConfig, load_controller
 from hstv_hil.control.fsm import mermaid
 from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
 from hstv_hil.model.plant import Trajectory, check_dt, initial_state_vector, simulate
@@ -85,8 +86,20 @@ def write_csv(columns: dict[str, np.ndarray], path: Path) -> None:
     )
 
 
+def integrator_from(args: argparse.Namespace) -> IntegratorSettings:
+    if args.fixed_substeps is not None:
+        return IntegratorSettings(rtol=0.0, fixed_substeps=args.fixed_substeps)
+    if not 0.0 < args.rtol <= 0.1:
+        raise ConfigError(f"--rtol {args.rtol}: must be > 0 and <= 0.1")
+    return dataclasses.replace(REAL_TIME, rtol=args.rtol)
+
+
 def summary(
-    vehicle: VehicleParams, scenario: Scenario, traj: Trajectory, wall_s: float, dt: float
+    vehicle: VehicleParams,
+    scenario: Scenario,
+    traj: Trajectory,
+    wall_s: float,
+    integrator: IntegratorSettings,
 ) -> str:
     st = traj.states
     speed = np.hypot(st[:, S.VX], st[:, S.VY]) * 3.6
@@ -98,15 +111,23 @@ def summary(
     rpm = st[:, S.W_ICE] / RPM
     hy = vehicle.hydrostatics
     duration = traj.t_s[-1]
+    sub, evals = traj.stats[:, T.SUBSTEPS], traj.stats[:, T.RHS_EVALS]
+    capped = int(traj.stats[:, T.CAP_HIT].sum())
+    stalls = int(traj.stats[:, T.STALLED].sum())
     lines = [
-        f"{scenario.name} on {vehicle.name}: {duration:.1f} s at dt {dt:g} s "
-        f"({traj.inputs.shape[0]} steps, {wall_s:.3f} s wall incl. any first-run compile)",
+        f"{scenario.name} on {vehicle.name}: {duration:.1f} s in {traj.inputs.shape[0]} ticks "
+        f"of 10 ms ({wall_s:.3f} s wall incl. any first-run compile)",
+        f"  integrator     {integrator.describe()}; sub-steps per tick median "
+        f"{np.median(sub):.0f}, max {sub.max():.0f}; derivative evaluations median "
+        f"{np.median(evals):.0f}, p99 {np.percentile(evals, 99):.0f}"
+        + (f"; CAP HIT in {capped} ticks" if capped else ""),
         f"  speed          min {speed.min():6.1f}  max {speed.max():6.1f}  final "
         f"{speed[-1]:6.1f} km/h",
         f"  yaw rate       max {wz.max():6.3f} rad/s; smallest turning radius above 3 km/h "
         f"{r_min:.1f} m",
         f"  lateral acc.   max {np.abs(traj.aux[:, A.AY]).max():6.2f} m/s^2",
-        f"  engine         {rpm.min():6.0f} .. {rpm.max():6.0f} rpm",
+        f"  engine         {rpm.min():6.0f} .. {rpm.max():6.0f} rpm"
+        + (f"; STALLED {stalls} time(s) (restart: the starter)" if stalls else ""),
         f"  line pressure  {p_all.min():6.2f} .. {p_all.max():6.2f} MPa (charge "
         f"{hy.charge_pressure_pa / 1e6:g}, relief {hy.relief_pressure_pa / 1e6:g})",
         f"  final pose     x {st[-1, S.X]:.1f} m, y {st[-1, S.Y]:.1f} m, heading "
@@ -115,11 +136,24 @@ def summary(
     return "\n".join(lines)
 
 
+def controller_for(
+    args: argparse.Namespace, vehicle: VehicleParams, strict: bool = False
+) -> tuple[ControllerConfig, Calibration]:
+    """The controller config and the calibration it runs with on this vehicle (--calibration,
+    else the vehicle's own, else the config's). A calibration that does not fit the vehicle is
+    refused where ``strict`` (verification), else reported in one warning line."""
+    config, _ = load_controller(args.controller_config)
+    cal = calibration_for(vehicle, config.calibration, getattr(args, "calibration", None))
+    line = mismatch_line(vehicle, cal)
+    if line is not None:
+        if strict:
+            raise ConfigError(line)
+        print(f"hstv-hil: warning: {line}", file=sys.stderr)
+    return config, cal
+
+
 def load_controller_checked(args: argparse.Namespace, vehicle: VehicleParams) -> Controller:
-    config, cal = load_controller(args.controller_config)
-    for line in calibration_mismatches(vehicle, cal):
-        print(f"hstv-hil: warning: controller calibration differs: {line}", file=sys.stderr)
-    return Controller(config, cal)
+    return Controller(*controller_for(args, vehicle))
 
 
 def controller_summary(channels: Mapping[str, np.ndarray]) -> list[str]:
@@ -152,9 +186,9 @@ def percent_printer(what: str) -> Callable[[int, int], None]:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    check_dt(args.dt)
     vehicle = load_vehicle(args.vehicle)
     scenario = load_scenario(args.scenario)
+    integrator = integrator_from(args)
     per_tick: dict[str, np.ndarray] | None = None
     t0 = time.perf_counter()
     if args.controller == "in-process":
@@ -166,18 +200,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         controller = load_controller_checked(args, vehicle)
         progress = percent_printer("closed loop") if scenario.duration_s >= 60.0 else None
         run = run_scenario(
-            vehicle, controller, scenario, args.dt, gyro=not args.no_gyro, progress=progress
+            vehicle, controller, scenario, integrator, gyro=not args.no_gyro, progress=progress
         )
         traj, per_tick = run.trajectory, run.channels
     else:
-        inputs = step_inputs(scenario.tick_inputs(vehicle), args.dt)
-        x0 = initial_state_vector(vehicle, scenario.initial_state())
-        traj = simulate(vehicle, x0, inputs, args.dt)
+        if scenario.needs_controller:
+            raise ConfigError(
+                f"scenario {scenario.name!r} steers with steering_deg: run it with "
+                "--controller in-process"
+            )
+        traj = run_open_loop(vehicle, scenario, integrator)
     wall = time.perf_counter() - t0
     if not np.isfinite(traj.states).all():
         print("hstv-hil: error: the simulation produced non-finite values", file=sys.stderr)
         return 1
-    print(summary(vehicle, scenario, traj, wall, args.dt))
+    print(summary(vehicle, scenario, traj, wall, integrator))
     if per_tick is not None:
         print("\n".join(controller_summary(per_tick)))
     columns = run_columns(traj, per_tick)
@@ -203,39 +240,48 @@ def cmd_fsm(args: argparse.Namespace) -> int:
 
 
 def cmd_verify_stage1(args: argparse.Namespace) -> int:
-    from hstv_hil.verify.stage1 import plot_stage1, run_stage1
+    from hstv_hil.verify.stage1 import plot_stage1, run_stage1, summarise, targets
 
     vehicle = load_vehicle(args.vehicle)
-    scenario = load_scenario(args.scenario)
     if not (0.0 < args.rtol < 1e-3):
         raise ConfigError(f"--rtol {args.rtol}: must be > 0 and < 1e-3")
-    progress = percent_printer(f"reference (Radau, rtol {args.rtol:g})")
-    result = run_stage1(vehicle, scenario, rtol=args.rtol, progress=progress)
-    plot_stage1(result, args.plot)
-    errors = result.errors()
+    config, cal = controller_for(args, vehicle, strict=True)
+    names = shipped("scenarios") if args.all else [args.scenario]
+    results = []
+    for i, name in enumerate(names):
+        scenario = load_scenario(name)
+        print(f"  [{i + 1}/{len(names)}] {scenario.name} ...", file=sys.stderr, flush=True)
+        make = (lambda: Controller(config, cal)) if scenario.needs_controller else None
+        result = run_stage1(vehicle, scenario, make, rtol=args.rtol)
+        png = args.plot if not args.all else args.plot_dir / f"stage1-{scenario.name}.png"
+        plot_stage1(result, png)
+        results.append(result)
+    out = summarise(vehicle, results)
+    out["plots"] = str(args.plot_dir if args.all else args.plot)
+    out["targets_met"] = {name: ok for name, (_, ok, _) in targets(out).items()}
     if args.json:
-        out = {
-            **{k: round(v, 8) for k, v in errors.items()},
-            "scenario": scenario.name,
-            "vehicle": vehicle.name,
-            "reference": f"scipy Radau rtol {args.rtol:g}, atol rtol*state scale",
-            "wall_s": {k: round(v, 3) for k, v in result.wall_s.items()},
-            "plot": str(args.plot),
-        }
         print(json.dumps(out))
         return 0
-    print(f"Stage 1, {scenario.name} on {vehicle.name} (max |error| / max |reference|)")
+    print(f"Stage 1 on {vehicle.name}: {out['integrator']} vs Radau rtol {args.rtol:g}")
+    print("  error = max |a - ref| / max(range(ref), floor); ladder: rtol " + ", ".join(
+        f"{r:g}" for r in results[0].ladder))
     print(
-        f"  {'signal':8s} {'0.01 s vs Radau':>16s} {'0.01 s vs 0.005 s':>18s} "
-        f"{'0.005 s vs Radau':>17s}"
+        f"  {'scenario':24s} {'vx':>8s} {'vy':>8s} {'wz':>8s} {'p':>8s} {'mirror':>8s} "
+        f"{'p min':>6s} {'p max':>6s} {'sub max':>7s}  ladder (worst of vx, vy, wz)"
     )
-    for name in ("vx", "vy", "wz"):
+    for row in out["scenarios"]:  # type: ignore[attr-defined]
+        p = max(row["p_pr_rel_err"], row["p_ret_rel_err"])
         print(
-            f"  {name:8s} {100 * errors[f'{name}_rel_err']:15.4f}% "
-            f"{100 * errors[f'{name}_rel_err_vs_half_step']:17.4f}% "
-            f"{100 * errors[f'{name}_rel_err_half_step_vs_reference']:16.4f}%"
+            f"  {row['scenario']:24s} {row['vx_rel_err']:8.2e} {row['vy_rel_err']:8.2e} "
+            f"{row['wz_rel_err']:8.2e} {p:8.2e} {row['mirror_rel_diff']:8.1e} "
+            f"{row['pressure_min_pa'] / 1e6:6.2f} {row['pressure_max_pa'] / 1e6:6.2f} "
+            f"{row['substeps_max_per_tick']:7d}  "
+            + " ".join(f"{e:.1e}" for e in row["ladder_rel_err"])
+            + ("" if row["convergence_monotone"] else "  NOT MONOTONE")
         )
-    print(f"  plot: {args.plot}")
+    for name, (value, ok, target) in targets(out).items():
+        print(f"  {name:30s} {value!s:>12s}  {'met' if ok else 'MISSED'} ({target})")
+    print(f"  plots: {out['plots']}")
     return 0
 
 
@@ -243,7 +289,7 @@ def cmd_verify_curvature(args: argparse.Namespace) -> int:
     from hstv_hil.verify.curvature import plot_curvature, run_curvature
 
     vehicle = load_vehicle(args.vehicle)
-    config, cal = load_controller(args.controller_config)
+    config, cal = controller_for(args, vehicle, strict=True)
     result = run_curvature(vehicle, config, cal, progress=percent_printer("steady turns"))
     plot_curvature(result, args.plot)
     if args.json:
@@ -271,7 +317,7 @@ def cmd_verify_stage2(args: argparse.Namespace) -> int:
 
     vehicle = load_vehicle(args.vehicle)
     scenario = load_scenario(args.scenario)
-    config, cal = load_controller(args.controller_config)
+    config, cal = controller_for(args, vehicle, strict=True)
 
     def say(text: str) -> None:
         print(f"  {text} ...", file=sys.stderr, flush=True)
@@ -328,4 +374,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
     else:
         for k, v in result.items():
             print(f"  {k:36s} {v}")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.calibrate import fit_calibration, write_calibration
+
+    vehicle = load_vehicle(args.vehicle)
+    config, _ = load_controller(args.controller_config)
+    fit = fit_calibration(vehicle, config, progress=percent_printer("steady turns"))
+    write_calibration(fit, args.out)
+    info = fit.to_json()
+    print(
+        f"wrote {args.out}: calibration of {vehicle.name}, slip correction "
+        f"{info['slip_correction']} (median of {info['turns']} steady turns, "
+        f"{info['slip_factor_min']} .. {info['slip_factor_max']})"
+        + ("" if fit.all_steady else "; some turns were not steady")
+    )
     return 0

@@ -83,7 +83,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
             link.source,
             realtime=realtime,
             pacing=pacing,
-            initial=scenario.initial_state(),
+            initial=scenario.initial_state(vehicle),
             script=scenario.driver_timeline(vehicle),
             gyro=not args.no_gyro,
             record=args.record,

@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="run a scenario in batch and summarise it")
     sim.add_argument("scenario", help="scenario name (configs/scenarios) or a .toml path")
     sim.add_argument("--vehicle", default="hstv-18t", help="vehicle name or .toml path")
-    sim.add_argument("--dt", type=float, default=0.01, help="integration step, s (0.01)")
+    integrator_options(sim)
     sim.add_argument("--out", type=Path, help="write the time series as CSV")
     sim.add_argument("--plot", type=Path, help="write a PNG of path, inputs and curvature")
     sim.add_argument(
@@ -35,12 +35,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     ver = sub.add_parser("verify", help="verification against references (paper stage 1)")
     ver_sub = ver.add_subparsers(dest="stage", required=True, metavar="STAGE")
-    s1 = ver_sub.add_parser("stage1", help="dt 0.01 s vs 0.005 s vs Radau, S-manoeuvre")
+    s1 = ver_sub.add_parser(
+        "stage1", help="the real-time plant vs Radau, a tolerance ladder and the mirror image"
+    )
     s1.add_argument("--vehicle", default="hstv-18t")
     s1.add_argument("--scenario", default="s-manoeuvre")
+    s1.add_argument("--all", action="store_true", help="every shipped scenario")
     s1.add_argument("--rtol", type=float, default=1e-8, help="reference tolerance (1e-8)")
     s1.add_argument("--plot", type=Path, default=Path("stage1.png"), help="PNG (stage1.png)")
+    s1.add_argument(
+        "--plot-dir", type=Path, default=Path("."), help="--all: stage1-<scenario>.png here (.)"
+    )
+    controller_options(s1)
     s1.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    cal = sub.add_parser(
+        "calibrate", help="write the ECU calibration of a vehicle, slip correction fitted"
+    )
+    cal.add_argument("--vehicle", default="hstv-18t", help="vehicle name or .toml path")
+    cal.add_argument("--out", type=Path, required=True, help="the calibration TOML to write")
+    controller_options(cal)
 
     s2 = ver_sub.add_parser(
         "stage2", help="the controller in-process vs behind the virtual CAN bus (paper stage 2)"
@@ -216,6 +230,27 @@ def controller_options(p: argparse.ArgumentParser, default: str | None = "paper"
         "--controller-config",
         default=default,
         help="controller name (configs/controller) or a .toml path (paper)",
+    )
+    p.add_argument(
+        "--calibration",
+        help="the ECU's calibration (configs/calibration name or .toml; default: the one the "
+        "vehicle file names, else the controller config's)",
+    )
+
+
+def integrator_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--rtol",
+        type=float,
+        default=1e-3,
+        help="the plant's error tolerance per sub-step (1e-3, the real-time setting)",
+    )
+    p.add_argument(
+        "--fixed-substeps",
+        type=int,
+        choices=range(1, 65),
+        metavar="N",
+        help="instead: N equal sub-steps a tick, no error control (for comparison)",
     )
 
 

@@ -28,10 +28,22 @@ class Calibration:
     motor_displacement_cm3: float = spec("cm^3/rev", gt=0, doc="q_M")
     pump_volumetric_efficiency: float = spec("", gt=0, le=1, doc="eta_vol p")
     motor_volumetric_efficiency: float = spec("", gt=0, le=1, doc="eta_vol m")
+    slip_correction: float = spec(
+        "",
+        gt=0,
+        default=1.0,
+        doc="without a gyro the actual curvature is modelled as (B/L) k_t / this (1 = Eq. 13; "
+        "`hstv-hil calibrate` fits it from steady turns in every gear)",
+    )
+    vehicle: str = spec(default="", doc="the vehicle this calibration was made for")
 
     def __post_init__(self) -> None:
         if not self.forward_ratios:
             raise ConfigError("forward_ratios = []: need at least one forward gear")
+
+    @property
+    def forward_gears(self) -> tuple[str, ...]:
+        return tuple(str(i + 1) for i in range(len(self.forward_ratios)))
 
     @property
     def gear_ratios(self) -> dict[str, float]:

@@ -123,7 +123,8 @@ class Controller:
     def reset(self) -> None:
         self._monitor.reset()
         fb = self.config.feedback
-        self._s = _LoopState(correction=fb.initial_correction if fb.enabled else 1.0)
+        correction = fb.initial(self.cal.slip_correction) if fb.enabled else 1.0
+        self._s = _LoopState(correction=correction)
 
     @property
     def mode(self) -> Mode:

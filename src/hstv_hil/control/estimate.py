@@ -5,7 +5,7 @@ drive-wheel speeds (the tracks' mean longitudinal slip is small: the speed estim
 0.3 % of the true speed in the steady turns of ``hstv-hil verify curvature``).
 
 Without a gyro the actual curvature is not observable, only modelled: the paper's relation
-k_f ~ (B/L) k_t (Eq. 13), scaled by a calibrated slip factor ``initial_correction`` (1 = the
+k_f ~ (B/L) k_t (Eq. 13), scaled by the calibration's fitted ``slip_correction`` (1 = the
 paper). The outer loop then does not adapt; it applies that factor as a feed-forward, and holds
 whatever it learnt while a gyro was valid if the gyro drops out.
 """
@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hstv_hil.config import ConfigError, spec
+from hstv_hil.config import spec
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.signals import Measurements, SensorOk
 
@@ -31,17 +31,10 @@ class CurvatureFeedback:
     )
     correction_min: float = spec("", gt=0, le=1, default=0.5)
     correction_max: float = spec("", ge=1, default=2.0)
-    initial_correction: float = spec(
-        "", gt=0, default=1.0, doc="slip model without a gyro: k_f = (B/L) k_t / this"
-    )
 
-    def __post_init__(self) -> None:
-        if not self.correction_min <= self.initial_correction <= self.correction_max:
-            raise ConfigError(
-                f"initial_correction = {self.initial_correction}: must be within "
-                f"[correction_min, correction_max] = [{self.correction_min}, "
-                f"{self.correction_max}]"
-            )
+    def initial(self, slip_correction: float) -> float:
+        """The loop's starting correction: the calibration's slip model, within its bounds."""
+        return min(max(slip_correction, self.correction_min), self.correction_max)
 
 
 def wheel_speed_estimate(m: Measurements, cal: Calibration) -> float:

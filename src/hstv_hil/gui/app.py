@@ -20,19 +20,7 @@ from hstv_hil.race.campaign import open_or_create
 from hstv_hil.race.driver import load_driver
 from hstv_hil.race.runner import auto_timeline, course_start
 from hstv_hil.scenarios.course import load_course
-from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline, load_scenario
-
-
-def _truncated(timeline: DriverTimeline, seconds: float) -> DriverTimeline:
-    n = min(round(seconds / CONTROL_TICK_S), timeline.t_s.shape[0])
-    return DriverTimeline(
-        t_s=timeline.t_s[:n],
-        accelerator=timeline.accelerator[:n],
-        brake=timeline.brake[:n],
-        steering_deg=timeline.steering_deg[:n],
-        turn_in_place=timeline.turn_in_place[:n],
-        gear=timeline.gear[:n],
-    )
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, load_scenario
 
 
 def _pump(app: QtWidgets.QApplication, seconds: float) -> None:
@@ -100,8 +88,8 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
     elif args.drive:
         scenario = load_scenario(args.drive)
         seconds = args.seconds or scenario.duration_s
-        kw["initial"] = scenario.initial_state()
-        kw["script"] = _truncated(scenario.driver_timeline(vehicle), seconds)
+        kw["initial"] = scenario.initial_state(vehicle)
+        kw["script"] = scenario.driver_timeline(vehicle).truncated(round(seconds / CONTROL_TICK_S))
     if args.drive:
         kw["realtime"] = not args.screenshot  # a screenshot run goes as fast as it can
         kw["own_process"] = not args.screenshot

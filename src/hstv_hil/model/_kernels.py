@@ -461,3 +461,16 @@ def rhs_alloc(x, u, pv):  # type: ignore[no-untyped-def]
 def evaluate(x, u, pv, dx, aux, wk):  # type: ignore[no-untyped-def]
     """rhs with packed parameters: derivatives, auxiliaries and per-wheel data at one state."""
     rhs(x, u, unpack(pv), dx, aux, wk)
+
+
+@njit(cache=True, nogil=True)
+def evaluate_many(x, u, pv, n):  # type: ignore[no-untyped-def]
+    """n derivative evaluations at one state (the benchmark's unit of cost)."""
+    kp = unpack(pv)
+    dx = np.empty(N_STATE)
+    wk = np.empty(work_size(kp.wheel_x.shape[0]))
+    acc = 0.0
+    for _ in range(n):
+        rhs(x, u, kp, dx, dx[:0], wk)
+        acc += dx[0]
+    return acc

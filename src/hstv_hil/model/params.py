@@ -34,6 +34,7 @@ class Body:
     cg_height_m: float = spec("m", ge=0)
     drag_area_m2: float = spec("m^2", ge=0, doc="C_d * A")
     air_density_kg_m3: float = spec("kg/m^3", gt=0)
+    hull_length_m: float = spec("m", gt=0, doc="overall length (drawing, cones hit)")
 
     def __post_init__(self) -> None:
         if self.track_width_m >= self.track_gauge_m:
@@ -41,11 +42,11 @@ class Body:
                 f"track_width_m = {self.track_width_m}: must be < track_gauge_m "
                 f"({self.track_gauge_m})"
             )
-
-    @property
-    def hull_length_m(self) -> float:
-        """Overall length (drawing, cones hit): the hull overhangs the road wheels."""
-        return self.track_base_m + 2.2
+        if self.hull_length_m < self.track_base_m:
+            raise ConfigError(
+                f"hull_length_m = {self.hull_length_m}: must be >= track_base_m "
+                f"({self.track_base_m})"
+            )
 
     @property
     def overall_width_m(self) -> float:
@@ -192,6 +193,9 @@ class VehicleParams:
     hydrostatics: Hydrostatics = spec()
     actuator: Actuator = spec()
     smoothing: Smoothing = spec()
+    calibration: str = spec(
+        default="", doc="the ECU calibration made for it (configs/calibration/<name>.toml)"
+    )
 
     def __post_init__(self) -> None:
         if self.transmission.clutch_engage_full_rpm >= self.engine.rated_rpm:

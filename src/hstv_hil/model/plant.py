@@ -250,6 +250,10 @@ class Plant:
         u[U.GEAR_RATIO] = ratio
         u[U.STARTER] = 1.0 if driver.starter else 0.0
 
+    def set_input_vector(self, u: FloatArray) -> None:
+        """Inputs as a recorded row (``Trajectory.inputs``): for replays and benchmarks."""
+        self._u[:] = u
+
     def step(self, command: ActuatorCommand, driver: DriverInput) -> PlantOutputs:
         self.set_inputs(command, driver)
         self.advance()

@@ -330,7 +330,7 @@ class Session:
             t0 = time.perf_counter_ns()
             t_s = self._loop.t_s
             _, command = self._loop.tick(driver)
-            self._fill(row, t_s, tick, driver, command)
+            self._fill(row, t_s, tick, self._loop.applied, command)
             tick_ns = time.perf_counter_ns() - t0
             row[COLUMN["lateness_us"]] = lateness_ns / 1000.0
             row[COLUMN["tick_us"]] = tick_ns / 1000.0

@@ -257,21 +257,6 @@ class Scenario:
         return u
 
 
-def step_inputs(tick_inputs: FloatArray, dt_s: float) -> FloatArray:
-    """Inputs per integration step of length dt_s: each step takes its tick's inputs."""
-    n_ticks = tick_inputs.shape[0]
-    n_steps = round(n_ticks * CONTROL_TICK_S / dt_s)
-    if n_steps < 1 or abs(n_steps * dt_s - n_ticks * CONTROL_TICK_S) > 1e-9:
-        raise ConfigError(
-            f"dt = {dt_s}: must divide the scenario duration ({n_ticks * CONTROL_TICK_S:g} s)"
-        )
-    tick_of_step = np.minimum(
-        np.floor(np.arange(n_steps) * dt_s / CONTROL_TICK_S + 1e-9).astype(int), n_ticks - 1
-    )
-    held: FloatArray = tick_inputs[tick_of_step]
-    return held
-
-
 def load_scenario(name_or_path: str) -> Scenario:
     path = resolve("scenarios", name_or_path)
     return build(Scenario, read_toml(path), str(path))

@@ -11,9 +11,10 @@ import can
 import numpy as np
 
 from hstv_hil.canbus.codec import DRIVER, GYRO, WHEELS, Codec, RxCounters
-from hstv_hil.closedloop import ClosedLoop, driver_at
+from hstv_hil.closedloop import ClosedLoop, driver_at, run_open_loop
 from hstv_hil.control.controller import Controller, load_controller
-from hstv_hil.model.params import VehicleParams
+from hstv_hil.model import _kernels
+from hstv_hil.model.params import VehicleParams, pack, to_kernel
 from hstv_hil.model.plant import (
     ActuatorCommand,
     DriverInput,
@@ -22,7 +23,8 @@ from hstv_hil.model.plant import (
     initial_state_vector,
     simulate,
 )
-from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, load_scenario, step_inputs
+from hstv_hil.model.state import N_INPUT, T, U
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, load_scenario
 from hstv_hil.signals import Command, Measurements, Mode
 
 
@@ -37,7 +39,7 @@ def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float]:
     config, cal = load_controller("curvature-feedback")
     scenario = load_scenario("s-manoeuvre-steering")
     loop = ClosedLoop(params, Controller(config, cal))
-    loop.reset(scenario.initial_state())
+    loop.reset(scenario.initial_state(params))
     timeline = scenario.driver_timeline(params)
     recorded = [loop.tick(driver_at(timeline, i))[0] for i in range(timeline.t_s.shape[0])]
     controller = Controller(config, cal)
@@ -99,15 +101,39 @@ def bench_can(steps: int) -> tuple[float, float]:
     return _percentiles_us(samples[steps // 10 :])
 
 
+STIFF_SCENARIOS = ("bang-bang-steer", "pivot-breakaway", "reverse-at-speed", "brake-full-pump")
+
+
+def bench_rhs(params: VehicleParams, repeats: int = 20000) -> float:
+    """Median cost (us) of one derivative evaluation, in batches of 100 inside numba."""
+    gear = params.gear_for_speed(30 / 3.6)
+    x = initial_state_vector(params, InitialState(speed_m_s=30 / 3.6, gear=gear))
+    u = np.zeros(N_INPUT)
+    u[U.ACCEL], u[U.PUMP_H], u[U.ENGINE_ON] = 0.5, 0.25, 1.0
+    u[U.GEAR_RATIO] = params.gear_ratio(gear)
+    pv = pack(to_kernel(params))
+    batch = 100
+    _kernels.evaluate_many(x, u, pv, 10)
+    samples = np.empty(repeats // batch)
+    clock = time.perf_counter_ns
+    for k in range(samples.shape[0]):
+        t0 = clock()
+        _kernels.evaluate_many(x, u, pv, batch)
+        samples[k] = (clock() - t0) / batch
+    return float(np.median(samples)) / 1000.0
+
+
 def bench_plant(
     params: VehicleParams, scenario: Scenario, steps: int = 20000, warmup: int = 2000
 ) -> dict[str, float | int | str]:
-    """Time ``Plant.advance`` (the kernel step as the loop calls it) and ``Plant.step``
-    (with its outputs object) one call at a time, turning at 30 km/h in 3rd gear."""
+    """Time ``Plant.advance`` (the kernel tick as the loop calls it) and ``Plant.step``
+    (with its outputs object) one call at a time, turning at 30 km/h in the gear for it; count
+    the derivative evaluations per tick on the scenario and on the stiff scenarios."""
     plant = Plant(params, CONTROL_TICK_S)
-    driver = DriverInput(accelerator=0.52, gear="3")
+    gear = params.gear_for_speed(30 / 3.6)
+    driver = DriverInput(accelerator=0.52, gear=gear)
     command = ActuatorCommand(pump_h=0.25)
-    plant.reset(InitialState(speed_m_s=30 / 3.6, gear="3"))
+    plant.reset(InitialState(speed_m_s=30 / 3.6, gear=gear))
     plant.set_inputs(command, driver)
     for _ in range(warmup):
         plant.advance()
@@ -123,21 +149,41 @@ def bench_plant(
         plant.step(command, driver)
         with_outputs[k] = clock() - t0
 
-    ticks = scenario.tick_inputs(params)
-    x0 = initial_state_vector(params, scenario.initial_state())
-    inputs = step_inputs(ticks, CONTROL_TICK_S)
-    simulate(params, x0, inputs[:10], CONTROL_TICK_S)  # compiled already; warm caches
+    driven = run_open_loop(params, scenario)  # the scenario as a user runs it, tick by tick
+    x0, inputs = driven.states[0], driven.inputs
+    tick_ns = np.empty((3, inputs.shape[0]), dtype=np.int64)
+    replay = Plant(params, CONTROL_TICK_S)
+    for r in range(tick_ns.shape[0]):
+        replay.reset(scenario.initial_state(params))
+        for k in range(inputs.shape[0]):
+            replay.set_input_vector(inputs[k])
+            t0 = clock()
+            replay.advance()
+            tick_ns[r, k] = clock() - t0
+    ticks_us = float(np.median(tick_ns)) / 1000.0
+    simulate(params, x0, inputs[:10], replay_engine=True)  # compiled already; warm caches
     start = time.perf_counter()
     repeats = 5
     for _ in range(repeats):
-        simulate(params, x0, inputs, CONTROL_TICK_S)
+        traj = simulate(params, x0, inputs, replay_engine=True)
     batch_wall = (time.perf_counter() - start) / repeats
-
+    evals = traj.stats[:, T.RHS_EVALS]
+    stiff = np.concatenate(
+        [run_open_loop(params, load_scenario(n)).stats[:, T.RHS_EVALS] for n in STIFF_SCENARIOS]
+    )
+    rhs_us = bench_rhs(params)
     ctrl_med, ctrl_p99 = bench_controller(params, steps)
     can_med, can_p99 = bench_can(max(steps // 4, 100))
     med, p99 = _percentiles_us(advance)
     med_out, p99_out = _percentiles_us(with_outputs)
     return {
+        "rhs_eval_us_median": round(rhs_us, 3),
+        "plant_tick_us_median": round(ticks_us, 2),
+        "plant_tick_rhs_evals_median": round(ticks_us / rhs_us, 1),
+        "plant_tick_rhs_evals_counted_median": float(np.median(evals)),
+        "plant_tick_rhs_evals_p99_stiff": float(np.percentile(stiff, 99)),
+        "plant_tick_rhs_evals_max_stiff": float(stiff.max()),
+        "stiff_scenarios": ",".join(STIFF_SCENARIOS),
         "plant_step_us_median": round(med, 2),
         "plant_step_us_p99": round(p99, 2),
         "plant_step_us_max": round(float(advance.max()) / 1000.0, 2),
@@ -151,7 +197,7 @@ def bench_plant(
         "batch_scenario": scenario.name,
         "batch_wall_s": round(batch_wall, 4),
         "steps_timed": steps,
-        "dt_s": CONTROL_TICK_S,
+        "tick_s": CONTROL_TICK_S,
         "cpu_count": os.cpu_count() or 0,
         "machine": platform.machine(),
         "python": platform.python_version(),

@@ -3,7 +3,9 @@
 For every forward gear, at a steady speed in that gear (the same accelerator, so about the same
 engine speed), and for three steering angles, the vehicle is driven to a steady turn with three
 controllers: the hard link (h a fixed function of alpha), the paper's law (Eqs. 12-16 + PI on
-the drive-wheel speed difference) and the paper's law with the curvature feedback (gyro).
+the drive-wheel speed difference), the paper's law with the curvature feedback (gyro), and the
+same without a gyro (the calibration's fitted slip correction as a feed-forward). The speed
+keeper holds each gear's speed, so the test means the same on any vehicle.
 
 How the angles are chosen: every gear must reach them. The common reach is
 k_common = min over gears of min(0.6 * HSSM reach, 0.3 g / v^2): the HSSM reach is the largest
@@ -30,14 +32,16 @@ import numpy as np
 from hstv_hil.closedloop import ClosedLoop, DriverControls
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.model.params import GRAVITY_M_S2, RPM, VehicleParams
 from hstv_hil.model.plant import InitialState, theoretical_curvature
 from hstv_hil.model.state import A, S
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S
 
-LAWS = ("hard-link", "paper", "paper+feedback")
-ACCELERATOR = 0.55
-NOMINAL_ENGINE_RPM = 1750.0  # what ACCELERATOR gives under the turning load
+#: paper+no-gyro: the feedback enabled without a gyro, i.e. the calibration's slip correction
+#: applied as a feed-forward (the curvature is not observable)
+LAWS = ("hard-link", "paper", "paper+feedback", "paper+no-gyro")
+NOMINAL_ENGINE_RPM = 1750.0  # each gear is driven at the speed this engine speed gives
 LATERAL_ACCEL_MAX_M_S2 = 0.3 * GRAVITY_M_S2
 HSSM_RESERVE = 0.6
 FRACTIONS = (0.3, 0.6, 0.9)
@@ -74,6 +78,9 @@ def law_configs(base: ControllerConfig) -> dict[str, ControllerConfig]:
         "paper+feedback": dataclasses.replace(
             paper, feedback=dataclasses.replace(base.feedback, enabled=True)
         ),
+        "paper+no-gyro": dataclasses.replace(
+            paper, feedback=dataclasses.replace(base.feedback, enabled=True)
+        ),
     }
 
 
@@ -92,10 +99,16 @@ def common_curvature(cal: Calibration, gears: tuple[str, ...]) -> float:
 
 
 def steady_turn(
-    vehicle: VehicleParams, controller: Controller, gear: str, alpha_deg: float, speed0: float
+    vehicle: VehicleParams,
+    controller: Controller,
+    gear: str,
+    alpha_deg: float,
+    speed0: float,
+    gyro: bool = True,
 ) -> tuple[float, float, float, bool]:
-    """(speed, k_theoretical, k_actual, steady) at the end of a run at a fixed angle."""
-    loop = ClosedLoop(vehicle, controller)
+    """(speed, k_theoretical, k_actual, steady) at the end of a run at a fixed angle, the
+    speed keeper holding speed0."""
+    loop = ClosedLoop(vehicle, controller, gyro=gyro)
     loop.reset(InitialState(speed_m_s=speed0, gear=gear))
     n = round(DURATION_S / CONTROL_TICK_S)
     n_avg = round(AVERAGE_S / CONTROL_TICK_S)
@@ -105,7 +118,7 @@ def steady_turn(
         t = i * CONTROL_TICK_S
         ramp = min(max((t - 0.5) / 1.0, 0.0), 1.0)
         loop.tick(
-            DriverControls(steering_angle_deg=ramp * alpha_deg, accelerator=ACCELERATOR, gear=gear)
+            DriverControls(steering_angle_deg=ramp * alpha_deg, gear=gear, target_speed_m_s=speed0)
         )
         x, aux = loop.plant.state, loop.plant.aux
         log[i] = (math.hypot(x[S.VX], x[S.VY]), x[S.WZ], aux[A.W_DW_L], aux[A.W_DW_R])
@@ -131,7 +144,7 @@ class CurvatureResult:
 
     def summary(self) -> dict[str, float]:
         lb = self.slip_ratio
-        paper, fb = self._of("paper"), self._of("paper+feedback")
+        paper, fb, no_gyro = self._of("paper"), self._of("paper+feedback"), self._of("paper+no-gyro")
         spreads = []
         for alpha in sorted({r.alpha_deg for r in self.rows}):
             ks = [r.k_actual for r in self._of("hard-link") if r.alpha_deg == alpha]
@@ -142,6 +155,7 @@ class CurvatureResult:
             ),
             "cs_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in paper),
             "fb_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in fb),
+            "no_gyro_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in no_gyro),
             "hard_link_spread": min(spreads),
         }
 
@@ -162,24 +176,35 @@ class CurvatureResult:
         }
 
 
+def curvature_targets(cal: Calibration, law: SteeringLaw) -> list[tuple[float, float]]:
+    """(k_req, steering angle) of the three turns every gear is tested at."""
+    k_common = common_curvature(cal, cal.forward_gears)
+    return [(f * k_common, law.inverse(f * k_common, 0.0)) for f in FRACTIONS]
+
+
 def run_curvature(
     vehicle: VehicleParams,
     base: ControllerConfig,
     cal: Calibration,
     progress: Callable[[int, int], None] | None = None,
+    laws: tuple[str, ...] = LAWS,
 ) -> CurvatureResult:
-    gears = tuple(str(i + 1) for i in range(len(cal.forward_ratios)))
+    gears = vehicle.forward_gears
     configs = law_configs(base)
     k_common = common_curvature(cal, gears)
-    paper_law = configs["paper"].law
-    targets = [(f * k_common, paper_law.inverse(f * k_common, 0.0)) for f in FRACTIONS]
+    targets = curvature_targets(cal, configs["paper"].law)
     rows = []
-    total, done = len(gears) * len(targets) * len(LAWS), 0
+    total, done = len(gears) * len(targets) * len(laws), 0
     for gear in gears:
         for k_req, alpha in targets:
-            for law in LAWS:
+            for law in laws:
                 speed, k_t, k_a, steady = steady_turn(
-                    vehicle, Controller(configs[law], cal), gear, alpha, gear_speed(cal, gear)
+                    vehicle,
+                    Controller(configs[law], cal),
+                    gear,
+                    alpha,
+                    gear_speed(cal, gear),
+                    gyro=law != "paper+no-gyro",
                 )
                 rows.append(Row(gear, alpha, law, speed, k_req, k_t, k_a, steady))
                 done += 1
@@ -196,7 +221,7 @@ def plot_curvature(result: CurvatureResult, path: Path) -> None:
 
     alphas = sorted({r.alpha_deg for r in result.rows})
     fig, axes = plt.subplots(1, len(alphas), figsize=(4.2 * len(alphas), 4.0), sharey=False)
-    styles = {"hard-link": "s--", "paper": "o-", "paper+feedback": "^-"}
+    styles = {"hard-link": "s--", "paper": "o-", "paper+feedback": "^-", "paper+no-gyro": "v:"}
     for ax, alpha in zip(np.atleast_1d(axes), alphas, strict=True):
         rows = [r for r in result.rows if r.alpha_deg == alpha]
         k_req = rows[0].k_req

@@ -205,3 +205,87 @@ def summarise(params: VehicleParams, results: Sequence[Stage1Result]) -> dict[st
         "scenarios": rows,
     }
 
+
+
+def targets(summary: dict[str, object]) -> dict[str, tuple[object, bool, str]]:
+    """Each figure of the summary against its target (issue 12): (value, met, target)."""
+    f = {k: summary[k] for k in summary if k != "scenarios"}
+    override = float(f["relief_override_pa"])  # type: ignore[arg-type]
+
+    def num(key: str) -> float:
+        return float(f[key])  # type: ignore[arg-type]
+
+    return {
+        "worst_rel_err": (f"{num('worst_rel_err'):.2e}", num("worst_rel_err") <= 0.01, "<= 0.01"),
+        "worst_pressure_rel_err": (
+            f"{num('worst_pressure_rel_err'):.2e}",
+            num("worst_pressure_rel_err") <= 0.02,
+            "<= 0.02",
+        ),
+        "pressure_min_pa": (f"{num('pressure_min_pa'):.3g}", num("pressure_min_pa") >= 0.0, ">= 0"),
+        "pressure_over_relief_max_pa": (
+            f"{num('pressure_over_relief_max_pa'):.3g}",
+            num("pressure_over_relief_max_pa") <= override,
+            f"<= the relief override {override:g} Pa",
+        ),
+        "mirror_max_rel_diff": (
+            f"{num('mirror_max_rel_diff'):.1e}",
+            num("mirror_max_rel_diff") <= 1e-9,
+            "<= 1e-9",
+        ),
+        "convergence_monotone": (f["convergence_monotone"], bool(f["convergence_monotone"]), "true"),
+        "cap_hit_ticks": (f["cap_hit_ticks"], f["cap_hit_ticks"] == 0, "0 (reported, not a target)"),
+    }
+
+
+def plot_stage1(result: Stage1Result, path: Path) -> None:
+    """vx, vy (the paper's Figs. 9-10), yaw rate and line pressures against the reference,
+    and the normalised error of every rung of the ladder."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = (
+        ("vx", (S.VX,), "longitudinal speed v_x, m/s", 1.0, 0.1),
+        ("vy", (S.VY,), "transverse speed v_y, m/s", 1.0, 0.05),
+        ("wz", (S.WZ,), "yaw rate ω_z, rad/s", 1.0, 0.01),
+        ("p", (S.P_PR, S.P_RET), "line pressures, MPa", 1e-6, PRESSURE_FLOOR_PA),
+    )
+    fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True, width_ratios=(3, 2))
+    t, ref, rt = result.t_s, result.reference, result.real_time.states
+    rungs = sorted(result.ladder, reverse=True)
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(rungs)))
+    for row, (_name, states, title, unit, floor) in enumerate(rows):
+        ax, err = axes[row, 0], axes[row, 1]
+        for s in states:
+            ax.plot(t, unit * ref[:, s], "k-", lw=2.5, alpha=0.35)
+            ax.plot(t, unit * rt[:, s], "r-", lw=0.9)
+            scale = max(float(np.ptp(ref[:, s])), floor)
+            for r, c in zip(rungs, colours, strict=True):
+                err.plot(t, 100 * (result.ladder[r][:, s] - ref[:, s]) / scale, color=c, lw=0.8)
+        ax.set_ylabel(title)
+        ax.grid(alpha=0.3)
+        err.set_ylabel("error, % of range")
+        err.grid(alpha=0.3)
+    axes[0, 0].plot([], [], "k-", lw=2.5, alpha=0.35, label="Radau reference")
+    axes[0, 0].plot([], [], "r-", lw=0.9, label="real time (as driven)")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    for r, c in zip(rungs, colours, strict=True):
+        axes[0, 1].plot([], [], color=c, label=f"rtol {r:g}")
+    axes[0, 1].legend(loc="best", fontsize=8)
+    axes[3, 0].set_xlabel("t, s")
+    axes[3, 1].set_xlabel("t, s")
+    row = result.row()
+    p_err = max(float(row["p_pr_rel_err"]), float(row["p_ret_rel_err"]))  # type: ignore[arg-type]
+    fig.suptitle(
+        f"Stage 1, {result.scenario}: real-time plant vs Radau (rtol {result.reference_rtol:g}); "
+        f"error vx {100 * float(row['vx_rel_err']):.3f} %, vy "  # type: ignore[arg-type]
+        f"{100 * float(row['vy_rel_err']):.3f} %, wz "  # type: ignore[arg-type]
+        f"{100 * float(row['wz_rel_err']):.3f} %, p {100 * p_err:.2f} %; "  # type: ignore[arg-type]
+        f"sub-steps/tick max {row['substeps_max_per_tick']}"
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

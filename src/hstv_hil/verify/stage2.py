@@ -73,7 +73,7 @@ def run_stage2(
             vehicle,
             link.source,
             realtime=True,
-            initial=scenario.initial_state(),
+            initial=scenario.initial_state(vehicle),
             script=scenario.driver_timeline(vehicle),
         )
         with session:
