@@ -2,8 +2,8 @@ from __future__ import annotations
 
 import pytest
 
-from hstv_hil.model.params import VehicleParams, load_vehicle
 from hstv_hil.closedloop import run_open_loop
+from hstv_hil.model.params import VehicleParams, load_vehicle
 from hstv_hil.model.plant import REAL_TIME, IntegratorSettings, Trajectory
 from hstv_hil.scenarios.timetable import Scenario, load_scenario
 

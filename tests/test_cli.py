@@ -24,29 +24,33 @@ def test_simulate_writes_csv_and_summary(
 
 def test_verify_stage1_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     png = tmp_path / "s1.png"
-    assert main(["verify", "stage1", "--json", "--plot", str(png)]) == 0
+    assert main(["verify", "stage1", "--json", "--plot", str(png), "--scenario", "step-steer"]) == 0
     out = json.loads(capsys.readouterr().out)
-    for key in (
-        "vx_rel_err",
-        "vy_rel_err",
-        "wz_rel_err",
-        "vx_rel_err_vs_half_step",
-        "vy_rel_err_vs_half_step",
-    ):
+    for key in ("worst_rel_err", "worst_pressure_rel_err", "mirror_max_rel_diff"):
         assert 0.0 <= out[key] <= 0.02
+    assert out["vehicle"] == "hstv-18t" and out["convergence_monotone"] is True
+    assert [row["scenario"] for row in out["scenarios"]] == ["step-steer"]
     assert png.exists()
 
 
 def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    """Keys and consistency only: the figures are for the reader (a benchmark, not a test)."""
     assert main(["bench", "--json", "--steps", "500"]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in (
+        "rhs_eval_us_median",
+        "plant_tick_us_median",
+        "plant_tick_rhs_evals_median",
+        "plant_tick_rhs_evals_p99_stiff",
         "plant_step_us_median",
-        "plant_step_us_p99",
         "controller_step_us_median",
         "realtime_factor",
     ):
-        assert out[key] > 0
+        assert out[key] > 0, key
+    assert out["plant_tick_rhs_evals_median"] == pytest.approx(
+        out["plant_tick_us_median"] / out["rhs_eval_us_median"], rel=0.01
+    )
+    assert out["plant_tick_rhs_evals_max_stiff"] >= out["plant_tick_rhs_evals_p99_stiff"]
 
 
 def test_simulate_with_the_controller_in_process(
@@ -69,20 +73,31 @@ def test_simulate_warns_about_a_mismatched_calibration(
 ) -> None:
     cal = tmp_path / "cal.toml"
     shipped = Path(__file__).parents[1] / "configs" / "calibration" / "hstv-18t.toml"
-    cal.write_text(shipped.read_text().replace("add_ratio = 3.0", "add_ratio = 3.3"))
+    cal.write_text(shipped.read_text().replace("add_ratio = 3 ", "add_ratio = 3.3 "))
     ctrl = tmp_path / "ctrl.toml"
     ctrl.write_text(f'calibration = "{cal}"\n')
     argv = ["simulate", "s-manoeuvre-steering", "--controller", "in-process"]
     assert main([*argv, "--controller-config", str(ctrl)]) == 0
-    assert "warning: controller calibration differs: add_ratio" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "warning: calibration (made for hstv-18t) does not match vehicle hstv-18t" in err
+    assert "add_ratio: calibration 3.3, vehicle 3" in err
+    assert main([*argv, "--calibration", str(cal)]) == 0  # the flag says the same
+    assert "add_ratio: calibration 3.3" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["simulate", "no-such-scenario"], "scenarios 'no-such-scenario': no such file"),
-        (["simulate", "s-manoeuvre", "--dt", "0.003"], "must divide"),
-        (["simulate", "s-manoeuvre", "--dt", "0.5"], "dt = 0.5: must be > 0 and <= 0.05 s"),
+        (["simulate", "s-manoeuvre", "--rtol", "0.5"], "--rtol 0.5: must be > 0 and <= 0.1"),
+        (
+            ["verify", "curvature", "--vehicle", "hstv-32t", "--calibration", "hstv-18t"],
+            "does not match vehicle hstv-32t: track_gauge_m: calibration 2.7, vehicle 2.875",
+        ),
+        (
+            ["verify", "stage1", "--vehicle", "hstv-32t", "--calibration", "hstv-18t"],
+            "does not match vehicle hstv-32t",
+        ),
         (["bench", "--steps", "3"], "--steps 3"),
         (["simulate", "s-manoeuvre", "--controller", "in-process"], "scripts the pump"),
         (["simulate", "s-manoeuvre-steering"], "run it with a controller"),

@@ -142,11 +142,13 @@ def calibration_mismatches(vehicle: VehicleParams, cal: Calibration) -> list[str
 
 
 def calibration_for(
-    vehicle: VehicleParams, config_calibration: str, override: str | None = None
+    vehicle: VehicleParams, config_calibration: str = "", override: str | None = None
 ) -> Calibration:
-    """The calibration the ECU runs with: ``override`` (--calibration), else the one the
-    vehicle file names, else the controller config's."""
-    return load_calibration(override or vehicle.calibration or config_calibration)
+    """The calibration the ECU runs with: ``override`` (--calibration), else the controller
+    config's if it names one, else the one the vehicle file names, else one derived from the
+    vehicle file (no fitted slip correction)."""
+    name = override or config_calibration or vehicle.calibration
+    return load_calibration(name) if name else calibration_from_vehicle(vehicle)
 
 
 def mismatch_line(vehicle: VehicleParams, cal: Calibration) -> str | None:
@@ -252,7 +254,7 @@ class _Recorder:
     def trajectory(self, vehicle: VehicleParams) -> Trajectory:
         n = self.inputs.shape[0]
         return Trajectory(  # sampled at the tick
-            t_s=np.arange(n + 1) * CONTROL_TICK_S,
+            t_s=np.arange(n + 1, dtype=np.float64) * CONTROL_TICK_S,
             states=self.states,
             aux=self.aux,
             inputs=self.inputs,
@@ -312,7 +314,9 @@ def run_open_loop(
     """A scripted-pump scenario tick by tick (its speed keeper needs the vehicle's speed);
     for a scenario without one this equals ``simulate(..., scenario.tick_inputs(vehicle))``."""
     if scenario.needs_controller:
-        raise ConfigError(f"scenario {scenario.name!r} steers with steering_deg: it needs a controller")
+        raise ConfigError(
+            f"scenario {scenario.name!r} steers with steering_deg: it needs a controller"
+        )
     plant = Plant(vehicle, CONTROL_TICK_S, integrator)
     plant.reset(scenario.initial_state(vehicle))
     keeper = SpeedKeeper(vehicle, CONTROL_TICK_S)
@@ -344,4 +348,3 @@ def run_any(
             raise ConfigError(f"scenario {scenario.name!r} needs a controller")
         return run_scenario(vehicle, controller, scenario, integrator, gyro).trajectory
     return run_open_loop(vehicle, scenario, integrator)
-

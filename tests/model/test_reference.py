@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -30,10 +32,14 @@ def test_error_falls_along_the_tolerance_ladder(vehicle: VehicleParams, scenario
     driven = run(vehicle, scenario)
     ref = reference_states(vehicle, driven.states[0], driven.inputs, 0.01)
     errors = [
-        motion_error(simulate(vehicle, driven.states[0], driven.inputs, integrator=offline(r),
-                              replay_engine=True).states, ref)
+        motion_error(
+            simulate(
+                vehicle, driven.states[0], driven.inputs, integrator=offline(r), replay_engine=True
+            ).states,
+            ref,
+        )
         for r in (1e-2, 1e-3, 1e-4, 1e-5)
     ]
-    assert all(b < a for a, b in zip(errors, errors[1:], strict=False)), errors
+    assert all(b < a for a, b in itertools.pairwise(errors)), errors
     assert errors[1] < 0.01  # the real-time tolerance meets the 1 % target
     np.testing.assert_array_equal(driven.states[0], ref[0])

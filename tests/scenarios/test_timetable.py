@@ -71,7 +71,7 @@ def test_speed_scenarios_choose_the_vehicles_gear_and_hold_the_speed(
     for v in (vehicle, vehicle32):
         speed = np.hypot(*run(v, sc).states[:, :2].T) * 3.6
         assert abs(speed[200] - 30.0) < 0.5, v.name  # straight, before the turns
-        assert 27.0 < speed.min() and speed.max() < 31.0, v.name
+        assert speed.min() > 27.0 and speed.max() < 31.0, v.name
     assert vehicle.gear_for_speed(40 / 3.6) == "3" and vehicle32.gear_for_speed(60 / 3.6) == "5"
     assert vehicle.gear_for_speed(-2.0) == "R"
 
@@ -110,4 +110,3 @@ def test_unknown_gear(vehicle: VehicleParams, tmp_path: Path) -> None:
     path.write_text('name = "g"\nduration_s = 1.0\n[initial]\ngear = "5"\n')
     with pytest.raises(ConfigError, match="gear '5' unknown"):
         load_scenario(str(path)).tick_inputs(vehicle)
-

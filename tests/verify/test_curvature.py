@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 from typing import Any
@@ -11,28 +13,42 @@ import pytest
 from hstv_hil.cli import main
 
 
-@pytest.fixture(scope="module")
-def report(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    png = tmp_path_factory.mktemp("curvature") / "curvature.png"
-    import contextlib
-    import io
+GEOMETRY = {"hstv-18t": (3.80, 2.70, 4), "hstv-32t": (4.60, 2.875, 5)}  # L, B, forward gears
 
+
+@pytest.fixture(scope="module", params=sorted(GEOMETRY))
+def report(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> dict[str, Any]:
+    """18 t with its shipped calibration; 32 t with one written by `hstv-hil calibrate` just
+    now (what a user of a new vehicle does)."""
+    tmp = tmp_path_factory.mktemp(f"curvature-{request.param}")
+    png = tmp / "curvature.png"
+    argv = ["verify", "curvature", "--vehicle", request.param, "--json", "--plot", str(png)]
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
-        assert main(["verify", "curvature", "--json", "--plot", str(png)]) == 0
+        if request.param == "hstv-32t":
+            cal = tmp / "c.toml"
+            assert main(["calibrate", "--vehicle", request.param, "--out", str(cal)]) == 0
+            argv += ["--calibration", str(cal)]
+            buf.truncate(0)
+            buf.seek(0)
+        assert main(argv) == 0
     out: dict[str, Any] = json.loads(buf.getvalue())
     out["_png"] = png
+    out["_vehicle"] = request.param
     return out
 
 
 def test_rows_cover_every_gear_angle_and_law(report: dict[str, Any]) -> None:
     rows = report["rows"]
+    n_gears = GEOMETRY[report["_vehicle"]][2]
     keys = {"gear", "alpha_deg", "law", "speed_mps", "k_req", "k_theoretical", "k_actual"}
     assert all(keys <= set(r) for r in rows)
-    assert {r["gear"] for r in rows} == {"1", "2", "3", "4"}
-    assert {r["law"] for r in rows} == {"hard-link", "paper", "paper+feedback"}
+    assert {r["gear"] for r in rows} == {str(g + 1) for g in range(n_gears)}
+    assert {r["law"] for r in rows} == {"hard-link", "paper", "paper+feedback", "paper+no-gyro"}
     assert len({r["alpha_deg"] for r in rows}) >= 3
-    assert len(rows) == 4 * 3 * 3
+    assert len(rows) == n_gears * 3 * 4
     assert report["all_steady"]
     assert Path(report["_png"]).stat().st_size > 10_000
 
@@ -47,7 +63,9 @@ def test_the_controller_makes_the_curvature_independent_of_the_gear(
     report: dict[str, Any],
 ) -> None:
     assert report["cs_max_rel_dev_theoretical"] <= 0.02  # Eq. 13: k_t = (L/B) k_req
-    assert report["fb_max_rel_dev"] <= 0.05  # with the gyro loop: k_actual = k_req
+    assert report["fb_max_rel_dev"] <= 0.02  # with the gyro loop: k_actual = k_req
+    # without a gyro the fitted slip correction does better than Eq. 13's L/B alone
+    assert report["no_gyro_max_rel_dev"] < 0.5 * report["cs_max_rel_dev"]
     assert report["hard_link_spread"] >= 2.0  # the baseline: radius changes with the gear
     # reported, not a target: the paper's L/B misjudges this soil's slip
     assert 0.0 <= report["cs_max_rel_dev"] < 1.0
@@ -58,7 +76,8 @@ def test_summary_keys_follow_from_the_rows(report: dict[str, Any]) -> None:
     rows = report["rows"]
     paper = [r for r in rows if r["law"] == "paper"]
     fb = [r for r in rows if r["law"] == "paper+feedback"]
-    lb = 3.80 / 2.70
+    length, gauge, _ = GEOMETRY[report["_vehicle"]]
+    lb = length / gauge
     dev_t = max(abs(r["k_theoretical"] - lb * r["k_req"]) / (lb * r["k_req"]) for r in paper)
     dev_fb = max(abs(r["k_actual"] - r["k_req"]) / r["k_req"] for r in fb)
     assert report["cs_max_rel_dev_theoretical"] == pytest.approx(dev_t, abs=1e-5)

@@ -1,29 +1,73 @@
+"""Stage 1 on every shipped scenario and both shipped vehicles: the real-time plant against a
+tight Radau reference, a tolerance ladder, and the mirror image (issue 12's targets)."""
+
 from __future__ import annotations
 
+import contextlib
+import io
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from hstv_hil.model.params import VehicleParams
+from hstv_hil.cli import main
+from hstv_hil.config import shipped
 from hstv_hil.scenarios.timetable import load_scenario
-from hstv_hil.verify.stage1 import plot_stage1, relative_error, run_stage1
+from hstv_hil.verify.stage1 import mirrored, normalised_error
 
 
-def test_relative_error_definition() -> None:
-    ref = np.array([0.0, 2.0, -4.0])
-    assert relative_error(ref + np.array([0.0, 0.4, 0.0]), ref) == pytest.approx(0.1)
+def test_normalised_error_definition() -> None:
+    ref = np.array([1.0, 3.0, -1.0])  # range 4
+    assert normalised_error(ref + np.array([0.0, 0.4, 0.0]), ref, 0.1) == pytest.approx(0.1)
+    flat = np.full(3, 5.0)  # a signal that does not move is divided by the floor, not by ~0
+    assert normalised_error(flat + 0.01, flat, 0.1) == pytest.approx(0.1)
 
 
-def test_stage1_meets_the_paper_and_issue_bounds(vehicle: VehicleParams, tmp_path: Path) -> None:
-    result = run_stage1(vehicle, load_scenario("s-manoeuvre"))
-    errors = result.errors()
-    assert errors["vx_rel_err"] <= 0.02 and errors["vy_rel_err"] <= 0.02
-    assert errors["vx_rel_err_vs_half_step"] <= 0.05
-    assert errors["vy_rel_err_vs_half_step"] <= 0.05
-    # the manoeuvre really turns both ways
-    wz = result.reference[:, 2]
-    assert wz.max() > 0.1 and wz.min() < -0.1
-    png = tmp_path / "stage1.png"
-    plot_stage1(result, png)
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+def test_mirrored_scenario_turns_the_other_way() -> None:
+    sc = load_scenario("s-manoeuvre")
+    m = mirrored(sc)
+    assert sc.channels.pump_h is not None and m.channels.pump_h is not None
+    assert m.channels.pump_h.value == tuple(-v for v in sc.channels.pump_h.value)
+    assert m.channels.speed_kmh == sc.channels.speed_kmh
+
+
+@pytest.fixture(scope="module", params=["hstv-18t", "hstv-32t"])
+def stage1_all(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
+    out = tmp_path_factory.mktemp(f"stage1-{request.param}")
+    argv = ["verify", "stage1", "--all", "--vehicle", request.param, "--json"]
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main([*argv, "--plot-dir", str(out), "--workers", "2"]) == 0
+    result: dict = json.loads(printed.getvalue())  # type: ignore[type-arg]
+    result["plot_dir"] = out
+    return result
+
+
+def test_every_scenario_meets_the_targets_on_both_vehicles(stage1_all: dict) -> None:  # type: ignore[type-arg]
+    r = stage1_all
+    names = {row["scenario"] for row in r["scenarios"]}
+    assert names == set(shipped("scenarios"))
+    assert r["worst_rel_err"] <= 0.01
+    assert r["worst_pressure_rel_err"] <= 0.02
+    assert r["pressure_min_pa"] >= 0.0
+    assert r["pressure_over_relief_max_pa"] <= r["relief_override_pa"]
+    assert r["mirror_max_rel_diff"] <= 1e-9
+    assert r["convergence_monotone"] is True
+    assert all(r["targets_met"].values()), r["targets_met"]
+    for row in r["scenarios"]:
+        png = Path(r["plot_dir"]) / f"stage1-{row['scenario']}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_stiff_cases_are_really_stiff(stage1_all: dict) -> None:  # type: ignore[type-arg]
+    """The stiff scenarios do what they are named for: the lines reach the relief valve and
+    the integrator takes sub-steps there (a check that cannot pass on a gentle case)."""
+    rows = {row["scenario"]: row for row in stage1_all["scenarios"]}
+    relief = stage1_all["relief_pressure_pa"]
+    for name in ("bang-bang-steer", "pivot-breakaway", "brake-full-pump"):
+        assert rows[name]["pressure_max_reference_pa"] > relief, name
+        assert rows[name]["substeps_max_per_tick"] >= 10, name
+    assert rows["brake-full-pump"]["engine_stalls"] == 1  # dragged down, it stalls
+    # the mirror comparison compares turning runs, not two straight ones
+    assert rows["s-manoeuvre"]["wz_rel_err"] > 0.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -18,9 +19,9 @@ from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig, load_controller
 from hstv_hil.control.fsm import mermaid
 from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
-from hstv_hil.model.plant import Trajectory, check_dt, initial_state_vector, simulate
-from hstv_hil.model.state import A, S, U
-from hstv_hil.scenarios.timetable import Scenario, load_scenario, step_inputs
+from hstv_hil.model.plant import REAL_TIME, IntegratorSettings, Trajectory
+from hstv_hil.model.state import A, S, T, U
+from hstv_hil.scenarios.timetable import Scenario, load_scenario
 from hstv_hil.signals import Fault, Mode
 
 CSV_COLUMNS: tuple[tuple[str, str, int], ...] = (
@@ -240,22 +241,25 @@ def cmd_fsm(args: argparse.Namespace) -> int:
 
 
 def cmd_verify_stage1(args: argparse.Namespace) -> int:
-    from hstv_hil.verify.stage1 import plot_stage1, run_stage1, summarise, targets
+    from hstv_hil.verify.stage1 import plot_stage1, run_all, summarise, targets
 
     vehicle = load_vehicle(args.vehicle)
     if not (0.0 < args.rtol < 1e-3):
         raise ConfigError(f"--rtol {args.rtol}: must be > 0 and < 1e-3")
     config, cal = controller_for(args, vehicle, strict=True)
     names = shipped("scenarios") if args.all else [args.scenario]
-    results = []
-    for i, name in enumerate(names):
-        scenario = load_scenario(name)
-        print(f"  [{i + 1}/{len(names)}] {scenario.name} ...", file=sys.stderr, flush=True)
-        make = (lambda: Controller(config, cal)) if scenario.needs_controller else None
-        result = run_stage1(vehicle, scenario, make, rtol=args.rtol)
-        png = args.plot if not args.all else args.plot_dir / f"stage1-{scenario.name}.png"
+    done: list[str] = []
+
+    def say(name: str) -> None:
+        done.append(name)
+        print(f"  [{len(done)}/{len(names)}] {name} done", file=sys.stderr, flush=True)
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: must be >= 1")
+    results = run_all(vehicle, names, config, cal, args.rtol, args.workers, say)
+    for result in results:
+        png = args.plot_dir / f"stage1-{result.scenario}.png" if args.all else args.plot
         plot_stage1(result, png)
-        results.append(result)
     out = summarise(vehicle, results)
     out["plots"] = str(args.plot_dir if args.all else args.plot)
     out["targets_met"] = {name: ok for name, (_, ok, _) in targets(out).items()}
@@ -263,8 +267,10 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     print(f"Stage 1 on {vehicle.name}: {out['integrator']} vs Radau rtol {args.rtol:g}")
-    print("  error = max |a - ref| / max(range(ref), floor); ladder: rtol " + ", ".join(
-        f"{r:g}" for r in results[0].ladder))
+    print(
+        "  error = max |a - ref| / max(range(ref), floor); ladder: rtol "
+        + ", ".join(f"{r:g}" for r in results[0].ladder)
+    )
     print(
         f"  {'scenario':24s} {'vx':>8s} {'vy':>8s} {'wz':>8s} {'p':>8s} {'mirror':>8s} "
         f"{'p min':>6s} {'p max':>6s} {'sub max':>7s}  ladder (worst of vx, vy, wz)"

@@ -15,6 +15,7 @@ import numpy as np
 from hstv_hil.cli.batch import cmd_simulate, controller_summary, load_controller_checked
 from hstv_hil.cli.parser import build_parser
 from hstv_hil.config import ConfigError
+from hstv_hil.control.calibration import load_calibration
 from hstv_hil.control.controller import Controller, load_controller
 from hstv_hil.model.params import load_vehicle
 from hstv_hil.scenarios.timetable import Scenario, load_scenario
@@ -181,6 +182,8 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     from hstv_hil.canbus.nodes import EcuNode
 
     config, cal = load_controller(args.controller_config)
+    if args.calibration:
+        cal = load_calibration(args.calibration)
     bus_config = _bus_config(args)
     bus = open_bus(bus_config)
     node = EcuNode(

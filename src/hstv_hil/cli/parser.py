@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from hstv_hil import __version__
@@ -47,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot-dir", type=Path, default=Path("."), help="--all: stage1-<scenario>.png here (.)"
     )
     controller_options(s1)
+    s1.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="processes (the CPU count)"
+    )
     s1.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
     cal = sub.add_parser(
@@ -211,6 +215,9 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     )
     run.add_argument(
         "--controller-config", help="controller name or .toml path whose law is varied (paper)"
+    )
+    run.add_argument(
+        "--calibration", help="new campaign: the ECU's calibration (default: the vehicle's)"
     )
     run.add_argument("--seed", type=int, help="new campaign: seed of letters, order, noise")
     run.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")

@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from hstv_hil.closedloop import mismatch_line
 from hstv_hil.config import ConfigError
 from hstv_hil.race.campaign import Campaign, law_label, open_or_create
 from hstv_hil.race.driver import load_driver
@@ -42,8 +43,12 @@ def cmd_race_run(args: argparse.Namespace) -> int:
             controller=args.controller_config,
             vehicle=args.vehicle,
             seed=args.seed,
+            calibration=args.calibration,
         )
         with campaign:
+            line = mismatch_line(campaign.vehicle(), campaign.controller()[1])
+            if line is not None:
+                print(f"hstv-hil: warning: {line}", file=sys.stderr)
             s = campaign.settings
             config, course = campaign.controller()[0], campaign.course()
             labels = {k: law_label(law, config.law) for k, law in campaign.laws.items()}

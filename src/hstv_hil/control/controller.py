@@ -55,7 +55,10 @@ class Emergency:
 @dataclass(frozen=True)
 class ControllerConfig:
     name: str = spec(default="")
-    calibration: str = spec(default="hstv-18t", doc="configs/calibration/<name>.toml or path")
+    calibration: str = spec(
+        default="",
+        doc="configs/calibration/<name>.toml or path; empty: the one the vehicle file names",
+    )
     law: SteeringLaw = spec(default=SteeringLaw())
     speed_loop: SpeedDifferenceLoop = spec(default=SpeedDifferenceLoop())
     pivot: PivotTurn = spec(default=PivotTurn())
@@ -71,10 +74,16 @@ class ControllerConfig:
         return dataclasses.replace(self, law=law)
 
 
+#: Where there is no vehicle to ask (a software ECU on its own): the default vehicle's.
+DEFAULT_CALIBRATION = "hstv-18t"
+
+
 def load_controller(name_or_path: str) -> tuple[ControllerConfig, Calibration]:
+    """The config and the calibration it names (else the default vehicle's); on a known
+    vehicle use ``closedloop.calibration_for`` instead, which asks the vehicle."""
     path = resolve("controller", name_or_path)
     config = build(ControllerConfig, read_toml(path), str(path))
-    return config, load_calibration(config.calibration)
+    return config, load_calibration(config.calibration or DEFAULT_CALIBRATION)
 
 
 @dataclass(frozen=True, slots=True)

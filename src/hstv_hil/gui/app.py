@@ -6,11 +6,13 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
 
 from PySide6 import QtCore, QtWidgets
 
 from hstv_hil.canbus.bus import BusConfig
+from hstv_hil.closedloop import calibration_for, mismatch_line
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import load_controller
 from hstv_hil.gui.race import RaceSetup
@@ -45,6 +47,7 @@ def _race(args: argparse.Namespace) -> RaceSetup | None:
             controller=args.controller_config,
             vehicle=args.vehicle,
             seed=args.seed,
+            calibration=args.calibration,
         )
         driver = args.driver
         while not driver:
@@ -70,7 +73,11 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
         vehicle, (config, cal) = race.campaign.vehicle(), race.campaign.controller()
     else:
         vehicle = load_vehicle(args.vehicle)
-        config, cal = load_controller(args.controller_config or "paper")
+        config = load_controller(args.controller_config or "paper")[0]
+        cal = calibration_for(vehicle, config.calibration, args.calibration)
+        line = mismatch_line(vehicle, cal)
+        if line is not None:
+            print(f"hstv-hil: warning: {line}", file=sys.stderr)
     settings = QtCore.QSettings("hstv-hil", "gui")
     kw: dict[str, object] = {"link_kind": args.controller, "bus": bus, "settings": settings}
     if race is not None:

@@ -4,7 +4,7 @@ The window drives nothing itself: it sets the driver's controls on the Session a
 60 Hz timer, pulls the telemetry that arrived since the last redraw (``read_since``).
 
 Keys: Left / Right steer (the wheel centres itself when released), Up / Down accelerator
-+-5 %, B brake (held), Space turn-in-place button (held), R N 1-4 gear, F5 start, P pause /
++-5 %, B brake (held), Space turn-in-place button (held), R N 1-9 gear (as many as the vehicle has), F5 start, P pause /
 resume, Backspace reset.
 """
 
@@ -40,13 +40,10 @@ REDRAW_HZ = 60
 STEER_RATE_DEG_S = 90.0  # keyboard steering
 CENTRE_RATE_DEG_S = 120.0  # self-centring when the keys are released
 TRAIL_TICKS = 60_000  # 10 min of path
-GEAR_KEYS = {
+GEAR_KEYS = {  # the digits up to the vehicle's forward gears (set_gear ignores the rest)
     QtCore.Qt.Key.Key_R: "R",
     QtCore.Qt.Key.Key_N: "N",
-    QtCore.Qt.Key.Key_1: "1",
-    QtCore.Qt.Key.Key_2: "2",
-    QtCore.Qt.Key.Key_3: "3",
-    QtCore.Qt.Key.Key_4: "4",
+    **{getattr(QtCore.Qt.Key, f"Key_{i}"): str(i) for i in range(1, 10)},
 }
 
 
@@ -326,7 +323,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if event.isAutoRepeat():
             return
         self._held.add(key)
-        if key in GEAR_KEYS:
+        if key in GEAR_KEYS and GEAR_KEYS[key] in self.vehicle.gear_names():
             self.set_gear(GEAR_KEYS[key])
         elif key == QtCore.Qt.Key.Key_Up:
             self.accel.setValue(self.accel.value() + 5)

@@ -26,4 +26,4 @@ def _cache_dir() -> str:
     return os.path.join(base, f"kernels-{digest.hexdigest()[:16]}")
 
 
-numba.config.CACHE_DIR = _cache_dir()
+numba.config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]  # read at each @njit

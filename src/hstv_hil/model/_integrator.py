@@ -35,6 +35,10 @@ from hstv_hil.model._kernels import (
 from hstv_hil.model.state import N_DYN, N_INPUT, N_MEM, N_STATE, N_STATS, C, M, S, T, U
 
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+#: How much of each state's own size its tolerance allows (rtol x this x |x|): none for the
+#: body velocities, whose errors are judged against how much they vary, not how large they are
+#: (30 km/h with a 0.1 m/s speed change); full for the rest.
+REL_WEIGHT = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
 FD_REL_STEP = 1e-6  # central differences: truncation ~ step^2, rounding ~ eps / step
 GROW_MAX = 4.0
 SHRINK_MIN = 0.2
@@ -207,10 +211,7 @@ def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # t
         n_jac = 1
         fresh = True
 
-    if adaptive:
-        h = mem[M.H_NEXT] if mem[M.H_NEXT] > 0.0 else dt
-    else:
-        h = dt / cfg[C.FIXED_SUBSTEPS]
+    h = (mem[M.H_NEXT] if mem[M.H_NEXT] > 0.0 else dt) if adaptive else dt / cfg[C.FIXED_SUBSTEPS]
     h_next = h
     t = 0.0
     attempts = 0
@@ -257,7 +258,7 @@ def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # t
                 ft[i] = 0.5 * hs * (k1[i] + k2[i])
             _lu_solve(w, piv, ft)
             for i in range(N_STATE):
-                scale = rtol * (STATE_SCALE[i] + max(abs(xc[i]), abs(x_out[i])))
+                scale = rtol * (STATE_SCALE[i] + REL_WEIGHT[i] * max(abs(xc[i]), abs(x_out[i])))
                 e = abs(ft[i]) / scale
                 if not e <= err:  # also catches NaN
                     err = e
@@ -293,10 +294,7 @@ def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # t
                     h_factored = -1.0
         else:
             rejected += 1
-            if crossing:
-                h = max(tau2, 0.3 * hs)
-            else:
-                h = hs * max(SHRINK_MIN, min(1.0, fac))
+            h = max(tau2, 0.3 * hs) if crossing else hs * max(SHRINK_MIN, min(1.0, fac))
             if not fresh and n_jac < max_jac:  # an old J may be the cause
                 _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem)
                 evals += 2 * N_DYN
@@ -352,7 +350,17 @@ def simulate(x0, inputs, pv, dt, cfg, states, auxs, stats, mats, vecs, piv, mem)
     rhs(states[0], u0, kp, vecs[FT, :N_STATE], auxs[0], vecs[WK])
     for k in range(n):
         advance(
-            states[k], inputs[k], kp, dt, states[k + 1], auxs[k + 1], mats, vecs, piv, mem, cfg,
+            states[k],
+            inputs[k],
+            kp,
+            dt,
+            states[k + 1],
+            auxs[k + 1],
+            mats,
+            vecs,
+            piv,
+            mem,
+            cfg,
             stats[k],
         )
 

@@ -18,7 +18,7 @@ GRAVITY = 9.80665
 #: Typical magnitude of each state: the floor of the Jacobian's difference step and of the
 #: error control's absolute tolerance (atol = rtol * this), also the reference's atol.
 STATE_SCALE = np.array(
-    [1.0, 1.0, 0.1, 10.0, 10.0, 10.0, 1e6, 1e6, 0.01, 1.0, 1.0, 0.1], dtype=np.float64
+    [0.1, 0.05, 0.01, 10.0, 10.0, 10.0, 1e6, 1e6, 0.01, 1.0, 1.0, 0.1], dtype=np.float64
 )
 
 

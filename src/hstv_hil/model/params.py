@@ -93,9 +93,7 @@ class Engine:
         if any(b <= a for a, b in itertools.pairwise(rpm)):
             raise ConfigError(f"torque_curve_rpm = {list(rpm)}: must be strictly increasing")
         if self.stall_rpm >= self.idle_rpm:
-            raise ConfigError(
-                f"stall_rpm = {self.stall_rpm}: must be < idle_rpm ({self.idle_rpm})"
-            )
+            raise ConfigError(f"stall_rpm = {self.stall_rpm}: must be < idle_rpm ({self.idle_rpm})")
         if not rpm[0] <= self.idle_rpm < self.rated_rpm <= rpm[-1]:
             raise ConfigError(
                 f"idle_rpm = {self.idle_rpm}, rated_rpm = {self.rated_rpm}: need "
@@ -226,8 +224,11 @@ class VehicleParams:
     def engine_speed_at(self, speed_m_s: float, gear: str) -> float:
         """Engine speed (rad/s) with the clutch closed and the tracks rolling without slip."""
         tr = self.transmission
-        carrier = speed_m_s * tr.planetary_k * tr.final_drive_ratio / (
-            (tr.planetary_k + 1.0) * self.running_gear.drive_wheel_radius_m
+        carrier = (
+            speed_m_s
+            * tr.planetary_k
+            * tr.final_drive_ratio
+            / ((tr.planetary_k + 1.0) * self.running_gear.drive_wheel_radius_m)
         )
         return abs(self.gear_ratio(gear) * carrier)
 
@@ -385,7 +386,10 @@ def to_kernel(p: VehicleParams) -> KernelParams:
         eps_clutch=p.smoothing.clutch_slip_rad_s,
         eps_wz=p.smoothing.yaw_rate_rad_s,
         eps_p=p.smoothing.pressure_pa,
-        k_relief=hy.pump_displacement_cm3 * CM3_PER_REV * w_rated / hy.pto_ratio
+        k_relief=hy.pump_displacement_cm3
+        * CM3_PER_REV
+        * w_rated
+        / hy.pto_ratio
         / hy.relief_override_pa,
         eta_add=hy.add_gear_efficiency,
         w_stall=en.stall_rpm * RPM,

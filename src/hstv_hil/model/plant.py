@@ -36,8 +36,8 @@ class IntegratorSettings:
     """
 
     rtol: float = 1e-3
-    max_attempts: int = 64  # sub-step attempts per tick before the tick is forced through
-    max_jacobians: int = 4  # Jacobians per tick (each costs 18 derivative evaluations)
+    max_attempts: int = 100  # sub-step attempts per tick before the tick is forced through
+    max_jacobians: int = 6  # Jacobians per tick (each costs 18 derivative evaluations)
     jacobian_max_age_ticks: int = 10
     fixed_substeps: int = 1
 
@@ -50,7 +50,7 @@ class IntegratorSettings:
             raise ConfigError("integrator: jacobian_max_age_ticks must be >= 1")
 
     def as_array(self) -> npt.NDArray[np.float64]:
-        cfg = np.zeros(N_CFG)
+        cfg: npt.NDArray[np.float64] = np.zeros(N_CFG)
         cfg[C.RTOL] = self.rtol
         cfg[C.MAX_ATTEMPTS] = self.max_attempts
         cfg[C.MAX_JACOBIANS] = self.max_jacobians
@@ -197,7 +197,8 @@ class Plant:
     @property
     def per_wheel(self) -> FloatArray:
         """Per-road-wheel scratch of the last evaluation (see ``_kernels.rhs``)."""
-        return self._vecs[_integrator.WK]
+        row: FloatArray = self._vecs[_integrator.WK]
+        return row
 
     @property
     def tick_stats(self) -> FloatArray:

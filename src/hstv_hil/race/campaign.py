@@ -22,6 +22,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from hstv_hil import __version__
+from hstv_hil.closedloop import calibration_for
 from hstv_hil.config import ConfigError, build
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import ControllerConfig, load_controller
@@ -157,16 +158,19 @@ class Campaign:
         controller: str = "paper",
         vehicle: str = "hstv-18t",
         seed: int | None = None,
+        calibration: str | None = None,
     ) -> Campaign:
         if path.exists():
             raise ConfigError(f"{path}: exists already (open it, or choose a new file)")
         check_laws(laws)
         text = course_text(course)
-        config, calibration = load_controller(controller)
+        config = load_controller(controller)[0]
+        params = load_vehicle(vehicle)
+        cal = calibration_for(params, config.calibration, calibration)
         configs = {  # kept whole: retuning a config later changes nothing here
             "controller_json": json.dumps(dataclasses.asdict(config)),
-            "calibration_json": json.dumps(dataclasses.asdict(calibration)),
-            "vehicle_json": json.dumps(dataclasses.asdict(load_vehicle(vehicle))),
+            "calibration_json": json.dumps(dataclasses.asdict(cal)),
+            "vehicle_json": json.dumps(dataclasses.asdict(params)),
         }
         if not 1 <= laps <= 100:
             raise ConfigError(f"laps = {laps}: must be 1 to 100")
@@ -407,6 +411,7 @@ def open_or_create(
     controller: str | None,
     vehicle: str = "hstv-18t",
     seed: int | None = None,
+    calibration: str | None = None,
 ) -> Campaign:
     """An existing campaign (whose settings the arguments given must match: None = not
     given), or a new one (which needs the course and the laws)."""
@@ -438,6 +443,7 @@ def open_or_create(
         controller=controller,
         vehicle=vehicle,
         seed=seed,
+        calibration=calibration,
     )
 
 

@@ -125,6 +125,7 @@ def auto_timeline(
         steering_deg=steering,
         turn_in_place=np.zeros(n, dtype=bool),
         gear=(course.config.gear,) * n,
+        target_speed_m_s=np.full(n, np.nan),
     )
 
 

@@ -165,9 +165,7 @@ class Scenario:
         return any(getattr(self.channels, n) is not None for n in CLOSED_LOOP_CHANNELS)
 
     def initial_state(self, params: VehicleParams) -> InitialState:
-        return InitialState(
-            speed_m_s=self.initial.speed_kmh / 3.6, gear=self.initial_gear(params)
-        )
+        return InitialState(speed_m_s=self.initial.speed_kmh / 3.6, gear=self.initial_gear(params))
 
     @property
     def holds_speed(self) -> bool:

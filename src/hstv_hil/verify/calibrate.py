@@ -66,8 +66,10 @@ def calibration_toml(fit: SlipFit) -> str:
         if f.name == "vehicle":
             continue
         value = getattr(c, f.name)
-        text = "[" + ", ".join(f"{v:g}" for v in value) + "]" if isinstance(value, tuple) else (
-            f"{value:.6g}"
+        text = (
+            "[" + ", ".join(f"{v:g}" for v in value) + "]"
+            if isinstance(value, tuple)
+            else (f"{value:.6g}")
         )
         doc = f.metadata.get("doc", "")
         lines.append(f"{f.name} = {text}" + (f"  # {doc}" if doc else ""))

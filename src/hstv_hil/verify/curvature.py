@@ -144,7 +144,11 @@ class CurvatureResult:
 
     def summary(self) -> dict[str, float]:
         lb = self.slip_ratio
-        paper, fb, no_gyro = self._of("paper"), self._of("paper+feedback"), self._of("paper+no-gyro")
+        paper, fb, no_gyro = (
+            self._of("paper"),
+            self._of("paper+feedback"),
+            self._of("paper+no-gyro"),
+        )
         spreads = []
         for alpha in sorted({r.alpha_deg for r in self.rows}):
             ks = [r.k_actual for r in self._of("hard-link") if r.alpha_deg == alpha]

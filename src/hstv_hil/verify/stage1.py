@@ -21,8 +21,11 @@ range over the run with a floor (a signal that barely moves is not divided by ~0
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import multiprocessing
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,11 +33,13 @@ import numpy as np
 import numpy.typing as npt
 
 from hstv_hil.closedloop import run_any
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import REAL_TIME, Trajectory, offline, simulate
 from hstv_hil.model.reference import reference_states
 from hstv_hil.model.state import S, T
-from hstv_hil.scenarios.timetable import Channel, Scenario
+from hstv_hil.scenarios.timetable import Channel, Scenario, load_scenario
 from hstv_hil.signals import CommandSource
 
 FloatArray = npt.NDArray[np.float64]
@@ -63,14 +68,17 @@ def normalised_error(a: FloatArray, ref: FloatArray, floor: float) -> float:
 
 def mirrored(scenario: Scenario) -> Scenario:
     """The same scenario turning the other way: pump command and steering angle negated."""
+
+    def flip(c: Channel | None) -> Channel | None:
+        return None if c is None else Channel(t_s=c.t_s, value=tuple(-v for v in c.value))
+
     ch = scenario.channels
-    flip = {
-        name: Channel(t_s=c.t_s, value=tuple(-v for v in c.value))
-        for name in ("pump_h", "steering_deg")
-        if (c := getattr(ch, name)) is not None
-    }
     return dataclasses.replace(
-        scenario, name=f"{scenario.name} (mirrored)", channels=dataclasses.replace(ch, **flip)
+        scenario,
+        name=f"{scenario.name} (mirrored)",
+        channels=dataclasses.replace(
+            ch, pump_h=flip(ch.pump_h), steering_deg=flip(ch.steering_deg)
+        ),
     )
 
 
@@ -89,8 +97,7 @@ def signal_errors(states: FloatArray, ref: FloatArray) -> dict[str, float]:
 def mirror_difference(states: FloatArray, mirror: FloatArray) -> float:
     """Largest normalised difference between a run and its mirror image's mirror image."""
     return max(
-        normalised_error(sign * mirror[:, t], states[:, s], floor)
-        for s, sign, t, floor in MIRROR
+        normalised_error(sign * mirror[:, t], states[:, s], floor) for s, sign, t, floor in MIRROR
     )
 
 
@@ -118,7 +125,7 @@ class Stage1Result:
 
     def monotone(self) -> bool:
         e = self.ladder_errors()
-        return all(b < a or b <= CONVERGED_FLOOR for a, b in zip(e, e[1:], strict=False))
+        return all(b < a or b <= CONVERGED_FLOOR for a, b in itertools.pairwise(e))
 
     def row(self) -> dict[str, object]:
         st = self.real_time.stats
@@ -197,6 +204,7 @@ def summarise(params: VehicleParams, results: Sequence[Stage1Result]) -> dict[st
         "worst_pressure_rel_err": max(worst(f"{n}_rel_err") for n, _ in PRESSURES),
         "pressure_min_pa": min(float(row["pressure_min_pa"]) for row in rows),  # type: ignore[arg-type]
         "pressure_over_relief_max_pa": worst("pressure_over_relief_pa"),
+        "relief_pressure_pa": hy.relief_pressure_pa,
         "relief_override_pa": hy.relief_override_pa,
         "mirror_max_rel_diff": worst("mirror_rel_diff"),
         "convergence_monotone": all(bool(row["convergence_monotone"]) for row in rows),
@@ -204,7 +212,6 @@ def summarise(params: VehicleParams, results: Sequence[Stage1Result]) -> dict[st
         "cap_hit_ticks": int(sum(int(row["cap_hit_ticks"]) for row in rows)),  # type: ignore[call-overload]
         "scenarios": rows,
     }
-
 
 
 def targets(summary: dict[str, object]) -> dict[str, tuple[object, bool, str]]:
@@ -233,8 +240,16 @@ def targets(summary: dict[str, object]) -> dict[str, tuple[object, bool, str]]:
             num("mirror_max_rel_diff") <= 1e-9,
             "<= 1e-9",
         ),
-        "convergence_monotone": (f["convergence_monotone"], bool(f["convergence_monotone"]), "true"),
-        "cap_hit_ticks": (f["cap_hit_ticks"], f["cap_hit_ticks"] == 0, "0 (reported, not a target)"),
+        "convergence_monotone": (
+            f["convergence_monotone"],
+            bool(f["convergence_monotone"]),
+            "true",
+        ),
+        "cap_hit_ticks": (
+            f["cap_hit_ticks"],
+            f["cap_hit_ticks"] == 0,
+            "0 (reported, not a target)",
+        ),
     }
 
 
@@ -276,16 +291,52 @@ def plot_stage1(result: Stage1Result, path: Path) -> None:
     axes[0, 1].legend(loc="best", fontsize=8)
     axes[3, 0].set_xlabel("t, s")
     axes[3, 1].set_xlabel("t, s")
-    row = result.row()
-    p_err = max(float(row["p_pr_rel_err"]), float(row["p_ret_rel_err"]))  # type: ignore[arg-type]
+    e = result.errors()
+    st = result.real_time.stats
     fig.suptitle(
         f"Stage 1, {result.scenario}: real-time plant vs Radau (rtol {result.reference_rtol:g}); "
-        f"error vx {100 * float(row['vx_rel_err']):.3f} %, vy "  # type: ignore[arg-type]
-        f"{100 * float(row['vy_rel_err']):.3f} %, wz "  # type: ignore[arg-type]
-        f"{100 * float(row['wz_rel_err']):.3f} %, p {100 * p_err:.2f} %; "  # type: ignore[arg-type]
-        f"sub-steps/tick max {row['substeps_max_per_tick']}"
+        f"error vx {100 * e['vx']:.3f} %, vy {100 * e['vy']:.3f} %, wz {100 * e['wz']:.3f} %, "
+        f"p {100 * max(e['p_pr'], e['p_ret']):.2f} %; sub-steps/tick max "
+        f"{int(st[:, T.SUBSTEPS].max())}"
     )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def _run_named(
+    args: tuple[VehicleParams, str, ControllerConfig, Calibration, float],
+) -> Stage1Result:
+    vehicle, name, config, cal, rtol = args
+    scenario = load_scenario(name)
+    make = (lambda: Controller(config, cal)) if scenario.needs_controller else None
+    return run_stage1(vehicle, scenario, make, rtol=rtol)
+
+
+def run_all(
+    vehicle: VehicleParams,
+    names: Sequence[str],
+    config: ControllerConfig,
+    cal: Calibration,
+    rtol: float = 1e-8,
+    workers: int = 1,
+    progress: Callable[[str], None] | None = None,
+) -> list[Stage1Result]:
+    """Stage 1 of several scenarios, in ``workers`` processes (results in the given order)."""
+    jobs = [(vehicle, n, config, cal, rtol) for n in names]
+    if workers <= 1 or len(jobs) == 1:
+        out = []
+        for job in jobs:
+            out.append(_run_named(job))
+            if progress is not None:
+                progress(job[1])
+        return out
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = [pool.submit(_run_named, job) for job in jobs]
+        for job, fut in zip(jobs, futures, strict=True):
+            fut.result()
+            if progress is not None:
+                progress(job[1])
+        return [f.result() for f in futures]

@@ -26,9 +26,15 @@ from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario
 from hstv_hil.signals import Fault
-from hstv_hil.verify.stage1 import relative_error
 
 FloatArray = npt.NDArray[np.float64]
+
+
+def relative_error(a: FloatArray, ref: FloatArray) -> float:
+    """The paper's stage-2 figure: max |a - ref| / max |ref| (vx and vy of an S-manoeuvre,
+    signals that span their range; stage 1 normalises by the range with a floor instead)."""
+    scale = float(np.max(np.abs(ref)))
+    return float(np.max(np.abs(a - ref)) / scale) if scale > 0.0 else float(np.max(np.abs(a)))
 
 
 @dataclass(frozen=True)
