@@ -12,7 +12,6 @@ import pytest
 
 from hstv_hil.cli import main
 
-
 GEOMETRY = {"hstv-18t": (3.80, 2.70, 4), "hstv-32t": (4.60, 2.875, 5)}  # L, B, forward gears
 
 

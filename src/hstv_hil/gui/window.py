@@ -4,8 +4,8 @@ The window drives nothing itself: it sets the driver's controls on the Session a
 60 Hz timer, pulls the telemetry that arrived since the last redraw (``read_since``).
 
 Keys: Left / Right steer (the wheel centres itself when released), Up / Down accelerator
-+-5 %, B brake (held), Space turn-in-place button (held), R N 1-9 gear (as many as the vehicle has), F5 start, P pause /
-resume, Backspace reset.
++-5 %, B brake (held), Space turn-in-place button (held), R N 1-9 gear (as many as the
+vehicle has), F5 start, P pause / resume, Backspace reset.
 """
 
 from __future__ import annotations
