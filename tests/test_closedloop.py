@@ -117,9 +117,13 @@ def test_curvature_feedback_makes_the_angle_mean_the_actual_curvature(
 
     np.testing.assert_allclose(k_actual(fb), k_req, rtol=0.02)
     assert np.all(k_actual(paper) < 0.85 * k_req)  # Eq. 13's L/B underestimates the slip
-    # without a gyro nothing is observed: the correction keeps its initial value
-    assert set(no_gyro.channels["correction"]) == {1.0}
-    np.testing.assert_allclose(k_actual(no_gyro), k_actual(paper), rtol=1e-9)
+    # without a gyro nothing is observed: the correction stays the calibration's fitted slip
+    # correction, a feed-forward that brings the turn closer to k_req than Eq. 13 alone
+    _, cal = load_controller("curvature-feedback")
+    assert set(no_gyro.channels["correction"]) == {cal.slip_correction}
+    err_paper = np.abs(k_actual(paper) / k_req - 1).max()
+    err_no_gyro = np.abs(k_actual(no_gyro) / k_req - 1).max()
+    assert err_no_gyro < 0.5 * err_paper and err_no_gyro < 0.1
 
 
 SCENARIOS = sorted({p.stem for r in CONFIG_ROOTS for p in (r / "scenarios").glob("*.toml")})
@@ -145,10 +149,12 @@ def test_closed_loop_is_deterministic(vehicle: VehicleParams) -> None:
 
 def test_speed_difference_step_response(vehicle: VehicleParams) -> None:
     """Wheel step 0 -> 30 deg: the drive-wheel speed difference reaches its demand with
-    little overshoot and settles quickly (tuning of docs/control.md: 3.9 %, 0.35 s)."""
+    little overshoot and settles quickly (docs/control.md: 8.7 % and 0.38 s on the
+    error-controlled plant; 3.9 % on the old fixed step, which damped the hydrostatic
+    transient numerically)."""
     run = closed(vehicle, "step-steer-wheel")
     dw, req = run.channels["dw_meas_rad_s"][100:], run.channels["dw_req_rad_s"][100:]
     final = req[-1]
-    assert dw.max() / final - 1 < 0.08
+    assert dw.max() / final - 1 < 0.10
     late = np.abs(dw / final - 1) > 0.02
     assert (np.flatnonzero(late)[-1] + 1) * TICK < 0.5

@@ -114,5 +114,5 @@ def test_controller_config_errors_are_one_line(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="calibration 'nope': no such file"):
         load_controller(str(bad))
     bad.write_text("[feedback]\ncorrection_min = 3.0\n")
-    with pytest.raises(ConfigError, match=r"feedback\.correction_min = 3\.0: must be <= 1"):
+    with pytest.raises(ConfigError, match=r"feedback\.correction_min = 3\.0: must be > 0 and <= 1"):
         load_controller(str(bad))

@@ -207,8 +207,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         if scenario.needs_controller:
             raise ConfigError(
-                f"scenario {scenario.name!r} steers with steering_deg: run it with "
-                "--controller in-process"
+                f"scenario {scenario.name!r} steers with steering_deg: run it with a "
+                "controller (--controller in-process)"
             )
         traj = run_open_loop(vehicle, scenario, integrator)
     wall = time.perf_counter() - t0
