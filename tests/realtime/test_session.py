@@ -189,6 +189,39 @@ def test_script_end_is_an_event(vehicle: VehicleParams) -> None:
     assert kinds[-1] == "finished" and session.seq == 400
 
 
+class StuckAtFullPump:
+    """An ECU whose pump command is stuck at full displacement."""
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, m: Measurements, t: float) -> Command:
+        return Command(pump_h=1.0)
+
+
+def test_an_engine_stall_is_an_event(vehicle: VehicleParams, tmp_path: Path) -> None:
+    """Full braking at 30 km/h against a stuck pump drags the engine below its stall speed."""
+    path = tmp_path / "brake.toml"
+    path.write_text(
+        'name = "brake"\nduration_s = 4.0\n[initial]\nspeed_kmh = 30.0\ngear = "auto"\n'
+        "[channels.brake]\nt_s = [0.0]\nvalue = [1.0]\n"
+        "[channels.steering_deg]\nt_s = [0.0]\nvalue = [0.0]\n"
+    )
+    sc = load_scenario(str(path))
+    session = Session(
+        vehicle,
+        StuckAtFullPump(),
+        realtime=False,
+        initial=sc.initial_state(vehicle),
+        script=sc.driver_timeline(vehicle),
+    )
+    rows = run_to_end(session)
+    engine = [e for e in session.drain_events() if e.kind == "engine"]
+    assert len(engine) == 1 and "stalled" in engine[0].message
+    assert 0.5 < engine[0].t_s < 4.0
+    assert abs(rows[-1, COLUMN["engine_rad_s"]]) < 1.0
+
+
 def test_the_session_in_its_own_process_gives_the_same_telemetry(vehicle: VehicleParams) -> None:
     """ProcessSession (the GUI's): the loop in a child process, rows shipped to the parent."""
     from hstv_hil.realtime.process import ProcessSession, SessionSpec

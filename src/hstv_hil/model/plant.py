@@ -206,6 +206,15 @@ class Plant:
         return self._stats.copy()
 
     @property
+    def stalled_last_tick(self) -> bool:
+        return bool(self._stats[T.STALLED])
+
+    @property
+    def cap_hit_last_tick(self) -> bool:
+        """The last tick needed more sub-steps than the cap allows (it was forced through)."""
+        return bool(self._stats[T.CAP_HIT])
+
+    @property
     def engine_running(self) -> bool:
         """False from the tick the engine stalled in until the starter is used."""
         return bool(self._mem[M.ENGINE_ON] > 0.5)

@@ -56,7 +56,7 @@ from hstv_hil.signals import Command, CommandSource, Fault, Mode
 
 @dataclass(frozen=True)
 class SessionEvent:
-    kind: str  # 'mode', 'fault', 'reset', 'finished', 'error', 'recording'
+    kind: str  # 'mode', 'fault', 'reset', 'finished', 'error', 'recording', 'engine', 'plant'
     t_s: float
     message: str
 
@@ -345,6 +345,11 @@ class Session:
                 fault = command.fault
                 if fault is not Fault.NONE:
                     self.emit("fault", fault.label)
+            plant = self._loop.plant
+            if plant.stalled_last_tick:
+                self.emit("engine", "engine stalled (reset restarts it)")
+            if plant.cap_hit_last_tick:
+                self.emit("plant", "integrator sub-step cap hit: this tick is less accurate")
             if not math.isfinite(row[COLUMN["vx_m_s"]]):
                 self.emit("error", "the simulation produced non-finite values; stopped")
                 return
