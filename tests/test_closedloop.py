@@ -7,10 +7,17 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hstv_hil.closedloop import ClosedLoopRun, calibration_mismatches, run_scenario
+from hstv_hil.closedloop import (
+    ClosedLoopRun,
+    calibration_for,
+    calibration_from_vehicle,
+    calibration_mismatches,
+    mismatch_line,
+    run_scenario,
+)
 from hstv_hil.config import CONFIG_ROOTS
 from hstv_hil.control.controller import Controller, load_controller
-from hstv_hil.model.params import VehicleParams
+from hstv_hil.model.params import VehicleParams, load_vehicle
 from hstv_hil.model.state import S
 from hstv_hil.scenarios.timetable import load_scenario
 from hstv_hil.signals import Mode
@@ -29,13 +36,28 @@ def window(run: ClosedLoopRun, t0: float, t1: float) -> slice:
     return slice(round(t0 / TICK), round(t1 / TICK))
 
 
-def test_shipped_calibration_matches_the_shipped_vehicle(vehicle: VehicleParams) -> None:
-    _, cal = load_controller("paper")
-    assert calibration_mismatches(vehicle, cal) == []
-    wrong = dataclasses.replace(cal, add_ratio=3.3, forward_ratios=(4.8, 2.9, 1.85))
+@pytest.mark.parametrize("name", ["hstv-18t", "hstv-32t"])
+def test_shipped_calibration_matches_the_shipped_vehicle(name: str) -> None:
+    """Each vehicle names its calibration; it is the vehicle's own data (what `calibrate`
+    writes) with a fitted slip correction, and a mistuned copy is named field by field."""
+    vehicle = load_vehicle(name)
+    cal = calibration_for(vehicle, load_controller("paper")[0].calibration)
+    assert cal.vehicle == name and calibration_mismatches(vehicle, cal) == []
+    own = calibration_from_vehicle(vehicle, cal.slip_correction)
+    assert dataclasses.replace(own, slip_correction=cal.slip_correction) == cal
+    assert 1.1 < cal.slip_correction < 1.5  # Eq. 13's L/B understates the slip (docs/model.md)
+    wrong = dataclasses.replace(cal, add_ratio=3.3, forward_ratios=cal.forward_ratios[:-1])
     found = calibration_mismatches(vehicle, wrong)
-    assert any(line.startswith("add_ratio: calibration 3.3, vehicle 3") for line in found)
+    assert any(line.startswith("add_ratio: calibration 3.3") for line in found)
     assert any(line.startswith("forward_ratios") for line in found)
+    line = mismatch_line(vehicle, wrong)
+    assert line is not None and "\n" not in line and name in line
+
+
+def test_a_vehicle_without_a_calibration_gets_one_derived(vehicle: VehicleParams) -> None:
+    bare = dataclasses.replace(vehicle, calibration="")
+    cal = calibration_for(bare)
+    assert cal.slip_correction == 1.0 and calibration_mismatches(bare, cal) == []
 
 
 def test_steering_angle_alone_drives_the_s_manoeuvre(vehicle: VehicleParams) -> None:

@@ -48,6 +48,7 @@ class Fault(_Labelled):
     ENGINE_MISSING = 8
     ENGINE_OUT_OF_RANGE = 9
     SENSOR_FRAMES_TIMEOUT = 10  # CAN: no complete, valid sensor set for 3 cycles
+    GEAR_UNKNOWN = 11  # a gear the calibration does not have (calibrated for another vehicle)
 
     @classmethod
     def from_code(cls, code: int) -> Fault | None:

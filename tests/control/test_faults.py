@@ -123,3 +123,14 @@ def test_emergency_is_not_left_before_the_recovery_time() -> None:
     out = run(c, [BASE] * (n + 5), t0=0.05)
     first = next(i for i, cmd in enumerate(out) if cmd.mode is Mode.STRAIGHT)
     assert n - 2 <= first <= n  # the last fault tick was at 0.04 s: healthy from 1.04 s
+
+
+def test_a_gear_the_calibration_does_not_know_is_a_fault() -> None:
+    """An ECU calibrated for the 4-gear vehicle driven in a 5-gear one's fifth gear: no
+    feed-forward from a ratio it does not have, trn_emergency with gear_unknown."""
+    c = paper_controller()
+    good = dataclasses.replace(cruising(CAL, "4"), steering_angle_deg=10.0)
+    fifth = dataclasses.replace(good, gear="5")
+    out = run(c, [good] * 50 + [fifth] * 20)
+    assert out[49].fault is Fault.NONE
+    assert out[-1].mode is Mode.TRN_EMERGENCY and out[-1].fault is Fault.GEAR_UNKNOWN

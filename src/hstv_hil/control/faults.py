@@ -84,6 +84,8 @@ class FaultMonitor:
             return Fault.WHEEL_RIGHT_OUT_OF_RANGE
         if not (0.0 <= m.engine_rad_s <= p.engine_speed_max_rad_s):
             return Fault.ENGINE_OUT_OF_RANGE
+        if m.gear not in self.cal.gear_ratios:
+            return Fault.GEAR_UNKNOWN
         return Fault.NONE
 
     def _debounced(self, fault: Fault) -> Fault:

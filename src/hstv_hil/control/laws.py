@@ -107,7 +107,7 @@ def pump_feedforward(k_req: float, gear: str, cal: Calibration) -> float:
 
     Reverse has a negative i_GB, which flips h: the car convention again. Neutral has no
     kinematic link between engine and tracks, so it has no feed-forward (0)."""
-    i_gb = cal.gear_ratios[gear]
+    i_gb = cal.gear_ratios.get(gear, 0.0)  # a gear it does not know: faulted, no feed-forward
     if i_gb == 0.0:
         return 0.0
     eta = cal.pump_volumetric_efficiency * cal.motor_volumetric_efficiency

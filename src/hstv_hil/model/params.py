@@ -21,6 +21,7 @@ RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 CM3_PER_REV = 1e-6 / (2.0 * math.pi)  # m^3/rad per cm^3/rev
 LPM_PER_MPA = 1e-3 / 60.0 / 1e6  # (m^3/s)/Pa per (L/min)/MPa
 AUTO_GEAR_MIN_ENGINE_FRACTION = 0.6
+MAX_FORWARD_GEARS = 7  # the DBC's SIM_DriverInput.Gear carries -1 (R) .. 7
 
 
 @dataclass(frozen=True)
@@ -117,8 +118,11 @@ class Transmission:
 
     def __post_init__(self) -> None:
         r = self.forward_ratios
-        if not r:
-            raise ConfigError("forward_ratios = []: need at least one forward gear")
+        if not 1 <= len(r) <= MAX_FORWARD_GEARS:
+            raise ConfigError(
+                f"forward_ratios: {len(r)} gears; 1 to {MAX_FORWARD_GEARS} (the CAN Gear signal's "
+                "range)"
+            )
         if any(b >= a for a, b in itertools.pairwise(r)):
             raise ConfigError(
                 f"forward_ratios = {list(r)}: must be strictly decreasing (gear 1 lowest)"
