@@ -6,7 +6,7 @@ import threading
 import time
 from typing import Any
 
-from hstv_hil.closedloop import DriverControls
+from hstv_hil.closedloop import DriverControls, calibration_for
 from hstv_hil.control.controller import Controller, load_controller
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
@@ -23,14 +23,18 @@ def _hog(stop: threading.Event) -> None:
 
 
 def _run(vehicle: VehicleParams, seconds: float, loaded: bool, pacing: PacingConfig) -> LoopStats:
-    config, cal = load_controller("paper")
+    config = load_controller("paper")[0]
+    cal = calibration_for(vehicle, config.calibration)
+    gear = vehicle.gear_for_speed(30 / 3.6)
     session = Session(
         vehicle,
         Controller(config, cal),
         pacing=pacing,
-        initial=InitialState(speed_m_s=30 / 3.6, gear="3"),
+        initial=InitialState(speed_m_s=30 / 3.6, gear=gear),
     )
-    session.set_driver(DriverControls(steering_angle_deg=15.0, accelerator=0.52, gear="3"))
+    session.set_driver(
+        DriverControls(steering_angle_deg=15.0, target_speed_m_s=30 / 3.6, gear=gear)
+    )
     stop = threading.Event()
     hog = threading.Thread(target=_hog, args=(stop,), daemon=True)
     if loaded:
