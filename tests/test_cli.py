@@ -24,12 +24,13 @@ def test_simulate_writes_csv_and_summary(
 
 def test_verify_stage1_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     png = tmp_path / "s1.png"
-    assert main(["verify", "stage1", "--json", "--plot", str(png), "--scenario", "step-steer"]) == 0
+    argv = ["verify", "stage1", "--json", "--plot", str(png), "--scenario", "reverse-at-speed"]
+    assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("worst_rel_err", "worst_pressure_rel_err", "mirror_max_rel_diff"):
         assert 0.0 <= out[key] <= 0.02
     assert out["vehicle"] == "hstv-18t" and out["convergence_monotone"] is True
-    assert [row["scenario"] for row in out["scenarios"]] == ["step-steer"]
+    assert [row["scenario"] for row in out["scenarios"]] == ["reverse-at-speed"]
     assert png.exists()
 
 

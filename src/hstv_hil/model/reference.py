@@ -1,7 +1,9 @@
 """Reference integration of the same equations with scipy's Radau (tight tolerances).
 
-Inputs are held constant over each control tick, exactly as the fixed-step plant sees them, so
-the integration restarts at every tick where the inputs change.
+Inputs are held constant over each control tick, exactly as the plant sees them, so the
+integration restarts wherever the inputs change (a discontinuity of the right-hand side);
+each restart begins with the step size the last one ended with. States between steps come
+from Radau's own dense output.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
-from scipy.integrate import solve_ivp
+from scipy.integrate import Radau
 
 from hstv_hil.model import _integrator, _kernels
 from hstv_hil.model.params import VehicleParams, pack, to_kernel
@@ -35,26 +37,40 @@ def reference_states(
     n = tick_inputs.shape[0]
     out = np.empty((n + 1, x0.shape[0]))
     out[0] = x0
+    u = np.array(tick_inputs[0], dtype=np.float64)  # the held inputs the closures read
+    step: float | None = None
     k = 0
     while k < n:
-        u = np.ascontiguousarray(tick_inputs[k])
+        u[:] = tick_inputs[k]
         end = k + 1
-        while end < n and np.array_equal(tick_inputs[end], u):
+        while end < n and np.array_equal(tick_inputs[end], tick_inputs[k]):
             end += 1
-        t_eval = np.arange(1, end - k + 1) * tick_s
-        sol = solve_ivp(
-            lambda _t, y, u=u: _kernels.rhs_alloc(y, u, pv),
-            (0.0, t_eval[-1]),
+        t_end = (end - k) * tick_s
+        solver = Radau(
+            lambda _t, y: _kernels.rhs_alloc(y, u, pv),
+            0.0,
             out[k],
-            method="Radau",
+            t_end,
             rtol=rtol,
             atol=atol,
-            t_eval=t_eval,
-            jac=lambda _t, y, u=u: _integrator.jacobian_alloc(y, u, pv),
+            jac=lambda _t, y: _integrator.jacobian_alloc(y, u, pv),
+            first_step=None if step is None else min(step, t_end),
         )
-        if not sol.success:
-            raise RuntimeError(f"reference integration failed at tick {k}: {sol.message}")
-        out[k + 1 : end + 1] = sol.y.T
+        marks = np.arange(1, end - k + 1) * tick_s
+        j = 0
+        while solver.status == "running":
+            message = solver.step()
+            if solver.status == "failed":
+                raise RuntimeError(f"reference integration failed at tick {k}: {message}")
+            dense = None
+            while j < marks.shape[0] and marks[j] <= solver.t + 1e-12 * tick_s:
+                if marks[j] >= solver.t:
+                    out[k + 1 + j] = solver.y
+                else:
+                    dense = dense or solver.dense_output()
+                    out[k + 1 + j] = dense(marks[j])
+                j += 1
+        step = solver.step_size
         k = end
         if progress is not None:
             progress(k, n)
