@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from asammdf import MDF
+from asammdf.blocks.utils import MdfException
 
 from hstv_hil.record import ChannelSpec, open_writer
 from hstv_hil.record.reader import read_recording
@@ -79,11 +80,15 @@ def _run_child(tmp_path: Path, *extra: str) -> subprocess.Popen[bytes]:
 
 
 def _flushed_time(path: Path) -> float:
-    """The last tick time in the file now (0 if none yet)."""
-    if not path.exists():
+    """The last tick time in the file now (0 if none yet, or while the child has created the
+    file but not yet written its header: polling must not race the child's first write)."""
+    if not path.exists() or path.stat().st_size < 64:
         return 0.0
-    with MDF(path) as mdf:
-        t = mdf.get("vx_m_s").timestamps
+    try:
+        with MDF(path) as mdf:
+            t = mdf.get("vx_m_s").timestamps
+    except MdfException:
+        return 0.0
     return float(t[-1]) if len(t) else 0.0
 
 
