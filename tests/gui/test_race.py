@@ -125,9 +125,21 @@ def test_campaign_stints_driven_rated_and_stored(
 
 
 def test_restart_in_the_middle_of_a_lap_is_a_dnf(
-    qtbot: object, campaign_window: tuple[MainWindow, Path]
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
 ) -> None:
-    window, path = campaign_window
+    """Paced on the wall clock: the lap takes ~6 s of real time, so the window sees it running
+    and resets it long before its end however busy the machine is (lock-step, the loop could
+    finish the lap before the window's timer saw it start)."""
+    window, campaign, path = campaign_window_for(
+        qtbot,
+        vehicle,
+        tmp_path,
+        course_text=STRAIGHT,
+        laps=2,
+        driver="anna",
+        realtime=True,
+        own_process=False,
+    )
     race = window.race
     assert race is not None
     window.start()
@@ -137,6 +149,8 @@ def test_restart_in_the_middle_of_a_lap_is_a_dnf(
     with Campaign.open(path) as c:
         (stint,) = c.stints("anna")
         assert [lap.finished for lap in stint.laps] == [False]
+    window.close()
+    campaign.close()
 
 
 def test_window_times_a_replayed_lap_as_the_headless_runner(
