@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import trapezoid
 
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.model.plant import offline, theoretical_curvature
+from hstv_hil.model.plant import theoretical_curvature
 from hstv_hil.model.state import A, S
 from hstv_hil.scenarios.timetable import Channel, Channels, Initial, Scenario
 from tests.conftest import run
@@ -151,9 +151,10 @@ def test_engine_power_balances_kinetic_energy_and_losses(
 ) -> None:
     """Integral of engine (and charge-circuit) power = change of kinetic and fluid energy +
     integral of all dissipation, within 2 % of the energy turned over (engine energy, or the
-    kinetic energy dissipated when the vehicle is braked: the powers are sampled per tick, so
-    the quadrature of a 10 ms clutch or brake transient is what limits this check)."""
-    traj = run(vehicle, scenario, offline(1e-5))
+    kinetic energy dissipated when the vehicle is braked). The powers are sampled per tick, so
+    the quadrature of a 10 ms clutch or brake transient limits this check, not the integrator
+    (the residual is the same at rtol 1e-5: docs/model.md)."""
+    traj = run(vehicle, scenario)
     a, t = traj.aux, traj.t_s
     energy_in = trapezoid(a[:, A.P_ENGINE] + a[:, A.P_CHARGE_NET], t)
     stored = (a[-1, A.E_KINETIC] - a[0, A.E_KINETIC]) + (a[-1, A.E_FLUID] - a[0, A.E_FLUID])
