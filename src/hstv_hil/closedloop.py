@@ -1,8 +1,11 @@
 """Plant and controller in one process, lock-step at the 10 ms control tick (no CAN).
 
 One tick: the plant's sensors + the driver's controls -> ``Measurements`` -> controller ->
-``Command`` -> the plant integrates the tick with it (``plant_steps_per_tick`` steps). This is
-the composition the real-time Session reuses; here it runs as fast as the CPU allows.
+``Command`` -> the plant integrates the tick with it (its own error-controlled sub-steps).
+This is the composition the real-time Session reuses; here it runs as fast as the CPU allows.
+A scripted driver's target speed is turned into the pedal by the speed keeper here, so that
+open-loop, closed-loop and Session runs of a scenario hold the same speed. Also here, because
+it needs both the vehicle and the controller's types: the calibration a vehicle runs with.
 """
 
 from __future__ import annotations
