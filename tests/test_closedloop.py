@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from hstv_hil.closedloop import (
+    ClosedLoop,
     ClosedLoopRun,
+    DriverControls,
     calibration_for,
     calibration_from_vehicle,
     calibration_mismatches,
@@ -17,10 +19,11 @@ from hstv_hil.closedloop import (
 )
 from hstv_hil.config import CONFIG_ROOTS
 from hstv_hil.control.controller import Controller, load_controller
-from hstv_hil.model.params import VehicleParams, load_vehicle
+from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
+from hstv_hil.model.plant import InitialState
 from hstv_hil.model.state import S
 from hstv_hil.scenarios.timetable import load_scenario
-from hstv_hil.signals import Mode
+from hstv_hil.signals import Command, Mode
 
 TICK = 0.01
 
@@ -180,3 +183,30 @@ def test_speed_difference_step_response(vehicle: VehicleParams) -> None:
     assert dw.max() / final - 1 < 0.10
     late = np.abs(dw / final - 1) > 0.02
     assert (np.flatnonzero(late)[-1] + 1) * TICK < 0.5
+
+
+class _StuckAtFullPump:
+    def reset(self) -> None:
+        pass
+
+    def step(self, m: object, t: float) -> Command:
+        return Command(pump_h=1.0)
+
+
+def test_the_driver_restarts_a_stalled_engine_with_the_starter(vehicle: VehicleParams) -> None:
+    loop = ClosedLoop(vehicle, _StuckAtFullPump())
+    gear = vehicle.gear_for_speed(30 / 3.6)
+    loop.reset(InitialState(speed_m_s=30 / 3.6, gear=gear))
+    for _ in range(400):
+        loop.tick(DriverControls(brake=1.0, gear=gear))
+    assert not loop.plant.engine_running
+    loop.controller = Controller(*load_controller("paper"))
+    for _ in range(50):
+        loop.tick(DriverControls(gear="N", accelerator=0.3))
+    assert not loop.plant.engine_running  # the pedal alone does not restart it
+    for _ in range(150):
+        loop.tick(DriverControls(gear="N", starter=True))
+    for _ in range(100):
+        loop.tick(DriverControls(gear="N"))
+    assert loop.plant.engine_running
+    assert loop.plant.state[S.W_ICE] / RPM == pytest.approx(vehicle.engine.idle_rpm, rel=0.03)

@@ -54,6 +54,7 @@ class DriverControls:
     brake: float = 0.0
     gear: str = "N"
     target_speed_m_s: float = math.nan  # a scripted driver's speed keeper works the pedal
+    starter: bool = False  # held: cranks the engine (the only way to restart it after a stall)
 
 
 def check_controls(d: DriverControls, gears: set[str]) -> None:
@@ -198,7 +199,12 @@ class ClosedLoop:
         command = self.controller.step(m, self.t_s)
         self.plant.set_inputs(
             actuate(command),
-            DriverInput(accelerator=driver.accelerator, brake=driver.brake, gear=driver.gear),
+            DriverInput(
+                accelerator=driver.accelerator,
+                brake=driver.brake,
+                gear=driver.gear,
+                starter=driver.starter,
+            ),
         )
         self.plant.advance()
         self.applied = driver

@@ -72,6 +72,16 @@ def test_gear_and_turn_in_place_keys_reach_the_controller(window: MainWindow, qt
     qtbot.waitUntil(lambda: latest(window, "mode") == Mode.STRAIGHT, timeout=3000)
 
 
+def test_the_e_key_holds_the_starter(window: MainWindow, qtbot: QtBot) -> None:
+    """Held E cranks the engine (the way back from a stall; tests/test_closedloop.py)."""
+    qtbot.keyPress(window, Key.Key_E)
+    assert window.session.driver.starter
+    qtbot.keyRelease(window, Key.Key_E)
+    assert not window.session.driver.starter
+    qtbot.keyClick(window, Key.Key_7)  # the 18 t vehicle has 4 forward gears: ignored
+    assert window.session.driver.gear != "7"
+
+
 def test_start_pause_reset(window: MainWindow, qtbot: QtBot) -> None:
     assert window.session.seq == 0
     start(window, qtbot)

@@ -217,7 +217,7 @@ def test_an_engine_stall_is_an_event(vehicle: VehicleParams, tmp_path: Path) -> 
     )
     rows = run_to_end(session)
     engine = [e for e in session.drain_events() if e.kind == "engine"]
-    assert len(engine) == 1 and "stalled" in engine[0].message
+    assert len(engine) == 1 and "stalled" in engine[0].message and "starter" in engine[0].message
     assert 0.5 < engine[0].t_s < 4.0
     assert abs(rows[-1, COLUMN["engine_rad_s"]]) < 1.0
 

@@ -5,7 +5,8 @@ The window drives nothing itself: it sets the driver's controls on the Session a
 
 Keys: Left / Right steer (the wheel centres itself when released), Up / Down accelerator
 +-5 %, B brake (held), Space turn-in-place button (held), R N 1-9 gear (as many as the
-vehicle has), F5 start, P pause / resume, Backspace reset.
+vehicle has), E starter (held: restarts a stalled engine), F5 start, P pause / resume,
+Backspace reset.
 """
 
 from __future__ import annotations
@@ -333,6 +334,8 @@ class MainWindow(QtWidgets.QMainWindow):
             self.brake.setValue(100)
         elif key == QtCore.Qt.Key.Key_Space:
             self.turn_button.setChecked(True)
+        elif key == QtCore.Qt.Key.Key_E:
+            self.session.set_driver(starter=True)
         elif key == QtCore.Qt.Key.Key_F5:
             self.start()
         elif key == QtCore.Qt.Key.Key_P:
@@ -351,6 +354,8 @@ class MainWindow(QtWidgets.QMainWindow):
             self.brake.setValue(0)
         elif key == QtCore.Qt.Key.Key_Space:
             self.turn_button.setChecked(False)
+        elif key == QtCore.Qt.Key.Key_E:
+            self.session.set_driver(starter=False)
 
     @property
     def scripted(self) -> bool:

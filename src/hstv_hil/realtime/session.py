@@ -305,6 +305,7 @@ class Session:
     def _loop_body(self) -> None:
         row = np.zeros(N_COLUMNS)
         mode, fault = Mode.STRAIGHT, Fault.NONE
+        engine_running = True
         tick = 0
         while not self._stop.is_set():
             lateness_ns = self._pacer.wait() if self.realtime else 0
@@ -346,8 +347,14 @@ class Session:
                 if fault is not Fault.NONE:
                     self.emit("fault", fault.label)
             plant = self._loop.plant
-            if plant.stalled_last_tick:
-                self.emit("engine", "engine stalled (reset restarts it)")
+            if plant.engine_running != engine_running:
+                engine_running = plant.engine_running
+                self.emit(
+                    "engine",
+                    "engine running again"
+                    if engine_running
+                    else "engine stalled (the starter, E in the window, restarts it)",
+                )
             if plant.cap_hit_last_tick:
                 self.emit("plant", "integrator sub-step cap hit: this tick is less accurate")
             if not math.isfinite(row[COLUMN["vx_m_s"]]):
