@@ -48,3 +48,23 @@ def test_a_missing_adapter_is_one_line_naming_what_to_install() -> None:
     text = str(exc.value)
     assert "'socketcan', channel 'hstv-no-such-if': cannot open" in text and "needs" in text
     assert "\n" not in text
+
+
+@pytest.mark.parametrize("interface", ["kvaser", "pcan", "ixxat", "vector", "gs_usb"])
+def test_a_missing_vendor_driver_is_one_line(interface: str) -> None:
+    """python-can's backends fail in their own ways without their drivers (kvaser: a
+    NameError); the user gets one line naming the interface and what to install."""
+    with pytest.raises(ConfigError, match=rf"CAN interface '{interface}', channel '0'"):
+        open_bus(BusConfig(interface=interface, channel="0")).shutdown()
+
+
+def test_bus_config_errors_are_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "b.toml"
+    bad.write_text("can = 3\n")
+    with pytest.raises(ConfigError, match=r"can = 3: must be a \[can\] table"):
+        load_bus_config(str(bad))
+    bad.write_bytes(b'[can]\ninterface = "virtual\xff"\n')
+    with pytest.raises(ConfigError, match="not UTF-8 text"):
+        load_bus_config(str(bad))
+    with pytest.raises(ConfigError, match="CHANNEL@HOST:PORT"):
+        open_bus(BusConfig(interface="socketcand", channel="can0@localhost:x"))

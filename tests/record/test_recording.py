@@ -143,3 +143,25 @@ def test_ctrl_c_stops_cleanly_and_keeps_the_record(tmp_path: Path) -> None:
     assert rec.rows >= 50
     assert rec.metadata["pacing_mode"] == "real-time"
     assert '"name": "gear-change-steering"' in rec.metadata["scenario"]
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("torn.mf4", b"MDF     4.10    ", "not a readable MF4 file"),
+        ("picture.mf4", b"\x89PNG\r\n\x1a\n" + bytes(200), "not an MF4 file"),
+        ("empty.mf4", b"", "not an MF4 file"),
+        ("empty.csv", b"", "not a readable CSV recording"),
+    ],
+)
+def test_replay_of_a_broken_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, content: bytes, message: str
+) -> None:
+    from hstv_hil.cli import main
+
+    path = tmp_path / name
+    path.write_bytes(content)
+    assert main(["replay", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and "Exception ignored" not in err
+    assert len(err.strip().splitlines()) == 1

@@ -21,7 +21,9 @@ _HINTS = {
     "slcan": "pyserial and the adapter's serial port (e.g. /dev/ttyACM0)",
     "remote": "python-can-remote and a server: python -m can_remote -i <interface> -c <channel>",
     "virtual": "nothing (python-can's in-process virtual bus)",
+    "socketcand": "a socketcand daemon; channel as CHANNEL@HOST:PORT (default localhost:29536)",
 }
+SOCKETCAND_PORT = 29536
 
 
 CONFIG_INTERFACE = "config"  # python-can's own configuration: can.ini, ~/.canrc, CAN_* env
@@ -53,6 +55,8 @@ def load_bus_config(path: str) -> BusConfig:
     table = read_toml(source)
     if "can" not in table:
         raise ConfigError(f"{source}: no [can] section")
+    if not isinstance(table["can"], dict):
+        raise ConfigError(f"{source}: can = {table['can']!r}: must be a [can] table")
     return build(BusConfig, table["can"], f"{source} [can]")
 
 
@@ -61,11 +65,18 @@ def open_bus(config: BusConfig) -> can.BusABC:
     kwargs: dict[str, object] = {"interface": config.interface, "channel": config.channel}
     if config.interface == CONFIG_INTERFACE:
         kwargs = {}  # everything from python-can's configuration files / environment
+    elif config.interface == "socketcand":
+        channel, _, address = config.channel.partition("@")
+        host, _, port = address.partition(":")
+        if port and not port.isdigit():
+            raise ConfigError(f"channel {config.channel!r}: want CHANNEL@HOST:PORT")
+        kwargs.update(channel=channel, host=host or "localhost", port=int(port or SOCKETCAND_PORT))
     elif config.interface != "virtual":
         kwargs["bitrate"] = config.bitrate
     try:
         return can.Bus(**kwargs)  # type: ignore[arg-type]
-    except (can.CanError, ImportError, OSError, ValueError) as exc:
+    except Exception as exc:  # a backend whose driver is missing fails in any way
+        # (python-can's kvaser raises NameError without canlib, others TypeError or OSError)
         hint = _HINTS.get(config.interface, "the adapter's python-can backend and driver")
         raise ConfigError(
             f"CAN interface {config.interface!r}, channel {config.channel!r}: cannot open "

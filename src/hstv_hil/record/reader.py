@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import gc
+import sys
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,10 +43,22 @@ def read_recording(path: Path) -> Recording:
 def _read_mf4(path: Path) -> Recording:
     from asammdf import MDF
 
+    with path.open("rb") as fh:
+        if fh.read(8) != b"MDF     ":
+            raise ConfigError(f"{path}: not an MF4 file (no MDF identification block)")
+    problem = None
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _: None  # a half-built asammdf object complains in __del__
     try:
-        mdf = MDF(path)
-    except Exception as exc:  # asammdf raises many kinds for a damaged file
-        raise ConfigError(f"{path}: not a readable MF4 file ({exc})") from None
+        try:
+            mdf = MDF(path)
+        except Exception as exc:  # asammdf raises many kinds for a damaged file
+            problem = str(exc)
+        gc.collect()  # ... here, silenced
+    finally:
+        sys.unraisablehook = hook
+    if problem is not None:
+        raise ConfigError(f"{path}: not a readable MF4 file ({problem})")
     try:
         group = mdf.groups[0]
         columns: dict[str, FloatArray] = {}
@@ -79,7 +94,12 @@ def _read_csv(path: Path) -> Recording:
                 break
             key, _, value = line[2:].rstrip("\n").partition(": ")
             metadata[key] = value
-    data = np.genfromtxt(path, delimiter=",", names=True, skip_header=len(metadata))
+    try:
+        with warnings.catch_warnings():  # a torn last line is reported below, not warned
+            warnings.simplefilter("ignore")
+            data = np.genfromtxt(path, delimiter=",", names=True, skip_header=len(metadata))
+    except (ValueError, IndexError) as exc:  # empty, or rows of unequal length (truncated)
+        raise ConfigError(f"{path}: not a readable CSV recording ({exc or 'empty'})") from None
     names = data.dtype.names
     if names is None:
         raise ConfigError(f"{path}: no header line with column names")
