@@ -241,6 +241,9 @@ def test_an_ecu_that_restarts_mid_run_is_survived(vehicle: VehicleParams) -> Non
         ("drop:message=Nope", "message = 'Nope'"),
         ("drop:message=ECU_Command,start_s=x", "start_s = 'x' is not a number"),
         ("stuck_sensor:sensor=wheel_middle", "sensor = 'wheel_middle'"),
+        ("garbage:count=-5", "count = -5: must be >= 1 and <= 100 frames"),
+        ("garbage:count=2000", "count = 2000: must be >= 1 and <= 100 frames"),
+        ("delay:message=ECU_Command,ticks=-2", "ticks = -2: must be >= 1 ticks"),
     ],
 )
 def test_inject_rules_from_the_command_line(text: str, message: str | None) -> None:

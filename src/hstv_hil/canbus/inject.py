@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import can
 
 from hstv_hil.canbus.codec import COMMAND, SENSOR_MESSAGES, checksum
-from hstv_hil.config import ConfigError, spec
+from hstv_hil.config import ConfigError, build, spec
 from hstv_hil.signals import Measurements, SensorOk
 
 KINDS = ("drop", "delay", "corrupt", "freeze", "garbage", "stuck_sensor", "dead_sensor")
@@ -76,10 +76,7 @@ def parse_rule(text: str) -> InjectRule:
             fields[key] = types[key](value)
         except ValueError:
             raise ConfigError(f"--inject {text!r}: {key} = {value!r} is not a number") from None
-    try:
-        return InjectRule(**fields)  # type: ignore[arg-type]
-    except ConfigError as exc:
-        raise ConfigError(f"--inject {text!r}: {exc}") from None
+    return build(InjectRule, fields, f"--inject {text!r}")  # types and ranges checked
 
 
 class Injector:
