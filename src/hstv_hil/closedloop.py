@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration, load_calibration
+from hstv_hil.control.controller import ControllerConfig, load_controller_config
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import (
     REAL_TIME,
@@ -102,6 +103,11 @@ def actuate(command: Command) -> ActuatorCommand:
     return ActuatorCommand(pump_h=command.pump_h, gearbox_brake=float(command.gearbox_brake))
 
 
+def driver_input(d: DriverControls) -> DriverInput:
+    """What of the driver's controls acts on the vehicle directly (not through the ECU)."""
+    return DriverInput(accelerator=d.accelerator, brake=d.brake, gear=d.gear, starter=d.starter)
+
+
 def calibration_from_vehicle(vehicle: VehicleParams, slip_correction: float = 1.0) -> Calibration:
     """The ECU's calibration as the vehicle file says (``hstv-hil calibrate`` adds the fitted
     slip correction)."""
@@ -155,6 +161,15 @@ def calibration_for(
     return load_calibration(name) if name else calibration_from_vehicle(vehicle)
 
 
+def controller_on(
+    vehicle: VehicleParams, controller: str, calibration: str | None = None
+) -> tuple[ControllerConfig, Calibration]:
+    """A controller config and the calibration it runs with on this vehicle
+    (:func:`calibration_for`; ``calibration`` is the --calibration override)."""
+    config = load_controller_config(controller)
+    return config, calibration_for(vehicle, config.calibration, calibration)
+
+
 def mismatch_line(vehicle: VehicleParams, cal: Calibration) -> str | None:
     """One line naming what differs, or None when the calibration fits the vehicle."""
     diffs = calibration_mismatches(vehicle, cal)
@@ -197,15 +212,7 @@ class ClosedLoop:
         driver = with_kept_speed(driver, self.keeper, self.plant)
         m = measure(self.plant.sensors(), driver, self.gyro)
         command = self.controller.step(m, self.t_s)
-        self.plant.set_inputs(
-            actuate(command),
-            DriverInput(
-                accelerator=driver.accelerator,
-                brake=driver.brake,
-                gear=driver.gear,
-                starter=driver.starter,
-            ),
-        )
+        self.plant.set_inputs(actuate(command), driver_input(driver))
         self.plant.advance()
         self.applied = driver
         self._ticks += 1
@@ -337,7 +344,7 @@ def run_open_loop(
         driver = with_kept_speed(driver_at(timeline, i), keeper, plant)
         plant.set_inputs(
             ActuatorCommand(pump_h=float(pump_h[i]), gearbox_brake=float(gb_brake[i])),
-            DriverInput(accelerator=driver.accelerator, brake=driver.brake, gear=driver.gear),
+            driver_input(driver),
         )
         plant.advance()
         rec.record(i)

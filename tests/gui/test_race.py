@@ -124,24 +124,29 @@ def test_campaign_stints_driven_rated_and_stored(
         assert c.next_stint("anna") is None
 
 
+#: Braked from the start, the vehicle passes the start gate at 2 m and stops ~4 m later:
+#: its lap runs until the driver restarts, whatever the machine's speed.
+STOPS_SHORT = STRAIGHT.replace("at_m = 10.0 }", "at_m = 2.0 }") + "time_limit_s = 3000.0\n"
+
+
 def test_restart_in_the_middle_of_a_lap_is_a_dnf(
     qtbot: object, vehicle: VehicleParams, tmp_path: Path
 ) -> None:
-    """Paced on the wall clock: the lap takes ~6 s of real time, so the window sees it running
-    and resets it long before its end however busy the machine is (lock-step, the loop could
-    finish the lap before the window's timer saw it start)."""
+    """Lock-step and deterministic: the lap cannot end by itself (the vehicle is braked to a
+    stop inside it, far from the time limit), so only the restart ends it, as a DNF."""
     window, campaign, path = campaign_window_for(
         qtbot,
         vehicle,
         tmp_path,
-        course_text=STRAIGHT,
+        course_text=STOPS_SHORT,
         laps=2,
         driver="anna",
-        realtime=True,
+        realtime=False,
         own_process=False,
     )
     race = window.race
     assert race is not None
+    window.brake.setValue(100)
     window.start()
     qtbot.waitUntil(lambda: race.timer.lap_running, timeout=30_000)  # type: ignore[attr-defined]
     window.reset()

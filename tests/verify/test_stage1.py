@@ -69,5 +69,8 @@ def test_the_stiff_cases_are_really_stiff(stage1_all: dict) -> None:  # type: ig
         assert rows[name]["pressure_max_reference_pa"] > relief, name
         assert rows[name]["substeps_max_per_tick"] >= 10, name
     assert rows["brake-full-pump"]["engine_stalls"] == 1  # dragged down, it stalls
-    # the mirror comparison compares turning runs, not two straight ones
-    assert rows["s-manoeuvre"]["wz_rel_err"] > 0.0
+    # the mirror comparison compares turning runs, not two straight ones: a turning run equal
+    # to the negated mirror run within 1e-9 really was mirrored
+    for name in ("s-manoeuvre", "bang-bang-steer", "pivot-turn-steering", "step-steer-wheel"):
+        assert rows[name]["yaw_rate_peak_rad_s"] > 0.1, name
+        assert rows[name]["mirror_rel_diff"] <= 1e-9, name

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hstv_hil.closedloop import calibration_for, mismatch_line, run_open_loop, run_scenario
+from hstv_hil.closedloop import controller_on, mismatch_line, run_open_loop, run_scenario
 from hstv_hil.config import ConfigError, shipped
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig, load_controller
@@ -143,8 +143,7 @@ def controller_for(
     """The controller config and the calibration it runs with on this vehicle (--calibration,
     else the vehicle's own, else the config's). A calibration that does not fit the vehicle is
     refused where ``strict`` (verification), else reported in one warning line."""
-    config, _ = load_controller(args.controller_config)
-    cal = calibration_for(vehicle, config.calibration, getattr(args, "calibration", None))
+    config, cal = controller_on(vehicle, args.controller_config, getattr(args, "calibration", None))
     line = mismatch_line(vehicle, cal)
     if line is not None:
         if strict:

@@ -78,11 +78,15 @@ class ControllerConfig:
 DEFAULT_CALIBRATION = "hstv-18t"
 
 
+def load_controller_config(name_or_path: str) -> ControllerConfig:
+    path = resolve("controller", name_or_path)
+    return build(ControllerConfig, read_toml(path), str(path))
+
+
 def load_controller(name_or_path: str) -> tuple[ControllerConfig, Calibration]:
     """The config and the calibration it names (else the default vehicle's); on a known
-    vehicle use ``closedloop.calibration_for`` instead, which asks the vehicle."""
-    path = resolve("controller", name_or_path)
-    config = build(ControllerConfig, read_toml(path), str(path))
+    vehicle use ``closedloop.controller_on`` instead, which asks the vehicle."""
+    config = load_controller_config(name_or_path)
     return config, load_calibration(config.calibration or DEFAULT_CALIBRATION)
 
 

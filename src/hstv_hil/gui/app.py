@@ -12,9 +12,8 @@ import time
 from PySide6 import QtCore, QtWidgets
 
 from hstv_hil.canbus.bus import BusConfig
-from hstv_hil.closedloop import calibration_for, mismatch_line
+from hstv_hil.closedloop import controller_on, mismatch_line
 from hstv_hil.config import ConfigError
-from hstv_hil.control.controller import load_controller
 from hstv_hil.gui.race import RaceSetup
 from hstv_hil.gui.window import MainWindow
 from hstv_hil.model.params import load_vehicle
@@ -73,8 +72,7 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
         vehicle, (config, cal) = race.campaign.vehicle(), race.campaign.controller()
     else:
         vehicle = load_vehicle(args.vehicle)
-        config = load_controller(args.controller_config or "paper")[0]
-        cal = calibration_for(vehicle, config.calibration, args.calibration)
+        config, cal = controller_on(vehicle, args.controller_config or "paper", args.calibration)
         line = mismatch_line(vehicle, cal)
         if line is not None:
             print(f"hstv-hil: warning: {line}", file=sys.stderr)

@@ -10,7 +10,8 @@ sub-steps chosen by its embedded first-order (linearly implicit Euler) error est
 
 Because ROS2 keeps its order with an inexact Jacobian, J (central differences of the nine
 dynamic states, symmetric under the left/right mirror) is reused over ticks up to an age,
-and retaken when a shift changes the gear ratio or when a sub-step with an old J is rejected.
+and retaken when a shift changes the gear ratio, when a sub-step with an old J is rejected,
+and where a valve opening or closing changes the stiffness (event detection, ``advance``).
 Cost is bounded: at most ``MAX_ATTEMPTS`` sub-step attempts a tick, after which the rest of
 the tick is taken in one step and the tick is flagged. Everything is deterministic (no
 clocks, no randomness): same inputs and memory, same outputs, bit for bit.
@@ -24,7 +25,6 @@ import numpy as np
 from numba import njit
 
 from hstv_hil.model._kernels import (
-    N_SWITCHES,
     STATE_SCALE,
     rhs,
     switch_openings,
@@ -32,7 +32,19 @@ from hstv_hil.model._kernels import (
     unpack,
     work_size,
 )
-from hstv_hil.model.state import N_DYN, N_INPUT, N_MEM, N_STATE, N_STATS, C, M, S, T, U
+from hstv_hil.model.state import (
+    N_DYN,
+    N_INPUT,
+    N_MEM,
+    N_STATE,
+    N_STATS,
+    N_SWITCHES,
+    C,
+    M,
+    S,
+    T,
+    U,
+)
 
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 #: How much of each state's own size its tolerance allows (rtol x this x |x|): none for the

@@ -411,11 +411,6 @@ def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
         )
         aux[A.E_FLUID] = 0.5 * kp.line_capacitance * (p_pr * p_pr + p_ret * p_ret)
         aux[A.FUEL] = fuel
-        aux[A.Q_RELIEF] = q_r1 - q_r2
-
-
-N_SWITCHES = 6  # relief valves (2), make-up check valves (2), a stalled engine's hold, the
-# leakage's turn-over where the lines cross
 
 
 @njit(cache=True, nogil=True)

@@ -117,7 +117,6 @@ class PlantOutputs:
     motor_torque_nm: float
     fuel: float
     engine_running: bool
-    substeps: int  # sub-steps the integrator took in the last tick
     contact_fx_n: tuple[float, ...]  # per road wheel, left front..rear then right front..rear
     contact_fy_n: tuple[float, ...]
     contact_fz_n: tuple[float, ...]
@@ -165,7 +164,6 @@ class Plant:
         check_dt(dt_s)
         self.params = params
         self.dt_s = dt_s
-        self.integrator = integrator
         self._kp = to_kernel(params)
         self._pv = pack(self._kp)
         self._cfg = integrator.as_array()
@@ -321,7 +319,6 @@ class Plant:
             motor_torque_nm=aux[A.T_MOTOR],
             fuel=aux[A.FUEL],
             engine_running=self.engine_running,
-            substeps=int(self._stats[T.SUBSTEPS]),
             contact_fx_n=tuple((per_wheel[:nw] * rz).tolist()),
             contact_fy_n=tuple((per_wheel[nw : 2 * nw] * rz).tolist()),
             contact_fz_n=tuple(rz.tolist()),

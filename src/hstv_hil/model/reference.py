@@ -62,13 +62,9 @@ def reference_states(
             message = solver.step()
             if solver.status == "failed":
                 raise RuntimeError(f"reference integration failed at tick {k}: {message}")
-            dense = None
             while j < marks.shape[0] and marks[j] <= solver.t + 1e-12 * tick_s:
-                if marks[j] >= solver.t:
-                    out[k + 1 + j] = solver.y
-                else:
-                    dense = dense or solver.dense_output()
-                    out[k + 1 + j] = dense(marks[j])
+                inside = marks[j] < solver.t  # else the step ended on the tick itself
+                out[k + 1 + j] = solver.dense_output()(marks[j]) if inside else solver.y
                 j += 1
         step = solver.step_size
         k = end

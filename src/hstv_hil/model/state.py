@@ -67,7 +67,6 @@ class A(IntEnum):
     E_KINETIC = 19  # J, bodies and shafts
     E_FLUID = 20  # J, elastic energy of the compressed fluid
     FUEL = 21  # governor fuel fraction 0..1
-    Q_RELIEF = 22  # m^3/s through the relief valves (pressure line -> return line, signed)
 
 
 N_AUX = len(A)
@@ -81,10 +80,13 @@ class M(IntEnum):
     JAC_VALID = 2  # 1 once a Jacobian exists
     JAC_GEAR = 3  # gear ratio it was taken with (a shift takes a new one)
     ENGINE_ON = 4  # 1 running, 0 stalled
-    JAC_SWITCHES = 5  # 6 slots: the switching elements' openings where J was taken
+    JAC_SWITCHES = 5  # N_SWITCHES slots: the switching elements' openings where J was taken
 
 
-N_MEM = len(M) + 5  # JAC_SWITCHES spans _kernels.N_SWITCHES = 6 slots
+#: Stiff switching elements of the derivatives (``_kernels.switch_openings``): both relief
+#: valves, both make-up check valves, a stalled engine's hold, the leakage's turn-over.
+N_SWITCHES = 6
+N_MEM = M.JAC_SWITCHES + N_SWITCHES
 
 
 class C(IntEnum):

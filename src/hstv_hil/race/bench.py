@@ -7,8 +7,7 @@ import time
 
 import numpy as np
 
-from hstv_hil.closedloop import calibration_for
-from hstv_hil.control.controller import load_controller
+from hstv_hil.closedloop import controller_on
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.race.driver import AutoDriver, AutoDriverConfig
 from hstv_hil.race.runner import run_stint
@@ -17,8 +16,7 @@ from hstv_hil.scenarios.course import load_course
 
 
 def bench_race(vehicle: VehicleParams) -> dict[str, float]:
-    config = load_controller("paper")[0]
-    cal = calibration_for(vehicle, config.calibration)
+    config, cal = controller_on(vehicle, "paper")
     driver = AutoDriverConfig()
     t0 = time.perf_counter()
     (lap,) = run_stint(vehicle, config, cal, config.law, load_course("slalom"), 1, driver)

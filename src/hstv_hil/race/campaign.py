@@ -22,10 +22,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from hstv_hil import __version__
-from hstv_hil.closedloop import calibration_for
+from hstv_hil.closedloop import controller_on
 from hstv_hil.config import ConfigError, build
 from hstv_hil.control.calibration import Calibration
-from hstv_hil.control.controller import ControllerConfig, load_controller
+from hstv_hil.control.controller import ControllerConfig, load_controller_config
 from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.model.params import VehicleParams, load_vehicle
 from hstv_hil.race.measures import HandlingMeasures
@@ -164,9 +164,8 @@ class Campaign:
             raise ConfigError(f"{path}: exists already (open it, or choose a new file)")
         check_laws(laws)
         text = course_text(course)
-        config = load_controller(controller)[0]
         params = load_vehicle(vehicle)
-        cal = calibration_for(params, config.calibration, calibration)
+        config, cal = controller_on(params, controller, calibration)
         configs = {  # kept whole: retuning a config later changes nothing here
             "controller_json": json.dumps(dataclasses.asdict(config)),
             "calibration_json": json.dumps(dataclasses.asdict(cal)),
@@ -434,7 +433,7 @@ def open_or_create(
     if course is None or laws is None:
         raise ConfigError(f"{path}: a new campaign needs --course and --laws")
     controller = controller or "paper"
-    base = load_controller(controller)[0].law
+    base = load_controller_config(controller).law
     return Campaign.create(
         path,
         course=course,

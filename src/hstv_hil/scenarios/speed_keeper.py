@@ -4,7 +4,7 @@ Scenarios say "30 km/h", not "52 % pedal", so that a manoeuvre means the same on
 a pedal position that holds 30 km/h on one vehicle holds 22 km/h on a heavier one. The keeper
 feeds forward the governor set speed that turns the engine at the target speed in the engaged
 gear and trims it with a PI loop on the speed error (the droop governor's load-dependent
-offset). It does nothing useful in neutral (no drive), which scenario validation refuses.
+offset). In neutral there is no drive: the pedal it gives then only sets the engine speed.
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ import can
 import numpy as np
 
 from hstv_hil.canbus.codec import DRIVER, GYRO, WHEELS, Codec, RxCounters
-from hstv_hil.closedloop import ClosedLoop, calibration_for, driver_at, run_open_loop
-from hstv_hil.control.controller import Controller, load_controller
+from hstv_hil.closedloop import ClosedLoop, controller_on, driver_at, run_open_loop
+from hstv_hil.control.controller import Controller
 from hstv_hil.model import _kernels
 from hstv_hil.model.params import VehicleParams, pack, to_kernel
 from hstv_hil.model.plant import (
@@ -36,8 +36,7 @@ def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
 def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float]:
     """Median and p99 of ``Controller.step`` (us), replaying the measurements of a closed-loop
     S-manoeuvre (turning, straight and transitions, the paper's law with curvature feedback)."""
-    config = load_controller("curvature-feedback")[0]
-    cal = calibration_for(params, config.calibration)
+    config, cal = controller_on(params, "curvature-feedback")
     scenario = load_scenario("s-manoeuvre-steering")
     loop = ClosedLoop(params, Controller(config, cal))
     loop.reset(scenario.initial_state(params))

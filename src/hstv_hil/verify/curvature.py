@@ -72,15 +72,12 @@ def law_configs(base: ControllerConfig) -> dict[str, ControllerConfig]:
     paper = dataclasses.replace(
         base.with_law("linear"), feedback=dataclasses.replace(base.feedback, enabled=False)
     )
+    feedback = dataclasses.replace(paper, feedback=dataclasses.replace(base.feedback, enabled=True))
     return {
         "hard-link": paper.with_law("hard-link"),
         "paper": paper,
-        "paper+feedback": dataclasses.replace(
-            paper, feedback=dataclasses.replace(base.feedback, enabled=True)
-        ),
-        "paper+no-gyro": dataclasses.replace(
-            paper, feedback=dataclasses.replace(base.feedback, enabled=True)
-        ),
+        "paper+feedback": feedback,
+        "paper+no-gyro": feedback,  # the same controller, run without a gyro
     }
 
 

@@ -6,8 +6,8 @@ import threading
 import time
 from typing import Any
 
-from hstv_hil.closedloop import DriverControls, calibration_for
-from hstv_hil.control.controller import Controller, load_controller
+from hstv_hil.closedloop import DriverControls, controller_on
+from hstv_hil.control.controller import Controller
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
 from hstv_hil.realtime.clock import PacingConfig
@@ -23,8 +23,7 @@ def _hog(stop: threading.Event) -> None:
 
 
 def _run(vehicle: VehicleParams, seconds: float, loaded: bool, pacing: PacingConfig) -> LoopStats:
-    config = load_controller("paper")[0]
-    cal = calibration_for(vehicle, config.calibration)
+    config, cal = controller_on(vehicle, "paper")
     gear = vehicle.gear_for_speed(30 / 3.6)
     session = Session(
         vehicle,

@@ -43,21 +43,23 @@ from hstv_hil.scenarios.timetable import Channel, Scenario, load_scenario
 from hstv_hil.signals import CommandSource
 
 FloatArray = npt.NDArray[np.float64]
-#: (name, state, floor of the normalisation in the state's unit)
-SIGNALS = (("vx", S.VX, 0.1), ("vy", S.VY, 0.05), ("wz", S.WZ, 0.01))
-PRESSURES = (("p_pr", S.P_PR), ("p_ret", S.P_RET))
 PRESSURE_FLOOR_PA = 1e6
+#: Floor of the normalisation of each compared state, in its unit.
+FLOOR = {S.VX: 0.1, S.VY: 0.05, S.WZ: 0.01, S.P_PR: PRESSURE_FLOOR_PA, S.P_RET: PRESSURE_FLOOR_PA}
+#: (name, state, floor)
+SIGNALS = tuple((name, s, FLOOR[s]) for name, s in (("vx", S.VX), ("vy", S.VY), ("wz", S.WZ)))
+PRESSURES = (("p_pr", S.P_PR), ("p_ret", S.P_RET))
 #: Error tolerances of the convergence ladder, loosest first; the real-time one is among them.
 LADDER_RTOL = (1e-2, 1e-3, 1e-4, 1e-5)
 #: Below this the ladder's error is at the reference's own accuracy and no longer has to fall.
 CONVERGED_FLOOR = 1e-6
-#: Mirror images: (state, sign, the state it maps onto, floor)
+#: Mirror images: (state, sign, the state it maps onto)
 MIRROR = (
-    (S.VX, 1.0, S.VX, 0.1),
-    (S.VY, -1.0, S.VY, 0.05),
-    (S.WZ, -1.0, S.WZ, 0.01),
-    (S.P_PR, 1.0, S.P_RET, PRESSURE_FLOOR_PA),
-    (S.P_RET, 1.0, S.P_PR, PRESSURE_FLOOR_PA),
+    (S.VX, 1.0, S.VX),
+    (S.VY, -1.0, S.VY),
+    (S.WZ, -1.0, S.WZ),
+    (S.P_PR, 1.0, S.P_RET),
+    (S.P_RET, 1.0, S.P_PR),
 )
 
 
@@ -97,7 +99,7 @@ def signal_errors(states: FloatArray, ref: FloatArray) -> dict[str, float]:
 def mirror_difference(states: FloatArray, mirror: FloatArray) -> float:
     """Largest normalised difference between a run and its mirror image's mirror image."""
     return max(
-        normalised_error(sign * mirror[:, t], states[:, s], floor) for s, sign, t, floor in MIRROR
+        normalised_error(sign * mirror[:, t], states[:, s], FLOOR[s]) for s, sign, t in MIRROR
     )
 
 
@@ -139,6 +141,7 @@ class Stage1Result:
             "ladder_rel_err": self.ladder_errors(),
             "convergence_monotone": self.monotone(),
             "mirror_rel_diff": mirror_difference(self.real_time.states, self.mirror),
+            "yaw_rate_peak_rad_s": float(np.abs(self.real_time.states[:, S.WZ]).max()),
             "pressure_min_pa": float(p.min()),
             "pressure_max_pa": float(p.max()),
             "pressure_max_reference_pa": float(self.reference[:, [S.P_PR, S.P_RET]].max()),
