@@ -136,7 +136,10 @@ def test_simulate_warns_about_a_mismatched_calibration(
         ),
         (["run", "step-steer-wheel", "--bitrate", "123"], "bitrate = 123: must be one of"),
         (["run", "step-steer-wheel", "--inject", "drop:message=ECU_Command"], "use a CAN link"),
-        (["hil", "step-steer-wheel", "--inject", "bad"], "kind = 'bad'"),
+        (
+            ["hil", "step-steer-wheel", "--interface", "remote", "--inject", "bad"],
+            "kind = 'bad'",
+        ),
     ],
 )
 def test_cli_user_errors(argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
@@ -204,7 +207,7 @@ def test_verify_stage2_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert out["vx_rel_err"] <= 0.01 and out["vy_rel_err"] <= 0.01
     assert 0.0 <= out["vx_rel_err_free"] < 1.0 and 0.0 <= out["vy_rel_err_free"] < 1.0
     lock = out["link_stats"]["lockstep"]["simulator"]
-    assert lock["missing"] == 0 and lock["checksum_errors"] == 0
+    assert lock["link_down_ticks"] == 0 and lock["checksum_errors"] == 0
     assert png.stat().st_size > 20_000
 
 
@@ -217,9 +220,11 @@ def test_run_over_the_virtual_ecu_logs_the_bus(
     argv = ["run", "step-steer-wheel", "--controller", "virtual-ecu", "--log", str(blf)]
     assert main(argv) == 0
     out = capsys.readouterr().out
-    assert "CAN simulator" in out and "CAN software_ecu" in out and "missing 0" in out
+    assert "CAN simulator" in out and "CAN software_ecu" in out and "link_down_ticks 0" in out
     frames = list(can.BLFReader(str(blf)))
     assert len(frames) == 4 * 400  # 3 sensor frames out, 1 command in, every tick
+    sent = [f for f in frames if f.arbitration_id != 0x18FF2027]
+    assert not any(f.is_rx for f in sent) and all(f.is_rx for f in frames if f not in sent)
     assert {f.arbitration_id for f in frames} == {0x18FF1080, 0x18FF1180, 0x18FF1280, 0x18FF2027}
 
 

@@ -98,6 +98,26 @@ class Command:
     curvature_req_1_m: float = 0.0
 
 
+class CommandOrigin(_Labelled):
+    """Where the command applied in a tick came from (the record's ``command_source``)."""
+
+    IN_PROCESS = 0  # the controller called directly
+    ECU = 1  # a fresh ECU_Command (younger than the stale limit)
+    FALLBACK = 2  # the link's fallback: a stale command held, or the swashplate to zero
+
+
+@dataclass(frozen=True)
+class LinkState:
+    """How the command applied in a tick reached the plant (recorded every tick)."""
+
+    ok: bool = True  # a fresh command: not stale, not a fallback, not missing
+    age_ticks: float = 0.0  # ticks since the sensor set it answers was sent (nan: none yet)
+    origin: CommandOrigin = CommandOrigin.IN_PROCESS
+
+
+IN_PROCESS_LINK = LinkState()
+
+
 class CommandSource(Protocol):
     """What closes the loop: the in-process controller, a CAN link to an ECU, or (on the ECU's
     side of the bus) the controller the software ECU runs."""

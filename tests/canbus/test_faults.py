@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hstv_hil.canbus.inject import InjectRule, parse_rule
-from hstv_hil.canbus.nodes import CanLink, EcuNode, start_ecu_thread
+from hstv_hil.canbus.nodes import CanLink, EcuNode, LinkPolicy, start_ecu_thread
 from hstv_hil.closedloop import ClosedLoop, ClosedLoopRun, driver_at, run_scenario
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller, load_controller
@@ -38,7 +38,7 @@ def lockstep_run(
         lockstep=True,
         inject=rules,
         ecu_timeout=False,
-        reply_timeout_s=0.05,
+        policy=LinkPolicy(answer_timeout_s=0.05),
     )
     try:
         run = run_scenario(vehicle, link.source, load_scenario(scenario))
@@ -77,8 +77,9 @@ def test_command_timeout_puts_the_swashplate_to_zero_and_recovers(vehicle: Vehic
     assert ticks_of(run) == 400  # no tick lost
     assert link.can_link is not None
     stats = link.can_link.stats
-    assert stats.timeouts == 1 and stats.missing == 20
-    # missing 1 and 2: the last command is held; from the 3rd: zero
+    assert stats.fallbacks == 1 and stats.unanswered_ticks == 20
+    # ages 1 and 2 (stale): the last command is held; from age 3: zero, until tick 220
+    assert stats.stale_ticks == 19 and stats.link_down_ticks == 18 and stats.late_ticks == 20
     assert h[201] == pytest.approx(h[199]) and h[202] == 0.0 and np.all(h[202:220] == 0.0)
     assert h[230] > 0.2  # back to the controller's command after the window
 
@@ -159,7 +160,8 @@ def test_bad_frames_are_rejected_counted_and_survived(
     assert link.can_link is not None and link.ecu is not None
     rx = (link.can_link if side == "sim" else link.ecu).stats.rx
     assert getattr(rx, counter) == 2
-    assert link.can_link.stats.timeouts == 0 and link.can_link.stats.missing == 2
+    stats = link.can_link.stats
+    assert stats.fallbacks == 0 and stats.unanswered_ticks == 2 and stats.link_down_ticks == 0
     assert run.channels["pump_h_cmd"][300] > 0.2  # still steering
 
 
@@ -177,7 +179,10 @@ def test_delayed_commands_are_late_and_counted(vehicle: VehicleParams) -> None:
     rule = InjectRule(kind="delay", message="ECU_Command", ticks=1, start_s=1.5, end_s=1.6)
     run, link = lockstep_run(vehicle, [rule])
     assert ticks_of(run) == 400 and link.can_link is not None
-    assert link.can_link.stats.late == 10 and link.can_link.stats.timeouts >= 1
+    stats = link.can_link.stats
+    # each delayed answer is taken a tick late: age 1, late but not stale, nothing zeroed
+    assert stats.late_ticks == 10 and stats.max_age == 1
+    assert stats.stale_ticks == 0 and stats.link_down_ticks == 0
 
 
 @pytest.mark.parametrize(
@@ -203,7 +208,7 @@ def test_sensor_faults_reach_the_ecus_fault_detection(
 def test_an_ecu_that_restarts_mid_run_is_survived(vehicle: VehicleParams) -> None:
     channel = f"restart-{next(_channels)}"
     plant_bus = can.Bus(interface="virtual", channel=channel)
-    link = CanLink(plant_bus, lockstep=True, reply_timeout_s=0.05)
+    link = CanLink(plant_bus, lockstep=True, policy=LinkPolicy(answer_timeout_s=0.05))
     scenario: Scenario = load_scenario("step-steer-wheel")
     loop = ClosedLoop(vehicle, link)
     loop.reset(scenario.initial_state(vehicle))
@@ -229,7 +234,7 @@ def test_an_ecu_that_restarts_mid_run_is_survived(vehicle: VehicleParams) -> Non
     node.bus.shutdown()
     plant_bus.shutdown()
     assert len(hs) == 400
-    assert link.stats.timeouts == 1 and link.stats.rx.counter_jump >= 1
+    assert link.stats.fallbacks == 1 and link.stats.rx.counter_jump >= 1
     assert all(h == 0.0 for h in hs[153:170]) and hs[399] > 0.2
 
 
@@ -267,4 +272,4 @@ def test_delayed_sensor_frames_still_reach_the_ecu(vehicle: VehicleParams) -> No
     run, link = lockstep_run(vehicle, [rule])
     assert ticks_of(run) == 400 and link.ecu is not None and link.can_link is not None
     assert link.ecu.stats.received == 3 * 400
-    assert link.can_link.stats.missing == 5  # the five sets without their gyro frame
+    assert link.can_link.stats.unanswered_ticks == 5  # the five sets without their gyro frame

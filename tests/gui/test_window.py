@@ -108,7 +108,7 @@ def test_the_controller_link_switches_while_running(window: MainWindow, qtbot: Q
     seq = session.seq
     qtbot.waitUntil(lambda: session.seq > seq + 50, timeout=5000)
     can_stats = session.link_stats["simulator"]  # type: ignore[union-attr]
-    assert can_stats["frames_received"] > 50 and can_stats["missing"] == 0
+    assert can_stats["frames_received"] > 50 and can_stats["link_down_ticks"] == 0
     window.law_box.setCurrentText("progressive")
     window.link_box.setCurrentText("in-process")
     qtbot.waitUntil(lambda: session.link_stats == {}, timeout=5000)  # type: ignore[union-attr]

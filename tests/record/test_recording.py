@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import can
 import numpy as np
 import pytest
 from asammdf import MDF
@@ -127,18 +128,29 @@ def test_a_recording_killed_mid_run_opens_with_every_tick_up_to_the_last_flush(
     np.testing.assert_allclose(csv_rec.columns["t_s"], np.arange(1, csv_rec.rows + 1) * 0.01)
 
 
-@pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery as Ctrl-C")
-def test_ctrl_c_stops_cleanly_and_keeps_the_record(tmp_path: Path) -> None:
-    mf4 = tmp_path / "run.mf4"
-    child = _run_child(tmp_path, "--record", str(mf4))
+@pytest.mark.skipif(os.name != "posix", reason="signal delivery")
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_or_sigterm_stops_cleanly_and_keeps_the_record(
+    tmp_path: Path, signum: int, code: int
+) -> None:
+    """Ctrl-C and a service manager's SIGTERM end a run the same way: the summary printed,
+    the files closed (the bus log too), the exit code saying which signal."""
+    mf4, blf = tmp_path / "run.mf4", tmp_path / "bus.blf"
+    child = _run_child(
+        tmp_path, "--record", str(mf4), "--controller", "virtual-ecu", "--log", str(blf)
+    )
     deadline = time.monotonic() + 60
     while _flushed_time(mf4) < 0.5:
         assert child.poll() is None and time.monotonic() < deadline
         time.sleep(0.1)
-    child.send_signal(signal.SIGINT)
+    child.send_signal(signum)
     out, err = child.communicate(timeout=20)
-    assert child.returncode == 130, err.decode()
-    assert b"interrupted" in out and b"Traceback" not in err
+    assert child.returncode == code, err.decode()
+    name = signal.Signals(signum).name
+    assert f"stopped by {name}".encode() in out and b"Traceback" not in err
+    assert b"verdict: PASS" in out
+    frames = list(can.BLFReader(str(blf)))
+    assert len(frames) >= 4 * 50 - 1
     rec = read_recording(mf4)
     assert rec.rows >= 50
     assert rec.metadata["pacing_mode"] == "real-time"
@@ -151,7 +163,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_the_record(tmp_path: Path) -> None:
         ("torn.mf4", b"MDF     4.10    ", "not a readable MF4 file"),
         ("picture.mf4", b"\x89PNG\r\n\x1a\n" + bytes(200), "not an MF4 file"),
         ("empty.mf4", b"", "not an MF4 file"),
-        ("empty.csv", b"", "not a readable CSV recording"),
+        ("empty.csv", b"", "not a CSV recording (no header line"),
     ],
 )
 def test_replay_of_a_broken_file_is_one_line(

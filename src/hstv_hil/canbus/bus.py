@@ -3,6 +3,11 @@ when the adapter or its driver is missing."""
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import logging
+import socket
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import can
@@ -28,6 +33,24 @@ SOCKETCAND_PORT = 29536
 
 
 CONFIG_INTERFACE = "config"  # python-can's own configuration: can.ini, ~/.canrc, CAN_* env
+
+
+# python-can's backends log their missing drivers as warnings (to stderr, at import, at open
+# and from a half-built bus's __del__); the ConfigError line says it once.
+_BACKEND_LOGGERS = ("can", "seeedbus")
+
+
+@contextlib.contextmanager
+def _quiet_backends() -> Iterator[None]:
+    loggers = [logging.getLogger(name) for name in _BACKEND_LOGGERS]
+    levels = [log.level for log in loggers]
+    for log in loggers:
+        log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for log, level in zip(loggers, levels, strict=True):
+            log.setLevel(level)
 
 
 @dataclass(frozen=True)
@@ -56,9 +79,22 @@ def load_bus_config(path: str) -> BusConfig:
     table = read_toml(source)
     if "can" not in table:
         raise ConfigError(f"{source}: no [can] section")
+    if extra := sorted(set(table) - {"can"}):
+        raise ConfigError(f"{source}: {extra[0]}: unknown key (only a [can] section belongs here)")
     if not isinstance(table["can"], dict):
         raise ConfigError(f"{source}: can = {table['can']!r}: must be a [can] table")
     return build(BusConfig, table["can"], f"{source} [can]")
+
+
+def _check_reachable(config: BusConfig, host: str, port: int) -> None:
+    """python-can's socketcand retries for 10 s, logging every attempt: ask once, quickly."""
+    try:
+        socket.create_connection((host, port), timeout=2.0).close()
+    except OSError as exc:
+        raise ConfigError(
+            f"CAN interface 'socketcand', channel {config.channel!r}: nothing answers on "
+            f"{host}:{port} ({exc.strerror or exc}); needs {_HINTS['socketcand']}"
+        ) from None
 
 
 def open_bus(config: BusConfig) -> can.BusABC:
@@ -71,15 +107,20 @@ def open_bus(config: BusConfig) -> can.BusABC:
         host, _, port = address.partition(":")
         if port and not port.isdigit():
             raise ConfigError(f"channel {config.channel!r}: want CHANNEL@HOST:PORT")
-        kwargs.update(channel=channel, host=host or "localhost", port=int(port or SOCKETCAND_PORT))
+        host, port_number = host or "localhost", int(port or SOCKETCAND_PORT)
+        _check_reachable(config, host, port_number)
+        kwargs.update(channel=channel, host=host, port=port_number)
     elif config.interface != "virtual":
         kwargs["bitrate"] = config.bitrate
-    try:
-        return can.Bus(**kwargs)  # type: ignore[arg-type]
-    except Exception as exc:  # a backend whose driver is missing fails in any way
-        # (python-can's kvaser raises NameError without canlib, others TypeError or OSError)
-        hint = _HINTS.get(config.interface, "the adapter's python-can backend and driver")
-        raise ConfigError(
-            f"CAN interface {config.interface!r}, channel {config.channel!r}: cannot open "
-            f"({type(exc).__name__}: {exc}); needs {hint}"
-        ) from None
+    with _quiet_backends():
+        try:
+            return can.Bus(**kwargs)  # type: ignore[arg-type]
+        except Exception as exc:  # a backend whose driver is missing fails in any way
+            # (python-can's kvaser raises NameError without canlib, others TypeError or OSError)
+            problem = f"{type(exc).__name__}: {exc}"
+        gc.collect()  # the half-built bus's __del__ complains: here, quietly
+    hint = _HINTS.get(config.interface, "the adapter's python-can backend and driver")
+    raise ConfigError(
+        f"CAN interface {config.interface!r}, channel {config.channel!r}: cannot open "
+        f"({problem}); needs {hint}"
+    )

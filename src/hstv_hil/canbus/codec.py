@@ -21,6 +21,14 @@ from hstv_hil.signals import Command, Fault, Measurements, Mode, SensorOk
 DBC_NAME = "hstv.dbc"
 DRIVER, WHEELS, GYRO, COMMAND = "SIM_DriverInput", "SIM_WheelEngine", "SIM_Gyro", "ECU_Command"
 SENSOR_MESSAGES = (DRIVER, WHEELS, GYRO)
+TICK_S = 0.01  # every message's cycle
+FRAME_BITS = 128  # an extended 8-byte frame with stuffing, for the bus-load estimate
+
+
+def bus_load_pct(frames: int, ticks: int, bitrate: int) -> float:
+    """Bus load of ``frames`` over ``ticks`` 10 ms cycles (simulated time, so lock-step runs
+    faster than real time report the load the same traffic has in real time)."""
+    return 100.0 * frames * FRAME_BITS / (bitrate * max(ticks, 1) * TICK_S)
 
 
 def dbc_text() -> str:

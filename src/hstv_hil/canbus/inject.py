@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import can
 
-from hstv_hil.canbus.codec import COMMAND, SENSOR_MESSAGES, checksum
+from hstv_hil.canbus.codec import COMMAND, SENSOR_MESSAGES, bus_load_pct, checksum
 from hstv_hil.config import ConfigError, build, spec
 from hstv_hil.signals import Measurements, SensorOk
 
@@ -77,6 +77,21 @@ def parse_rule(text: str) -> InjectRule:
         except ValueError:
             raise ConfigError(f"--inject {text!r}: {key} = {value!r} is not a number") from None
     return build(InjectRule, fields, f"--inject {text!r}")  # types and ranges checked
+
+
+def bus_load_warning(rules: Sequence[InjectRule], bitrate: int) -> str | None:
+    """A line when the garbage rules put more on the bus than it can carry in a 10 ms cycle
+    (the four frames of the link plus every burst at once): injected, the frames queue up
+    or are lost, which tests the adapter rather than the ECU."""
+    burst = sum(r.count for r in rules if r.kind == "garbage")
+    load = bus_load_pct(4 + burst, 1, bitrate)
+    if not burst or load <= 100.0:
+        return None
+    return (
+        f"--inject garbage: {burst} frames a tick plus the link's 4 is {load:.0f} % of a "
+        f"{bitrate // 1000} kbit/s bus: more than it carries in 10 ms (frames will queue or "
+        "be lost)"
+    )
 
 
 class Injector:

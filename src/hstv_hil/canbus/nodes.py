@@ -4,9 +4,11 @@ Both poll their bus on their own thread (``recv`` with a timeout); there is no
 ``can.Notifier`` thread competing with the loop for the GIL.
 
 ``CanLink`` (the simulator side; a ``CommandSource`` for the Session / ClosedLoop): each tick
-it sends the three sensor frames, then either waits for the ECU's answer (lock-step, with a
-timeout) or takes the latest valid command that has arrived (free-running). Without a valid
-command for ``timeout_cycles`` ticks it returns the swashplate to zero and reports it.
+it takes the commands that arrived, sends the three sensor frames, and in lock-step waits for
+the answer to that set. Every command is paired with the set it answers (its SensorCounter);
+its age (ticks since that set) decides: fresh (applied), stale (``LinkPolicy``: held, then the
+swashplate to zero), and repeats or stragglers are counted. ``link_state`` says how the
+applied command came about, for the record.
 
 ``EcuNode`` (the software ECU): collects the three sensor frames of one counter value, runs
 the controller on them and answers with one ``ECU_Command``. Without a complete, valid set
@@ -16,65 +18,141 @@ h = 0), and leaves it only when sensor sets are back and the steering wheel is i
 
 from __future__ import annotations
 
+import collections
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import can
 
-from hstv_hil.canbus.codec import COMMAND, DRIVER, GYRO, WHEELS, Codec, RxCounters
+from hstv_hil.canbus.codec import (
+    COMMAND,
+    DRIVER,
+    GYRO,
+    TICK_S,
+    WHEELS,
+    Codec,
+    RxCounters,
+    bus_load_pct,
+)
 from hstv_hil.canbus.inject import Injector, InjectRule
-from hstv_hil.signals import Command, CommandSource, Fault, Measurements, Mode
+from hstv_hil.config import ConfigError, spec
+from hstv_hil.signals import (
+    Command,
+    CommandOrigin,
+    CommandSource,
+    Fault,
+    LinkState,
+    Measurements,
+    Mode,
+)
 
-TICK_S = 0.01
-FRAME_BITS = 128  # an extended 8-byte frame with stuffing, for the bus-load estimate
+UNPAIRED_TICKS = 3  # lock-step: ticks of answers that echo no set sent before it is named
+FALLBACKS = ("hold", "zero")
+
+
+@dataclass(frozen=True)
+class LinkPolicy:
+    """How the simulator judges the ECU's commands and what it applies instead (docs/
+    can-interface.md, "Deadlines"). The age of a command is the number of ticks since the
+    sensor set it answers (its ``SensorCounter``) was sent: 0 at best in lock-step, 1 at best
+    free-running (the simulator takes the commands that arrived before it sends the next set)."""
+
+    stale_ticks: int = spec(
+        "ticks", ge=1, le=15, default=2, doc="a command this old is stale: the fallback applies"
+    )
+    fallback: str = spec(
+        default="hold",
+        doc="hold: the stale command is held until zero_after_ticks old, then h = 0; zero: h = 0",
+    )
+    zero_after_ticks: int = spec(
+        "ticks", ge=1, le=1000, default=3, doc="hold: swashplate to 0 once a command is this old"
+    )
+    answer_timeout_s: float = spec(
+        "s", gt=0, le=10, default=0.5, doc="lock-step: how long a tick waits for its answer"
+    )
+
+    def __post_init__(self) -> None:
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(f"fallback = {self.fallback!r}: must be hold or zero")
+        if self.zero_after_ticks < self.stale_ticks:
+            raise ConfigError(
+                f"zero_after_ticks = {self.zero_after_ticks}: must be >= stale_ticks "
+                f"({self.stale_ticks})"
+            )
 
 
 @dataclass
 class LinkStats:
-    ticks: int = 0  # 10 ms cycles served (for the bus load)
+    """The simulator side's account of a run (``hil --json`` prints these keys)."""
+
+    ticks: int = 0
     sent: int = 0
     received: int = 0
-    late: int = 0  # commands that came after the plant had to go on without them
-    missing: int = 0  # ticks without a fresh valid command
-    timeouts: int = 0  # times the command timeout (swashplate to zero) began
+    commands: int = 0  # valid ECU_Command frames that answered a set
+    link_down_ticks: int = 0  # no ECU command applied: none yet, or the fallback zeroed h
+    stale_ticks: int = 0  # the newest command was >= stale_ticks old: the fallback applied
+    late_ticks: int = 0  # the applied command was older than the best possible (0 / 1)
+    unanswered_ticks: int = 0  # ticks whose own set got no answer in time (lock-step)
+    max_age: int = 0  # the oldest command applied (while one was applied)
+    excess_commands: int = 0  # further answers to a set already answered
+    late_commands: int = 0  # answers to sets older than the one applied: discarded
+    fallbacks: int = 0  # times the swashplate went to zero for want of a fresh command
     rx: RxCounters = field(default_factory=RxCounters)
-
-    def bus_load_pct(self, bitrate: int) -> float:
-        """Bus load of this node's traffic at the 10 ms cycle (simulated time, so lock-step
-        runs faster than real time report the load the same traffic has in real time)."""
-        seconds = max(self.ticks, 1) * TICK_S
-        return 100.0 * (self.sent + self.received) * FRAME_BITS / (bitrate * seconds)
 
     def summary(self, bitrate: int) -> dict[str, float | int]:
         rx = self.rx
         return {
+            "ticks": self.ticks,
             "frames_sent": self.sent,
             "frames_received": self.received,
-            "valid_received": rx.valid,
-            "late": self.late,
-            "missing": self.missing,
-            "timeouts": self.timeouts,
-            "counter_jumps": rx.counter_jump,
-            "counter_repeats": rx.counter_repeat,
+            "ecu_commands": self.commands,
+            "link_down_ticks": self.link_down_ticks,
+            "stale_ticks": self.stale_ticks,
+            "late_ticks": self.late_ticks,
+            "unanswered_ticks": self.unanswered_ticks,
+            "max_command_age_ticks": self.max_age,
+            "excess_commands": self.excess_commands,
+            "late_commands": self.late_commands,
+            "fallbacks": self.fallbacks,
             "checksum_errors": rx.wrong_checksum,
+            "counter_errors": rx.counter_repeat + rx.counter_jump,
+            "counter_repeats": rx.counter_repeat,
+            "counter_jumps": rx.counter_jump,
             "length_errors": rx.wrong_length,
             "unknown_ids": rx.unknown_id,
-            "bus_load_pct": round(self.bus_load_pct(bitrate), 2),
+            "bus_load_pct": round(bus_load_pct(self.sent + self.received, self.ticks, bitrate), 2),
         }
+
+    def verdict(self, max_link_loss_pct: float) -> tuple[bool, str]:
+        """PASS when an ECU answered and at most ``max_link_loss_pct`` % of the ticks were
+        link-down; the line says why either way."""
+        loss = 100.0 * self.link_down_ticks / max(self.ticks, 1)
+        if self.commands == 0:
+            return False, (
+                f"FAIL: no ECU answered ({self.ticks} ticks, {self.received} frames received, "
+                "no valid ECU_Command answering a sensor set)"
+            )
+        figures = (
+            f"link down {self.link_down_ticks} of {self.ticks} ticks ({loss:.2f} %, limit "
+            f"{max_link_loss_pct:g} %), stale {self.stale_ticks}, max age {self.max_age} ticks"
+        )
+        if loss > max_link_loss_pct:
+            return False, f"FAIL: {figures}"
+        return True, f"PASS: {figures}"
 
 
 class CanLink:
-    """The simulator's end: Measurements out as frames, Command back."""
+    """The simulator's end: Measurements out as frames, Command back, judged by its age."""
 
     def __init__(
         self,
         bus: can.BusABC,
         *,
         lockstep: bool = True,
-        reply_timeout_s: float = 1.0,
-        timeout_cycles: int = 3,
+        policy: LinkPolicy | None = None,
         inject: Sequence[InjectRule] = (),
         codec: Codec | None = None,
         on_event: Callable[[str, str], None] | None = None,
@@ -84,62 +162,147 @@ class CanLink:
         self.log = log
         self.codec = codec or Codec()
         self.lockstep = lockstep
-        self.reply_timeout_s = reply_timeout_s
-        self.timeout_cycles = timeout_cycles
+        self.policy = policy or LinkPolicy()
         self.injector = Injector(inject, {m.frame_id: m.name for m in self.codec.db.messages})
         self.on_event = on_event
         self.stats = LinkStats()
+        self.best_age = 0 if lockstep else 1
         self.reset()
 
     def reset(self) -> None:
-        self._counter = 0
         self._tick = 0
-        self._last = Command()
-        self._since_valid = 0
-        self.timed_out = False
+        self._sent_tick = -1  # the tick of the last sensor set sent
+        self._newest: tuple[Command, int] | None = None  # a command and the tick it answers
+        self._received = Command()  # the last valid command to arrive
+        self._answered = True  # the last tick's own set was answered (lock-step waits long)
+        self._unpaired = 0
+        self._named_unpaired = self._named_excess = False
+        self._condition = "fresh"  # fresh, stale (held) or zero: events on each change
+        self._since_fresh = 0
+        self.link_state = LinkState(ok=False, age_ticks=math.nan, origin=CommandOrigin.FALLBACK)
 
     def _event(self, kind: str, message: str) -> None:
         if self.on_event is not None:
             self.on_event(kind, message)
 
     def step(self, m: Measurements, t: float) -> Command:
-        inj = self.injector
-        if self.lockstep:
-            self.stats.late += len(self._poll(0.0))  # answers to earlier ticks, too late
-            fresh: list[Command] = []
-        else:
-            fresh = [cmd for cmd, _ in self._poll(0.0)]
-        m = inj.sensors(m, t)
-        sent = self._counter
-        frames = self.codec.encode_measurements(m, sent)
-        for frame in inj.frames(frames, t, self._tick, outgoing=True):
+        tick = self._tick
+        arrived = self._take(self._poll(0.0))  # what came since the last tick
+        m = self.injector.sensors(m, t)
+        frames = self.codec.encode_measurements(m, tick & 0xF)
+        for frame in self.injector.frames(frames, t, tick, outgoing=True):
             self._send(frame)
-        self._counter = (self._counter + 1) & 0xF
+        self._sent_tick = tick
         if self.lockstep:
-            # Once timed out, wait only a tick: a silent bus must not cost a second a tick.
-            wait = TICK_S if self.timed_out else self.reply_timeout_s
-            fresh = self._wait_reply(sent, time.monotonic() + wait)
+            # While the link is down, wait half a tick only: a silent ECU must not stall
+            # simulated time, and the answer of an ECU that is back is seen at once.
+            wait = self.policy.answer_timeout_s if self._answered else 0.5 * TICK_S
+            arrived += self._wait_answer(tick, time.monotonic() + wait)
+            self._answered = self._newest is not None and self._newest[1] == tick
+            self.stats.unanswered_ticks += not self._answered
+            self._check_pairing(arrived)
         self._tick += 1
-        self.stats.ticks += 1
-        if fresh:
-            self.stats.late += len(fresh) - 1
-            self._last = fresh[-1]
-            self._since_valid = 0
-            if self.timed_out:
-                self.timed_out = False
-                self._event("link", "ECU commands are back")
-            return self._last
-        self.stats.missing += 1
-        self._since_valid += 1
-        if self._since_valid >= self.timeout_cycles:
-            if not self.timed_out:
-                self.timed_out = True
-                self.stats.timeouts += 1
-                self._event(
-                    "link", f"no valid ECU command for {self._since_valid} ticks: swashplate to 0"
-                )
-            return Command(mode=self._last.mode, fault=self._last.fault)
-        return self._last
+        return self._apply(tick)
+
+    def _set_tick(self, echo: int) -> int:
+        """The tick whose sensor set carried counter ``echo`` (the latest such, 16 ticks)."""
+        return self._sent_tick - ((self._sent_tick - echo) & 0xF)
+
+    def _take(self, answers: list[tuple[Command, int]]) -> int:
+        """Keep the answer to the newest set; count repeats and stragglers."""
+        for cmd, echo in answers:
+            self._received = cmd  # mode and fault as received, whatever set it answers
+            if self._sent_tick < 0:
+                self.stats.late_commands += 1  # an answer before any set was sent: old
+                continue
+            answered = self._set_tick(echo)
+            newest = self._newest[1] if self._newest is not None else -1
+            if answered < 0:
+                self.stats.late_commands += 1  # a set from before this run (a reset)
+            elif answered == newest:
+                # The safe mode's repeats while no set arrives are the ECU's documented
+                # behaviour (EcuNode): received, not excess.
+                if cmd.fault is not Fault.SENSOR_FRAMES_TIMEOUT:
+                    self.stats.excess_commands += 1
+                if not self._named_excess and self.stats.excess_commands:
+                    self._named_excess = True
+                    self._event(
+                        "link",
+                        f"more than one ECU_Command for sensor set {echo}: the ECU must send one "
+                        "per set (the first is applied; the rest counted as excess_commands)",
+                    )
+            elif answered < newest:
+                self.stats.late_commands += 1
+            else:
+                self._newest = (cmd, answered)
+                self.stats.commands += 1
+        return len(answers)
+
+    def _check_pairing(self, arrived: int) -> None:
+        """Lock-step: commands that keep arriving but never answer the set just sent mean
+        the ECU does not echo SensorCounter; say so once."""
+        self._unpaired = self._unpaired + 1 if arrived and not self._answered else 0
+        if self._unpaired >= UNPAIRED_TICKS and not self._named_unpaired:
+            self._named_unpaired = True
+            echo = self._newest[1] & 0xF if self._newest is not None else "none"
+            self._event(
+                "link",
+                f"the ECU answers but ECU_Command.SensorCounter does not echo the set's counter "
+                f"(sent {self._sent_tick & 0xF}, newest echo {echo}, {self._unpaired} ticks): "
+                "lock-step cannot pair answers; the fallback applies (fix the echo, or run "
+                "without --lockstep)",
+            )
+
+    def _apply(self, tick: int) -> Command:
+        st, policy = self.stats, self.policy
+        st.ticks += 1
+        if self._newest is None:
+            st.link_down_ticks += 1
+            if st.ticks == self.policy.stale_ticks + self.best_age:
+                self._event("link", f"no ECU_Command yet after {st.ticks} ticks: swashplate at 0")
+            self.link_state = LinkState(False, math.nan, CommandOrigin.FALLBACK)
+            return Command()
+        cmd, answered = self._newest
+        age = tick - answered
+        st.max_age = max(st.max_age, age)
+        st.late_ticks += age > self.best_age
+        if age < policy.stale_ticks:
+            self._change("fresh", age)
+            self.link_state = LinkState(True, age, CommandOrigin.ECU)
+            return cmd
+        st.stale_ticks += 1
+        self.link_state = LinkState(False, age, CommandOrigin.FALLBACK)
+        if policy.fallback == "hold" and age < policy.zero_after_ticks:
+            self._change("stale", age)
+            got = self._received
+            return replace(cmd, mode=got.mode, fault=got.fault)
+        st.link_down_ticks += 1
+        self._change("zero", age)
+        got = self._received
+        return Command(mode=got.mode, fault=got.fault, curvature_req_1_m=got.curvature_req_1_m)
+
+    def _change(self, condition: str, age: int) -> None:
+        previous, self._condition = self._condition, condition
+        without = self._since_fresh
+        self._since_fresh = 0 if condition == "fresh" else without + 1
+        if condition == previous:
+            return
+        if condition == "fresh":
+            self._event("link", f"ECU commands fresh again (after {without} ticks)")
+        elif condition == "stale":
+            self._event(
+                "link",
+                f"ECU command stale ({age} ticks old, limit {self.policy.stale_ticks}): held",
+            )
+        else:
+            self.stats.fallbacks += 1
+            p = self.policy
+            self._event(
+                "link",
+                f"ECU command {age} ticks old (stale from {p.stale_ticks}, h = 0 from "
+                f"{p.zero_after_ticks if p.fallback == 'hold' else p.stale_ticks}): swashplate "
+                "to 0",
+            )
 
     def _send(self, frame: can.Message) -> None:
         try:
@@ -147,6 +310,7 @@ class CanLink:
             self.stats.sent += 1
             if self.log is not None:
                 frame.timestamp = time.time()
+                frame.is_rx = False
                 self.log.on_message_received(frame)
         except can.CanError as exc:  # a full queue or a bus-off: counted as not sent
             self._event("link", f"send failed: {exc}")
@@ -173,23 +337,45 @@ class CanLink:
                 out.append(accepted)
         return out
 
-    def _wait_reply(self, sent_counter: int, deadline: float) -> list[Command]:
-        """Lock-step: the command computed from the set just sent (its SensorCounter);
-        any other command that arrives meanwhile is stale and counted late."""
+    def _wait_answer(self, tick: int, deadline: float) -> int:
+        """Lock-step: poll until the answer to this tick's set (its SensorCounter) is in;
+        the number of commands that arrived."""
+        arrived = 0
         while True:
             remaining = deadline - time.monotonic()
-            got = self._poll(max(remaining, 0.0))
-            for cmd, answered in got:
-                if answered == sent_counter:
-                    return [cmd]
-                self.stats.late += 1
-            if remaining <= 0:
-                return []
+            arrived += self._take(self._poll(max(remaining, 0.0)))
+            if (self._newest is not None and self._newest[1] == tick) or remaining <= 0:
+                return arrived
+
+
+@dataclass
+class EcuStats:
+    sets: int = 0  # complete sensor sets answered
+    sent: int = 0
+    received: int = 0
+    safe_mode_entries: int = 0
+    rx: RxCounters = field(default_factory=RxCounters)
+
+    def summary(self, bitrate: int) -> dict[str, float | int]:
+        rx = self.rx
+        return {
+            "sets": self.sets,
+            "frames_sent": self.sent,
+            "frames_received": self.received,
+            "safe_mode_entries": self.safe_mode_entries,
+            "checksum_errors": rx.wrong_checksum,
+            "counter_errors": rx.counter_repeat + rx.counter_jump,
+            "length_errors": rx.wrong_length,
+            "unknown_ids": rx.unknown_id,
+            "bus_load_pct": round(bus_load_pct(self.sent + self.received, self.sets, bitrate), 2),
+        }
 
 
 class EcuNode:
     """The software ECU: a controller behind the DBC's frames. ``wheel_turned`` tells the
-    safe mode when the steering wheel is out of neutral (the controller's dead zone)."""
+    safe mode when the steering wheel is out of neutral (the controller's dead zone).
+    ``answer_delay_s`` holds each answer back that long: a slow ECU, to try the simulator's
+    stale-command handling on (``hstv-hil ecu --answer-delay-ms``)."""
 
     def __init__(
         self,
@@ -199,13 +385,15 @@ class EcuNode:
         *,
         timeout_cycles: int | None = 3,
         codec: Codec | None = None,
+        answer_delay_s: float = 0.0,
     ) -> None:
         self.bus = bus
         self.controller = controller
         self.wheel_turned = wheel_turned
         self.codec = codec or Codec()
         self.timeout_cycles = timeout_cycles
-        self.stats = LinkStats()
+        self.answer_delay_s = answer_delay_s
+        self.stats = EcuStats()
         self._stop = threading.Event()
         self.reset()
 
@@ -217,6 +405,7 @@ class EcuNode:
         self._set_counter = 0
         self._last_set: float | None = None  # the timeout is armed by the first set
         self._next_safe = 0.0
+        self._outbox: collections.deque[tuple[float, can.Message]] = collections.deque()
         self.safe_mode = False
 
     def run(self) -> None:
@@ -228,6 +417,8 @@ class EcuNode:
         self._stop.set()
 
     def poll(self, timeout: float) -> None:
+        if self._outbox:
+            timeout = min(timeout, max(self._outbox[0][0] - time.monotonic(), 0.0))
         frame = self.bus.recv(timeout)
         now = time.monotonic()
         if frame is not None:
@@ -237,11 +428,16 @@ class EcuNode:
                 counter = frame.data[6] >> 4
                 self._pending[checked[0]] = (counter, checked[1])
                 self._try_set(now)
+        while self._outbox and self._outbox[0][0] <= now:
+            self._transmit(self._outbox.popleft()[1])
         cycles = self.timeout_cycles
         last = self._last_set
         silent = cycles is not None and last is not None and now - last > cycles * TICK_S
         if silent and now >= self._next_safe:
-            self._enter_safe()
+            if not self.safe_mode:
+                self.stats.safe_mode_entries += 1
+            self.safe_mode = True
+            self._send(self._safe_command(), now)
             self._next_safe = now + TICK_S
 
     def _try_set(self, now: float) -> None:
@@ -252,33 +448,34 @@ class EcuNode:
         self._set_counter = parts[1][0] if parts[1] else 0
         self._pending.clear()
         self._last_set = now
+        self.stats.sets += 1
         m = self.codec.measurements(driver, wheels, gyro)
         if self.safe_mode:
             if self.wheel_turned(m.steering_angle_deg):
-                self._send(self._safe_command())
+                self._send(self._safe_command(), now)
                 return
             self.safe_mode = False
             self.controller.reset()
-        self._send(self.controller.step(m, self._ticks * TICK_S))
+        self._send(self.controller.step(m, self._ticks * TICK_S), now)
         self._ticks += 1
-        self.stats.ticks += 1
 
     def _safe_command(self) -> Command:
         return Command(mode=Mode.TRN_EMERGENCY, fault=Fault.SENSOR_FRAMES_TIMEOUT)
 
-    def _enter_safe(self) -> None:
-        self.safe_mode = True
-        self.stats.ticks += 1
-        self._send(self._safe_command())
+    def _send(self, command: Command, now: float) -> None:
+        frame = self.codec.encode_command(command, self._counter, self._set_counter)
+        self._counter = (self._counter + 1) & 0xF
+        if self.answer_delay_s > 0:
+            self._outbox.append((now + self.answer_delay_s, frame))
+        else:
+            self._transmit(frame)
 
-    def _send(self, command: Command) -> None:
+    def _transmit(self, frame: can.Message) -> None:
         try:
-            frame = self.codec.encode_command(command, self._counter, self._set_counter)
             self.bus.send(frame)
             self.stats.sent += 1
         except can.CanError:
             pass  # counted by the other side as missing
-        self._counter = (self._counter + 1) & 0xF
 
 
 def start_ecu_thread(node: EcuNode) -> threading.Thread:

@@ -42,6 +42,7 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
         "hil": live.cmd_run,
         "ecu": live.cmd_ecu,
         "can": live.cmd_can,
+        "bus": live.cmd_bus,
         "replay": live.cmd_replay,
         "gui": live.cmd_gui,
     }[args.command]

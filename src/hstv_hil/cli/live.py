@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,13 +21,15 @@ from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import load_calibration
 from hstv_hil.control.controller import Controller, load_controller
 from hstv_hil.model.params import load_vehicle
-from hstv_hil.scenarios.timetable import Scenario, load_scenario
+from hstv_hil.scenarios.timetable import load_scenario
 from hstv_hil.signals import Mode
 
 if TYPE_CHECKING:
     from hstv_hil.canbus.bus import BusConfig
+    from hstv_hil.canbus.nodes import LinkPolicy
     from hstv_hil.realtime.clock import PacingConfig
-    from hstv_hil.realtime.session import Session
+    from hstv_hil.realtime.links import Link
+    from hstv_hil.realtime.session import Session, SessionEvent
 
 
 def _bus_config(args: argparse.Namespace) -> BusConfig:
@@ -40,12 +45,43 @@ def _bus_config(args: argparse.Namespace) -> BusConfig:
 
 def cmd_run(args: argparse.Namespace) -> int:
     if args.command == "hil":
+        _check_hil_bus(args)
         return _run_session(args, "can", realtime=True, lockstep=args.lockstep)
     return _run_session(args, args.controller, realtime=args.realtime, lockstep=not args.realtime)
 
 
+def _check_hil_bus(args: argparse.Namespace) -> None:
+    """``hil`` talks to an ECU in another process or box: python-can's in-process virtual bus
+    (the default elsewhere) would run the whole scenario with nobody listening."""
+    if args.bus_config is None and not args.interface:
+        raise ConfigError(
+            "hil needs the bus the ECU is on: --interface I --channel C (e.g. socketcan can0, "
+            "pcan PCAN_USBBUS1, or remote ws://127.0.0.1:54701/ for `hstv-hil bus serve`) or "
+            "--bus-config F"
+        )
+    if _bus_config(args).interface == "virtual":
+        raise ConfigError(
+            "hil on the virtual bus: no other process can join it; run `hstv-hil bus serve` "
+            "and give --interface remote --channel ws://127.0.0.1:54701/, or use "
+            "`hstv-hil run --controller virtual-ecu` for the in-process software ECU"
+        )
+
+
+def link_policy(args: argparse.Namespace) -> LinkPolicy:
+    from hstv_hil.canbus.nodes import LinkPolicy
+    from hstv_hil.config import build
+
+    fields = {
+        "stale_ticks": args.stale_ticks,
+        "fallback": args.fallback,
+        "zero_after_ticks": args.zero_after_ticks,
+        "answer_timeout_s": args.answer_timeout,
+    }
+    return build(LinkPolicy, fields, "link options")
+
+
 def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, lockstep: bool) -> int:
-    from hstv_hil.canbus.inject import parse_rule
+    from hstv_hil.canbus.inject import bus_load_warning, parse_rule
     from hstv_hil.realtime.clock import PacingConfig
     from hstv_hil.realtime.links import open_link
     from hstv_hil.realtime.metadata import run_metadata
@@ -58,9 +94,14 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
             f"scenario {scenario.name!r} scripts the pump (pump_h): run it with "
             "`hstv-hil simulate`, or give it a steering_deg channel"
         )
+    if not 0 <= args.max_link_loss <= 100:
+        raise ConfigError(f"--max-link-loss {args.max_link_loss:g}: must be 0 .. 100 (%)")
     controller = load_controller_checked(args, vehicle)
     bus = _bus_config(args)
+    policy = link_policy(args)
     rules = [parse_rule(text) for text in args.inject]
+    if (warning := bus_load_warning(rules, bus.bitrate)) is not None:
+        print(f"hstv-hil: warning: {warning}", file=sys.stderr)
     pacing = PacingConfig(overrun_policy=args.overrun_policy)
     meta = run_metadata(
         f"{scenario.name} on {vehicle.name}, controller {controller.config.name or 'custom'}",
@@ -71,88 +112,157 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
             "scenario": scenario,
             "pacing": pacing,
             "bus": bus,
+            "link_policy": policy,
         },
         pacing_mode="real-time" if realtime else "lock-step",
         link=link_kind + (" lock-step" if lockstep and link_kind != "in-process" else ""),
         gyro=str(not args.no_gyro),
         inject="; ".join(args.inject),
     )
-    link = open_link(link_kind, controller, bus=bus, lockstep=lockstep, inject=rules, log=args.log)
+    link = open_link(
+        link_kind, controller, bus=bus, lockstep=lockstep, inject=rules, log=args.log, policy=policy
+    )
     try:
+        script = scenario.driver_timeline(vehicle)
         session = Session(
             vehicle,
             link.source,
             realtime=realtime,
             pacing=pacing,
             initial=scenario.initial_state(vehicle),
-            script=scenario.driver_timeline(vehicle),
+            script=script,
             gyro=not args.no_gyro,
             record=args.record,
             metadata=meta,
         )
         if link.can_link is not None:
             link.can_link.on_event = session.emit
-        interrupted = _drive(session)
+        stopped_by = _drive(session, quiet=args.json)
     finally:
         link.close()
-    return _report(args, scenario, session, link.stats(), realtime, pacing, interrupted)
+    report = RunReport(scenario.name, session, link, realtime, pacing, int(script.t_s.shape[0]))
+    return report.finish(args, stopped_by)
 
 
-def _drive(session: Session) -> bool:
-    """Run the session to its end with a progress line; True if Ctrl-C stopped it."""
-    interrupted = False
+def _drive(session: Session, quiet: bool = False) -> str | None:
+    """Run the session to its end with a progress line; the signal that stopped it early
+    (SIGINT or SIGTERM: both end the run the same way, files closed, summary printed)."""
+    stopped_by: list[str] = []
+
+    def on_term(signum: int, _frame: object) -> None:
+        stopped_by.append(signal.Signals(signum).name)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_term)
     session.start()
     try:
         while not session.wait_finished(0.5):
-            _progress_line(session)
+            if not quiet:
+                _progress_line(session)
     except KeyboardInterrupt:
-        interrupted = True
+        stopped_by.append("SIGINT")
     finally:
         session.stop()
-    print(file=sys.stderr)
-    return interrupted
+        signal.signal(signal.SIGTERM, previous)
+    if not quiet:
+        print(file=sys.stderr)
+    return stopped_by[0] if stopped_by else None
 
 
-def _report(
-    args: argparse.Namespace,
-    scenario: Scenario,
-    session: Session,
-    link_stats: Mapping[str, Mapping[str, float | int]],
-    realtime: bool,
-    pacing: PacingConfig,
-    interrupted: bool,
-) -> int:
-    events = session.drain_events()
-    errors = [e for e in events if e.kind == "error"]
-    st = session.stats()
-    lat = st.lateness
-    print(
-        f"{scenario.name}: {st.ticks} ticks ({st.ticks * 0.01:.2f} s simulated), "
-        f"{'real-time' if realtime else 'lock-step'}" + (" - interrupted" if interrupted else "")
-    )
-    print(f"  tick compute   median {st.tick_us_median} us, p99 {st.tick_us_p99} us")
-    if realtime:
+@dataclass
+class RunReport:
+    """The end of a `run` / `hil`: the summary (text or one JSON object), the link's verdict
+    and the exit code."""
+
+    scenario: str
+    session: Session
+    link: Link
+    realtime: bool
+    pacing: PacingConfig
+    ticks_expected: int
+
+    def finish(self, args: argparse.Namespace, stopped_by: str | None) -> int:
+        events = self.session.drain_events()
+        errors = [e for e in events if e.kind == "error"]
+        can_link = self.link.can_link
+        verdict = None
+        if can_link is not None:
+            verdict = can_link.stats.verdict(args.max_link_loss)
+        elif errors:
+            verdict = (False, f"FAIL: {errors[0].message}")
+        if args.json:
+            print(json.dumps(self.summary(args, events, verdict, stopped_by), indent=1))
+        else:
+            self.print_text(args, events, stopped_by)
+        for e in errors:
+            print(f"hstv-hil: error at t = {e.t_s:.2f} s: {e.message}", file=sys.stderr)
+        if verdict is not None:
+            print(f"verdict: {verdict[1]}", file=sys.stderr if args.json else sys.stdout)
+        if errors or (verdict is not None and not verdict[0]):
+            return 1
+        return {None: 0, "SIGINT": 130, "SIGTERM": 143}[stopped_by]
+
+    def summary(
+        self,
+        args: argparse.Namespace,
+        events: list[SessionEvent],
+        verdict: tuple[bool, str] | None,
+        stopped_by: str | None,
+    ) -> dict[str, object]:
+        st = self.session.stats()
+        out: dict[str, object] = {
+            "scenario": self.scenario,
+            "ticks": st.ticks,
+            "ticks_expected": self.ticks_expected,
+            "stopped_by": stopped_by,
+            "pacing": "real-time" if self.realtime else "lock-step",
+            "tick_us_median": st.tick_us_median,
+            "tick_us_p99": st.tick_us_p99,
+            "lateness_us_p99": st.lateness.lateness_us_p99,
+            "overruns": st.lateness.overruns,
+            "recording_lost_ticks": st.recording_lost_ticks,
+            "recorded": [str(p) for p in args.record],
+        }
+        link = self.link.stats()
+        out.update(link.get("simulator", {}))
+        if "software_ecu" in link:
+            out["software_ecu"] = link["software_ecu"]
+        out["events"] = [
+            {"t_s": round(e.t_s, 2), "kind": e.kind, "message": e.message} for e in events
+        ]
+        if verdict is not None:
+            out["verdict"] = "PASS" if verdict[0] else "FAIL"
+            out["verdict_line"] = verdict[1]
+        return out
+
+    def print_text(
+        self, args: argparse.Namespace, events: list[SessionEvent], stopped_by: str | None
+    ) -> None:
+        st = self.session.stats()
+        lat = st.lateness
         print(
-            f"  lateness       p50 {lat.lateness_us_p50} us, p99 {lat.lateness_us_p99} us, max "
-            f"{lat.lateness_us_max} us; overruns {lat.overruns}, skipped {lat.skipped}, later "
-            f"than {pacing.late_bound_s * 1e6:g} us {lat.late}"
+            f"{self.scenario}: {st.ticks} ticks ({st.ticks * 0.01:.2f} s simulated), "
+            f"{'real-time' if self.realtime else 'lock-step'}"
+            + (f" - stopped by {stopped_by}" if stopped_by else "")
         )
-        print(f"  SCHED_FIFO {st.sched_fifo}; timer slack {st.timer_slack}")
-    for side, numbers in link_stats.items():
-        print(f"  CAN {side:12s} " + ", ".join(f"{k} {v}" for k, v in numbers.items()))
-    for e in events:
-        if e.kind in ("link", "fault"):
-            print(f"  event at {e.t_s:7.2f} s: {e.kind}: {e.message}")
-    for path in args.record:
-        lost = st.recording_lost_ticks
-        print(f"  recorded {path}" + (f" (lost {lost} ticks)" if lost else ""))
-    if args.log:
-        print(f"  bus log {args.log}")
-    for e in errors:
-        print(f"hstv-hil: error at t = {e.t_s:.2f} s: {e.message}", file=sys.stderr)
-    if errors:
-        return 1
-    return 130 if interrupted else 0
+        print(f"  tick compute   median {st.tick_us_median} us, p99 {st.tick_us_p99} us")
+        if self.realtime:
+            print(
+                f"  lateness       p50 {lat.lateness_us_p50} us, p99 {lat.lateness_us_p99} us, "
+                f"max {lat.lateness_us_max} us; overruns {lat.overruns}, skipped {lat.skipped}, "
+                f"later than {self.pacing.late_bound_s * 1e6:g} us {lat.late}"
+            )
+            print(f"  SCHED_FIFO {st.sched_fifo}; timer slack {st.timer_slack}")
+        for side, numbers in self.link.stats().items():
+            print(f"  CAN {side:12s} " + ", ".join(f"{k} {v}" for k, v in numbers.items()))
+        for e in events:
+            if e.kind in ("link", "fault"):
+                print(f"  event at {e.t_s:7.2f} s: {e.kind}: {e.message}")
+        for path in args.record:
+            lost = st.recording_lost_ticks
+            print(f"  recorded {path}" + (f" (lost {lost} ticks)" if lost else ""))
+        if args.log:
+            print(f"  bus log {args.log}")
 
 
 def _progress_line(session: Session) -> None:
@@ -191,6 +301,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         Controller(config, cal),
         config.law.is_turned,
         timeout_cycles=None if args.no_timeout else 3,
+        answer_delay_s=args.answer_delay_ms / 1000.0,
     )
     print(
         f"software ECU ({config.name or args.controller_config}) on {bus_config.interface} "
@@ -198,7 +309,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
-    t_end = time.monotonic() + args.seconds if args.seconds else math.inf
+    t_end = time.monotonic() + args.seconds if args.seconds is not None else math.inf
     next_report = time.monotonic() + 5.0
     interrupted = False
     try:
@@ -208,7 +319,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
                 next_report += 5.0
                 s = node.stats
                 print(
-                    f"  sets {s.ticks}, received {s.received}, sent {s.sent}, errors "
+                    f"  sets {s.sets}, received {s.received}, sent {s.sent}, errors "
                     f"{s.rx.errors()}, safe mode {'on' if node.safe_mode else 'off'}",
                     file=sys.stderr,
                     flush=True,
@@ -220,6 +331,41 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     numbers = node.stats.summary(bus_config.bitrate)
     print("software ECU: " + ", ".join(f"{k} {v}" for k, v in numbers.items()))
     return 130 if interrupted else 0
+
+
+def cmd_bus(args: argparse.Namespace) -> int:
+    import threading
+
+    from hstv_hil.canbus.serve import client_url, exposure_warning, make_server, tls_context
+
+    bus = _bus_config(args)
+    context = tls_context(args.cert, args.key)
+    server = make_server(bus, args.host, args.port, context)
+    if (warning := exposure_warning(args.host, context is not None)) is not None:
+        print(f"hstv-hil: warning: {warning}", file=sys.stderr)
+    url = client_url(args.host, server.server_port, context is not None)
+    print(
+        f"serving {bus.interface} {bus.channel} at {url}: join with --interface remote "
+        f"--channel {url}; Ctrl-C stops",
+        file=sys.stderr,
+        flush=True,
+    )
+    if args.seconds is not None:
+        threading.Timer(args.seconds, server.shutdown).start()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        server.serve_forever(poll_interval=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        server.server_close()
+    print(f"bus server stopped ({len(server.clients)} clients still connected)", file=sys.stderr)
+    return 0
+
+
+def _raise_interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def cmd_can(args: argparse.Namespace) -> int:
@@ -239,18 +385,40 @@ def cmd_can(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_replay(args: argparse.Namespace) -> int:
-    from hstv_hil.record.reader import read_recording
-    from hstv_hil.verify.plots import plot_run
+REPLAY_CHANNELS = (
+    "t_s",
+    "speed_m_s",
+    "x_m",
+    "y_m",
+    "yaw_rate_rad_s",
+    "curvature_actual_1_m",
+    "curvature_theoretical_1_m",
+)
 
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from hstv_hil.canbus.buslog import BUS_LOG_SUFFIXES
+    from hstv_hil.record.reader import read_recording
+
+    if args.recording.suffix.lower() in BUS_LOG_SUFFIXES:
+        return _replay_bus_log(args)
     rec = read_recording(args.recording)
     col = rec.columns
+    missing = [n for n in REPLAY_CHANNELS if n not in col] + (
+        [] if "pump_h_cmd" in col or "pump_h" in col else ["pump_h_cmd"]
+    )
+    if missing:
+        raise ConfigError(
+            f"{rec.path}: not a recording of hstv-hil (no {', '.join(missing)} column)"
+        )
     if rec.rows == 0:
         print(f"{rec.path}: no ticks recorded")
         return 0
     t = col["t_s"]
     gaps = int(np.count_nonzero(np.abs(np.diff(t) - 0.01) > 1e-6)) if t.size > 1 else 0
     print(f"{rec.path}: {rec.rows} ticks, t {t[0]:.2f} .. {t[-1]:.2f} s, {gaps} gaps or resets")
+    if "torn_rows" in rec.metadata:
+        print("  torn           the last row was cut off (a killed run): left out")
     for key in ("description", "version", "started_utc", "pacing_mode", "link"):
         if key in rec.metadata:
             print(f"  {key:14s} {rec.metadata[key]}")
@@ -261,9 +429,78 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if "lateness_us" in col and np.any(col["lateness_us"] > 0):
         lat = col["lateness_us"]
         print(f"  lateness       p99 {np.percentile(lat, 99):.0f} us, max {lat.max():.0f} us")
+    if "command_source" in col:
+        print("  " + _link_line(col))
+    _plot_replay(args, col)
+    return 0
+
+
+def _link_line(col: Mapping[str, np.ndarray]) -> str:
+    from hstv_hil.signals import CommandOrigin
+
+    source = col["command_source"].astype(int)
+    shares = ", ".join(
+        f"{o.label} {np.count_nonzero(source == o)}" for o in CommandOrigin if np.any(source == o)
+    )
+    age = col["command_age_ticks"]
+    worst = f"{np.nanmax(age):.0f}" if np.any(np.isfinite(age)) else "-"
+    stale = int(np.count_nonzero(col["link_ok"] == 0))
+    return f"link           ticks by source: {shares}; not fresh {stale}; max age {worst} ticks"
+
+
+def _plot_replay(args: argparse.Namespace, col: Mapping[str, np.ndarray]) -> None:
+    from hstv_hil.verify.plots import plot_run
+
     png = args.plot or args.recording.with_suffix(".png")
-    plot_run(f"replay of {rec.path.name}", col, png)
+    plot_run(f"replay of {args.recording.name}", col, png)
     print(f"  plot: {png}")
+
+
+def _replay_bus_log(args: argparse.Namespace) -> int:
+    """A BLF / ASC log decoded through the DBC: the sets sent, the answers and how late they
+    came; the path dead-reckoned from the drive-wheel speeds (no slip) and the gyro."""
+    from hstv_hil.canbus.buslog import read_bus_log
+    from hstv_hil.model.plant import theoretical_curvature
+
+    log = read_bus_log(args.recording)
+    col = log.columns
+    n = col["t_s"].shape[0]
+    vehicle = load_vehicle(args.vehicle)
+    r = vehicle.running_gear.drive_wheel_radius_m
+    wl, wr = col["drive_wheel_left_rad_s"], col["drive_wheel_right_rad_s"]
+    speed = np.nan_to_num(0.5 * r * (wl + wr))
+    yaw = np.nan_to_num(col["yaw_rate_rad_s"])
+    dt = np.diff(col["t_s"], prepend=col["t_s"][0])
+    heading = np.cumsum(yaw * dt)
+    col.update(
+        vx_m_s=speed,
+        speed_m_s=np.abs(speed),
+        x_m=np.cumsum(speed * np.cos(heading) * dt),
+        y_m=np.cumsum(speed * np.sin(heading) * dt),
+        curvature_actual_1_m=np.where(np.abs(speed) > 0.5, yaw / np.where(speed, speed, 1), 0),
+        curvature_theoretical_1_m=theoretical_curvature(wl, wr, 0.5 * vehicle.body.track_gauge_m),
+    )
+    answered = np.isfinite(col["mode"])
+    # the mode as last received (straight before the first answer), for the shading
+    last = np.maximum.accumulate(np.where(answered, np.arange(n), -1))
+    col["mode"] = np.where(last >= 0, col["mode"][np.maximum(last, 0)], 0.0)
+    answer = col["answer_ms"][np.isfinite(col["answer_ms"])]
+    print(f"{args.recording}: bus log, {n} sensor sets over {col['t_s'][-1]:.2f} s")
+    if log.torn:
+        print(f"  torn           the file stops making sense here ({log.torn}): read up to it")
+    print("  frames         " + ", ".join(f"{k} {v}" for k, v in log.frames.items()))
+    print(f"  answered       {log.answered} of {n} sets; {log.excess} further answers (excess)")
+    if answer.size:
+        p50, p99 = np.percentile(answer, [50, 99])
+        print(f"  answer after   p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {answer.max():.2f} ms")
+    print(
+        f"  speed          {col['speed_m_s'].min() * 3.6:.1f} .. "
+        f"{col['speed_m_s'].max() * 3.6:.1f} km/h (drive wheels, {vehicle.name}, no slip)"
+    )
+    if np.any(answered):
+        sub = {k: col[k][answered] for k in ("mode", "fault", "pump_h_cmd", "curvature_req_1_m")}
+        print("\n".join(line for line in controller_summary(sub) if "modes" in line))
+    _plot_replay(args, col)
     return 0
 
 

@@ -119,6 +119,32 @@ def build_parser() -> argparse.ArgumentParser:
         help="never enter the safe mode on missing sensor frames (for lock-step simulators)",
     )
     ecu.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
+    ecu.add_argument(
+        "--answer-delay-ms",
+        type=float,
+        default=0.0,
+        help="hold each answer back this long: a slow ECU, to try the simulator's stale-command "
+        "handling (0)",
+    )
+
+    bus = sub.add_parser("bus", help="a CAN bus shared by several processes")
+    bus_sub = bus.add_subparsers(dest="bus_command", required=True, metavar="WHAT")
+    serve = bus_sub.add_parser(
+        "serve",
+        help="serve a bus over python-can-remote (loopback by default): the simulator, an ECU "
+        "process and a logger join it with --interface remote --channel ws://127.0.0.1:PORT/",
+    )
+    bus_options(serve)
+    serve.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to listen on (127.0.0.1); any other is reachable from the network and "
+        "python-can-remote has no authentication: a warning is printed",
+    )
+    serve.add_argument("--port", type=int, default=54701, help="TCP port (54701)")
+    serve.add_argument("--cert", type=Path, help="TLS: the server certificate (PEM)")
+    serve.add_argument("--key", type=Path, help="TLS: its private key (PEM), if not in --cert")
+    serve.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
 
     can_p = sub.add_parser("can", help="the CAN interface (DBC)")
     can_sub = can_p.add_subparsers(dest="can_command", required=True, metavar="WHAT")
@@ -126,8 +152,15 @@ def build_parser() -> argparse.ArgumentParser:
     doc.add_argument("--out", type=Path, help="write here (default: print)")
     can_sub.add_parser("dbc", help="print the DBC (to load into other tools)")
 
-    rep = sub.add_parser("replay", help="summarise a recording (.mf4 / .csv) and plot it")
+    rep = sub.add_parser(
+        "replay", help="summarise a recording (.mf4 / .csv) or a bus log (.blf / .asc) and plot it"
+    )
     rep.add_argument("recording", type=Path)
+    rep.add_argument(
+        "--vehicle",
+        default="hstv-18t",
+        help="bus logs: the vehicle whose drive-wheel radius and gauge give speed and path",
+    )
     rep.add_argument("--plot", type=Path, help="PNG (default: the recording's name + .png)")
 
     gui = sub.add_parser("gui", help="the driver's window (needs the gui extra)")
@@ -274,6 +307,43 @@ def bus_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+LINK_HELP = """\
+A command's age is the number of ticks since the sensor set it answers (its
+SensorCounter echo) was sent: 0 at best in lock-step, 1 free-running. A command is late when
+older than that, stale at --stale-ticks: then the fallback applies (hold: the stale command is
+kept until --zero-after-ticks old, then the swashplate goes to 0; zero: at once). A tick is
+link-down when no ECU command is applied (none yet, or h set to 0). The run's verdict fails
+(exit 1) when no ECU answered or more than --max-link-loss % of the ticks were link-down."""
+
+
+def link_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("CAN link", LINK_HELP)
+    g.add_argument("--stale-ticks", type=int, default=2, metavar="N", help="stale at this age (2)")
+    g.add_argument(
+        "--fallback", choices=("hold", "zero"), default="hold", help="for a stale command (hold)"
+    )
+    g.add_argument(
+        "--zero-after-ticks", type=int, default=3, metavar="N", help="hold: h = 0 at this age (3)"
+    )
+    g.add_argument(
+        "--answer-timeout",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="lock-step: how long a tick waits for its answer while the link is up (0.5 s)",
+    )
+    g.add_argument(
+        "--max-link-loss",
+        type=float,
+        default=1.0,
+        metavar="PCT",
+        help="fail the run above this share of link-down ticks (1 %%)",
+    )
+    g.add_argument(
+        "--json", action="store_true", help="print one JSON summary on stdout (the rest: stderr)"
+    )
+
+
 def session_options(p: argparse.ArgumentParser) -> None:
     controller_options(p)
     bus_options(p)
@@ -285,7 +355,10 @@ def session_options(p: argparse.ArgumentParser) -> None:
         default=[],
         help="record to this .mf4 or .csv, flushed every 0.5 s (repeatable)",
     )
-    p.add_argument("--log", type=Path, help="CAN links: log the bus (.blf, .asc)")
+    p.add_argument(
+        "--log", type=Path, help="CAN links: log the bus (.blf, .asc, .log), flushed every 0.5 s"
+    )
+    link_options(p)
     p.add_argument(
         "--inject",
         action="append",

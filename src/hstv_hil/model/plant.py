@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -14,6 +15,7 @@ from hstv_hil.model.params import VehicleParams, pack, to_kernel
 from hstv_hil.model.state import N_AUX, N_CFG, N_INPUT, N_STATE, N_STATS, A, C, M, S, T, U
 
 FloatArray = npt.NDArray[np.float64]
+Number = TypeVar("Number", float, FloatArray)
 
 
 @dataclass(frozen=True)
@@ -136,7 +138,7 @@ def initial_state_vector(params: VehicleParams, initial: InitialState) -> FloatA
     return x
 
 
-def theoretical_curvature(w_left: float, w_right: float, half_gauge: float) -> float:
+def theoretical_curvature(w_left: Number, w_right: Number, half_gauge: float) -> Number:
     """Eq. 1: 1/R_T from the drive-wheel speeds (regularised where both are near zero).
     Plain arithmetic: works element-wise on arrays too."""
     s = w_right + w_left
@@ -350,7 +352,7 @@ class Trajectory:
 
     def curvature_theoretical(self) -> FloatArray:
         wl, wr = self.aux[:, A.W_DW_L], self.aux[:, A.W_DW_R]
-        return np.asarray(theoretical_curvature(wl, wr, self.half_gauge_m))  # type: ignore[arg-type]
+        return np.asarray(theoretical_curvature(wl, wr, self.half_gauge_m))
 
 
 def simulate(

@@ -13,8 +13,9 @@ from pathlib import Path
 import can
 
 from hstv_hil.canbus.bus import BusConfig, open_bus
+from hstv_hil.canbus.buslog import BusLog
 from hstv_hil.canbus.inject import InjectRule
-from hstv_hil.canbus.nodes import CanLink, EcuNode, start_ecu_thread
+from hstv_hil.canbus.nodes import CanLink, EcuNode, LinkPolicy, start_ecu_thread
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
 from hstv_hil.realtime import LINKS
@@ -57,7 +58,7 @@ def open_link(
     inject: Sequence[InjectRule] = (),
     log: Path | None = None,
     ecu_timeout: bool = True,
-    reply_timeout_s: float = 1.0,
+    policy: LinkPolicy | None = None,
 ) -> Link:
     if kind == "in-process":
         if inject:
@@ -87,13 +88,11 @@ def open_link(
         bus = BusConfig(interface="virtual", channel=channel)
     plant_bus = open_bus(bus or BusConfig())
     closers.append(plant_bus.shutdown)
-    listener: can.Listener | None = None
+    listener: BusLog | None = None
     if log is not None:
-        listener = can.Logger(str(log))  # .blf, .asc, .log, .csv: python-can's writers
+        listener = BusLog(log)  # .blf, .asc, .log: python-can's writers
         closers.append(listener.stop)
-    link = CanLink(
-        plant_bus, lockstep=lockstep, inject=inject, log=listener, reply_timeout_s=reply_timeout_s
-    )
+    link = CanLink(plant_bus, lockstep=lockstep, inject=inject, log=listener, policy=policy)
     return Link(
         source=link,
         kind=kind,

@@ -51,7 +51,7 @@ from hstv_hil.realtime.telemetry import (
 )
 from hstv_hil.record import open_writer
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline
-from hstv_hil.signals import Command, CommandSource, Fault, Mode
+from hstv_hil.signals import IN_PROCESS_LINK, Command, CommandSource, Fault, Mode
 
 
 @dataclass(frozen=True)
@@ -392,6 +392,10 @@ class Session:
         row[c["mode"]] = cmd.mode
         row[c["fault"]] = cmd.fault
         row[c["curvature_req_1_m"]] = cmd.curvature_req_1_m
+        link = getattr(self._loop.controller, "link_state", IN_PROCESS_LINK)
+        row[c["link_ok"]] = link.ok
+        row[c["command_age_ticks"]] = link.age_ticks
+        row[c["command_source"]] = link.origin
         nan = math.nan
         row[c["curvature_est_1_m"]] = diag.curvature_est_1_m if diag else nan
         row[c["correction"]] = diag.correction if diag else nan

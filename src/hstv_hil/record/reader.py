@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gc
 import sys
-import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,22 +86,31 @@ def _header_properties(comment: str) -> dict[str, str]:
 
 
 def _read_csv(path: Path) -> Recording:
+    """Comment lines of metadata, a header, rows; a torn last row (a killed run) is left out
+    and said so in the metadata (``torn_rows``)."""
     metadata: dict[str, str] = {}
-    with path.open(encoding="utf-8") as fh:
-        for line in fh:
-            if not line.startswith("# "):
-                break
-            key, _, value = line[2:].rstrip("\n").partition(": ")
-            metadata[key] = value
     try:
-        with warnings.catch_warnings():  # a torn last line is reported below, not warned
-            warnings.simplefilter("ignore")
-            data = np.genfromtxt(path, delimiter=",", names=True, skip_header=len(metadata))
-    except (ValueError, IndexError) as exc:  # empty, or rows of unequal length (truncated)
-        raise ConfigError(f"{path}: not a readable CSV recording ({exc or 'empty'})") from None
-    names = data.dtype.names
-    if names is None:
-        raise ConfigError(f"{path}: no header line with column names")
-    data = np.atleast_1d(data)
-    columns = {n: np.asarray(data[n], dtype=np.float64) for n in names}
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a CSV recording (not UTF-8 text: {exc.reason})") from None
+    lines = text.splitlines()
+    while lines and lines[0].startswith("# "):
+        key, _, value = lines.pop(0)[2:].partition(": ")
+        metadata[key] = value
+    if not lines or not lines[0].strip():
+        raise ConfigError(f"{path}: not a CSV recording (no header line with column names)")
+    names = [n.strip() for n in lines[0].split(",")]
+    rows = [line.split(",") for line in lines[1:] if line.strip()]
+    torn = 0
+    if rows and len(rows[-1]) != len(names):
+        rows.pop()  # the row being written when the run was stopped
+        torn = 1
+    try:
+        data = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
+    except ValueError as exc:  # rows of unequal length in the middle, or not numbers
+        problem = str(exc).splitlines()[0]
+        raise ConfigError(f"{path}: not a readable CSV recording ({problem})") from None
+    if torn:
+        metadata["torn_rows"] = str(torn)
+    columns = {n: data[:, i].copy() for i, n in enumerate(names)}
     return Recording(path, columns, {}, metadata)

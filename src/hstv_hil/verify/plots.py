@@ -70,7 +70,8 @@ def plot_run(title: str, columns: Mapping[str, FloatArray], path: Path) -> None:
     ax_in = fig.add_subplot(grid[1])
     pump = col["pump_h_cmd"] if "pump_h_cmd" in col else col["pump_h"]
     ax_in.plot(t, pump, color="#3b75af", label="pump h")
-    ax_in.plot(t, col["swashplate"], color="#3b75af", ls=":", label="swashplate")
+    if "swashplate" in col:
+        ax_in.plot(t, col["swashplate"], color="#3b75af", ls=":", label="swashplate")
     ax_in.set_ylabel("h")
     ax_in.grid(alpha=0.3)
     if "steering_angle_deg" in col:
@@ -82,7 +83,8 @@ def plot_run(title: str, columns: Mapping[str, FloatArray], path: Path) -> None:
 
     ax_yaw = fig.add_subplot(grid[2], sharex=ax_in)
     ax_yaw.plot(t, col["yaw_rate_rad_s"], label="yaw rate, rad/s")
-    ax_yaw.plot(t, col["vy_m_s"], label="v_y, m/s")
+    if "vy_m_s" in col:
+        ax_yaw.plot(t, col["vy_m_s"], label="v_y, m/s")
     ax_yaw.grid(alpha=0.3)
     ax_yaw.legend(loc="upper right")
 
