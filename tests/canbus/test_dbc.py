@@ -113,3 +113,31 @@ def test_unrepresentable_values_are_clipped_or_flagged(value: float) -> None:
         assert wheels["WheelLeftValid"] == 1
     else:
         assert wheels["WheelLeftValid"] == 0
+
+
+def test_the_packer_agrees_with_cantools_bit_for_bit() -> None:
+    """hstv_hil packs frames itself (cantools costs ten times more per frame); for random
+    values across and beyond every signal's range both give the same bytes, and decoding
+    gives cantools' numbers back."""
+    import random
+
+    codec = Codec()
+    rng = random.Random(7)
+    for msg in codec.db.messages:
+        packer = codec._packers[msg.frame_id]
+        for _ in range(300):
+            values = {}
+            for sig in msg.signals:
+                span = sig.maximum - sig.minimum
+                values[sig.name] = rng.uniform(sig.minimum - 0.1 * span, sig.maximum + 0.1 * span)
+                if sig.scale == 1:
+                    values[sig.name] = round(values[sig.name])
+            counter = rng.randrange(16)
+            ours = packer.frame(dict(values), counter).data
+            clipped = {s.name: min(max(values[s.name], s.minimum), s.maximum) for s in msg.signals}
+            clipped["Counter"], clipped["Checksum"] = counter, 0
+            theirs = bytearray(msg.encode(clipped, strict=False))
+            theirs[7] = checksum(msg.frame_id, theirs)
+            assert ours == theirs, (msg.name, values)
+            decoded = msg.decode(bytes(ours), decode_choices=False)
+            assert packer.decode(ours) == pytest.approx(decoded, abs=1e-12)

@@ -1,8 +1,9 @@
 """Measurements / Command <-> CAN frames of ``hstv.dbc``, with alive counter and checksum.
 
-The database is loaded and the messages are resolved once (``Codec()``); encoding and decoding
-are cantools' own. Checksum (byte 7): 0xFF - ((sum of data bytes 0..6 + sum of the 4 bytes
-of the 29-bit identifier) mod 256), so a payload under the wrong identifier fails too.
+The database is loaded and the messages are resolved once (``Codec()``) by cantools; the
+bits are packed by ``Packer`` (cantools' own packing agrees bit for bit, and costs ten times
+more per frame). Checksum (byte 7): 0xFF - ((sum of data bytes 0..6 + sum of the 4 bytes of
+the 29-bit identifier) mod 256), so a payload under the wrong identifier fails too.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ DBC_NAME = "hstv.dbc"
 DRIVER, WHEELS, GYRO, COMMAND = "SIM_DriverInput", "SIM_WheelEngine", "SIM_Gyro", "ECU_Command"
 SENSOR_MESSAGES = (DRIVER, WHEELS, GYRO)
 TICK_S = 0.01  # every message's cycle
+COUNTER_BIT = 52  # the alive counter: bits 52..55 (byte 6, high nibble) of every message
 FRAME_BITS = 128  # an extended 8-byte frame with stuffing, for the bus-load estimate
 
 
@@ -29,6 +31,12 @@ def bus_load_pct(frames: int, ticks: int, bitrate: int) -> float:
     """Bus load of ``frames`` over ``ticks`` 10 ms cycles (simulated time, so lock-step runs
     faster than real time report the load the same traffic has in real time)."""
     return 100.0 * frames * FRAME_BITS / (bitrate * max(ticks, 1) * TICK_S)
+
+
+_WHEEL_LEFT, _WHEEL_RIGHT = int(SensorOk.WHEEL_LEFT), int(SensorOk.WHEEL_RIGHT)
+_ENGINE, _GYRO = int(SensorOk.ENGINE), int(SensorOk.GYRO)
+_MODES = {int(m): m for m in Mode}
+_FAULTS = {int(f): f for f in Fault}  # a code this version does not know reads as none
 
 
 def dbc_text() -> str:
@@ -69,60 +77,126 @@ class RxCounters:
         return self.unknown_id + self.wrong_length + self.wrong_checksum + self.counter_repeat
 
 
+def _raw_range(sig: Any) -> tuple[int, int]:
+    """A signal's [minimum, maximum] as raw integers (its bit range where the DBC gives none)."""
+    full = (
+        (-(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1)
+        if sig.is_signed
+        else (
+            0,
+            (1 << sig.length) - 1,
+        )
+    )
+    lo = full[0] if sig.minimum is None else round((sig.minimum - sig.offset) / sig.scale)
+    hi = full[1] if sig.maximum is None else round((sig.maximum - sig.offset) / sig.scale)
+    return lo, hi
+
+
+class Packer:
+    """One DBC message's frames packed and unpacked with integer arithmetic: what cantools
+    does for this DBC (little-endian integer signals, raw = round((value - offset) / scale)),
+    at a fraction of the cost (a test checks that the two agree bit for bit)."""
+
+    def __init__(self, msg: DbcMessage) -> None:
+        for sig in msg.signals:
+            if sig.byte_order != "little_endian" or sig.is_float:
+                raise ValueError(f"{msg.name}.{sig.name}: only little-endian integer signals")
+        self.name = str(msg.name)
+        self.frame_id = int(msg.frame_id)
+        self.length = int(msg.length)
+        self.id_sum = sum(self.frame_id.to_bytes(4, "little"))
+        self.fields = [
+            (
+                s.name,
+                s.start,
+                (1 << s.length) - 1,
+                1 << (s.length - 1),
+                s.is_signed,
+                s.scale,
+                s.offset,
+            )
+            for s in msg.signals
+        ]
+        # Clipping to [minimum, maximum] then rounding is rounding then clipping the raw value
+        # (rounding is monotonic): the encoder clips raw integers.
+        self._encoded = [
+            (
+                s.name,
+                s.start,
+                (1 << s.length) - 1,
+                s.scale,
+                s.offset,
+                *_raw_range(s),
+            )
+            for s in msg.signals
+            if s.name not in ("Counter", "Checksum")
+        ]
+
+    def frame(self, values: dict[str, float], counter: int) -> can.Message:
+        """The frame of these values (each clipped to its signal's range), alive counter and
+        checksum included."""
+        word = (counter & 0xF) << COUNTER_BIT
+        for name, start, mask, scale, offset, lo, hi in self._encoded:
+            v = values[name]
+            raw = round((v - offset) / scale) if scale != 1 or offset else round(v)
+            raw = lo if raw < lo else hi if raw > hi else raw
+            word |= (raw & mask) << start
+        data = bytearray(word.to_bytes(self.length, "little"))
+        data[7] = 0xFF - ((sum(data) + self.id_sum) & 0xFF)  # byte 7 is still 0 here
+        return can.Message(arbitration_id=self.frame_id, data=data, is_extended_id=True)
+
+    def decode(self, data: bytes | bytearray) -> dict[str, float]:
+        word = int.from_bytes(data, "little")
+        out = {}
+        for name, start, mask, sign_bit, signed, scale, offset in self.fields:
+            raw = (word >> start) & mask
+            if signed and raw & sign_bit:
+                raw -= mask + 1
+            out[name] = raw * scale + offset
+        return out
+
+
 class Codec:
     def __init__(self) -> None:
         self.db = load_database()
         self.messages: dict[str, DbcMessage] = {m.name: m for m in self.db.messages}
         self.by_id: dict[int, DbcMessage] = {m.frame_id: m for m in self.db.messages}
-        self._ranges = {
-            (m.name, s.name): (s.minimum, s.maximum) for m in self.db.messages for s in m.signals
-        }
-        self._id_sums = {
-            m.frame_id: sum(m.frame_id.to_bytes(4, "little")) for m in self.db.messages
-        }
+        self._packers = {m.frame_id: Packer(m) for m in self.db.messages}
+        self._by_name = {m.name: self._packers[m.frame_id] for m in self.db.messages}
 
     def frame_id(self, name: str) -> int:
         return int(self.messages[name].frame_id)
 
     def _frame(self, name: str, values: dict[str, float], counter: int) -> can.Message:
-        msg = self.messages[name]
-        ranges = self._ranges
-        for key, v in values.items():
-            lo, hi = ranges[(name, key)]
-            values[key] = lo if v < lo else hi if v > hi else v
-        values["Counter"] = counter & 0xF
-        values["Checksum"] = 0
-        data = bytearray(msg.encode(values, strict=False))
-        data[7] = checksum(msg.frame_id, data, self._id_sums[msg.frame_id])
-        return can.Message(arbitration_id=msg.frame_id, data=data, is_extended_id=True)
+        return self._by_name[name].frame(values, counter)
 
     def encode_measurements(self, m: Measurements, counter: int) -> list[can.Message]:
-        ok = m.sensor_ok
+        ok = int(m.sensor_ok)  # plain int: IntFlag arithmetic costs microseconds a bit
+        isfinite = math.isfinite
 
-        def finite(v: float, bit: SensorOk) -> tuple[float, int]:
-            return (v, 1) if math.isfinite(v) and ok & bit else (0.0, 0)
+        def valid(v: float, bit: int) -> int:
+            return 1 if ok & bit and isfinite(v) else 0
 
-        wl, wl_ok = finite(m.wheel_left_rad_s, SensorOk.WHEEL_LEFT)
-        wr, wr_ok = finite(m.wheel_right_rad_s, SensorOk.WHEEL_RIGHT)
-        we, we_ok = finite(m.engine_rad_s, SensorOk.ENGINE)
-        yaw, yaw_ok = finite(m.yaw_rate_rad_s, SensorOk.GYRO)
+        wl_ok = valid(m.wheel_left_rad_s, _WHEEL_LEFT)
+        wr_ok = valid(m.wheel_right_rad_s, _WHEEL_RIGHT)
+        we_ok = valid(m.engine_rad_s, _ENGINE)
+        yaw_ok = valid(m.yaw_rate_rad_s, _GYRO)
+        packers = self._by_name
         return [
-            self._frame(
-                DRIVER,
+            packers[DRIVER].frame(
                 {
                     "SteeringAngle": m.steering_angle_deg,
                     "Accelerator": m.accelerator,
                     "Gear": gear_number(m.gear),
-                    "TurnInPlace": int(m.turn_in_place),
+                    "TurnInPlace": 1 if m.turn_in_place else 0,
                 },
                 counter,
             ),
-            self._frame(
-                WHEELS,
+            packers[WHEELS].frame(
                 {
-                    "WheelSpeedLeft": wl,
-                    "WheelSpeedRight": wr,
-                    "EngineSpeed": we,
+                    "WheelSpeedLeft": m.wheel_left_rad_s if wl_ok else 0.0,
+                    "WheelSpeedRight": m.wheel_right_rad_s if wr_ok else 0.0,
+                    "EngineSpeed": m.engine_rad_s if we_ok else 0.0,
                     "WheelLeftValid": wl_ok,
                     "WheelRightValid": wr_ok,
                     "EngineValid": we_ok,
@@ -130,7 +204,7 @@ class Codec:
                 },
                 counter,
             ),
-            self._frame(GYRO, {"YawRate": yaw}, counter),
+            packers[GYRO].frame({"YawRate": m.yaw_rate_rad_s if yaw_ok else 0.0}, counter),
         ]
 
     def encode_command(self, c: Command, counter: int, sensor_counter: int) -> can.Message:
@@ -149,43 +223,39 @@ class Codec:
 
     def check(self, frame: can.Message, rx: RxCounters) -> tuple[str, dict[str, float]] | None:
         """The message name and its signals, or None (and a counter) if the frame is bad."""
-        msg = self.by_id.get(frame.arbitration_id) if frame.is_extended_id else None
-        if msg is None:
+        packer = self._packers.get(frame.arbitration_id) if frame.is_extended_id else None
+        if packer is None:
             rx.unknown_id += 1
             return None
         data = frame.data
-        if len(data) != msg.length:
+        if len(data) != packer.length:
             rx.wrong_length += 1
             return None
-        if data[7] != checksum(msg.frame_id, data, self._id_sums[msg.frame_id]):
+        if data[7] != checksum(packer.frame_id, data, packer.id_sum):
             rx.wrong_checksum += 1
             return None
         counter = data[6] >> 4
-        last = rx.last_counter.get(msg.frame_id)
+        last = rx.last_counter.get(packer.frame_id)
         if last is not None:
             if counter == last:
                 rx.counter_repeat += 1
                 return None
             if counter != (last + 1) & 0xF:
                 rx.counter_jump += 1
-        rx.last_counter[msg.frame_id] = counter
+        rx.last_counter[packer.frame_id] = counter
         rx.valid += 1
-        values = msg.decode(bytes(data), decode_choices=False)
-        return msg.name, values  # type: ignore[return-value]  # plain numbers here
+        return packer.name, packer.decode(data)
 
     @staticmethod
     def measurements(
         driver: dict[str, float], wheels: dict[str, float], gyro: dict[str, float]
     ) -> Measurements:
-        ok = SensorOk.NONE
-        for key, bit in (
-            ("WheelLeftValid", SensorOk.WHEEL_LEFT),
-            ("WheelRightValid", SensorOk.WHEEL_RIGHT),
-            ("EngineValid", SensorOk.ENGINE),
-            ("GyroValid", SensorOk.GYRO),
-        ):
-            if wheels[key]:
-                ok |= bit
+        ok = (
+            (_WHEEL_LEFT if wheels["WheelLeftValid"] else 0)
+            | (_WHEEL_RIGHT if wheels["WheelRightValid"] else 0)
+            | (_ENGINE if wheels["EngineValid"] else 0)
+            | (_GYRO if wheels["GyroValid"] else 0)
+        )
         return Measurements(
             steering_angle_deg=float(driver["SteeringAngle"]),
             turn_in_place=bool(driver["TurnInPlace"]),
@@ -195,16 +265,15 @@ class Codec:
             wheel_right_rad_s=float(wheels["WheelSpeedRight"]),
             engine_rad_s=float(wheels["EngineSpeed"]),
             yaw_rate_rad_s=float(gyro["YawRate"]),
-            sensor_ok=int(ok),
+            sensor_ok=ok,
         )
 
     @staticmethod
     def command(values: dict[str, float]) -> Command:
-        fault = int(values["Fault"])
         return Command(
             pump_h=float(values["PumpCommand"]),
             gearbox_brake=bool(values["GearboxBrake"]),
-            mode=Mode(int(values["Mode"])),
-            fault=Fault.from_code(fault) or Fault.NONE,
+            mode=_MODES.get(int(values["Mode"]), Mode.STRAIGHT),
+            fault=_FAULTS.get(int(values["Fault"]), Fault.NONE),
             curvature_req_1_m=float(values["CurvatureReq"]),
         )

@@ -57,10 +57,12 @@ def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float]:
     return _percentiles_us(samples)
 
 
-def bench_can(steps: int) -> tuple[float, float]:
+def bench_can(steps: int) -> tuple[float, float, float]:
     """Median and p99 (us) of one tick's CAN traffic on python-can's virtual bus, both ends in
     this thread: encode + send the three sensor frames, receive + check + decode them on the
-    ECU's bus, encode + send the command, receive + check + decode it on the simulator's."""
+    ECU's bus, encode + send the command, receive + check + decode it on the simulator's; and
+    the median of the same four frames through the bus alone (prebuilt, no codec), timed in
+    alternate ticks of the same run so that the machine's drift falls on both alike."""
     codec = Codec()
     sim_bus = can.Bus(interface="virtual", channel="hstv-bench")
     ecu_bus = can.Bus(interface="virtual", channel="hstv-bench")
@@ -75,7 +77,10 @@ def bench_can(steps: int) -> tuple[float, float]:
         yaw_rate_rad_s=0.12,
     )
     command = Command(pump_h=0.21, mode=Mode.TRN_DEFAULT, curvature_req_1_m=0.02)
+    raw_sensors = codec.encode_measurements(m, 0)
+    raw_command = codec.encode_command(command, 0, 0)
     samples = np.empty(steps, dtype=np.int64)
+    raw = np.empty(steps, dtype=np.int64)
     clock = time.perf_counter_ns
     try:
         for k in range(steps):
@@ -95,10 +100,19 @@ def bench_can(steps: int) -> tuple[float, float]:
             assert reply is not None
             codec.command(reply[1])
             samples[k] = clock() - t0
+            t0 = clock()
+            for frame in raw_sensors:
+                sim_bus.send(frame)
+            for _ in range(3):
+                assert ecu_bus.recv(1.0) is not None
+            ecu_bus.send(raw_command)
+            assert sim_bus.recv(1.0) is not None
+            raw[k] = clock() - t0
     finally:
         sim_bus.shutdown()
         ecu_bus.shutdown()
-    return _percentiles_us(samples[steps // 10 :])
+    med, p99 = _percentiles_us(samples[steps // 10 :])
+    return med, p99, _percentiles_us(raw[steps // 10 :])[0]
 
 
 STIFF_SCENARIOS = ("bang-bang-steer", "pivot-breakaway", "reverse-at-speed", "brake-full-pump")
@@ -173,7 +187,7 @@ def bench_plant(
     )
     rhs_us = bench_rhs(params)
     ctrl_med, ctrl_p99 = bench_controller(params, steps)
-    can_med, can_p99 = bench_can(max(steps // 4, 100))
+    can_med, can_p99, can_raw = bench_can(max(steps // 4, 100))
     med, p99 = _percentiles_us(advance)
     med_out, p99_out = _percentiles_us(with_outputs)
     return {
@@ -193,6 +207,8 @@ def bench_plant(
         "controller_step_us_p99": round(ctrl_p99, 2),
         "can_tick_us_median": round(can_med, 2),
         "can_tick_us_p99": round(can_p99, 2),
+        "can_raw_roundtrip_us_median": round(can_raw, 2),
+        "can_tick_over_raw_ratio": round(can_med / can_raw, 2),
         "realtime_factor": round(scenario.duration_s / batch_wall, 1),
         "batch_scenario": scenario.name,
         "batch_wall_s": round(batch_wall, 4),
