@@ -45,9 +45,14 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
         "plant_tick_rhs_evals_p99_stiff",
         "plant_step_us_median",
         "controller_step_us_median",
+        "can_tick_us_median",
+        "can_raw_roundtrip_us_median",
         "realtime_factor",
     ):
         assert out[key] > 0, key
+    assert out["can_tick_over_raw_ratio"] == pytest.approx(
+        out["can_tick_us_median"] / out["can_raw_roundtrip_us_median"], rel=0.01
+    )
     assert out["plant_tick_rhs_evals_median"] == pytest.approx(
         out["plant_tick_us_median"] / out["rhs_eval_us_median"], rel=0.01
     )
