@@ -24,8 +24,8 @@ _HINTS = {
     "ixxat": "the IXXAT VCI driver",
     "gs_usb": "pyusb and libusb (pip install gs_usb)",
     "slcan": "pyserial and the adapter's serial port (e.g. /dev/ttyACM0)",
-    "remote": "python-can-remote and a server bound to loopback: python -m can_remote "
-    "-i <interface> -c <channel> -H 127.0.0.1 (docs/bench.md: it has no authentication)",
+    "remote": "a python-can-remote server at that address: `hstv-hil bus serve` (loopback; "
+    "docs/bench.md, no authentication)",
     "virtual": "nothing (python-can's in-process virtual bus)",
     "socketcand": "a socketcand daemon; channel as CHANNEL@HOST:PORT (default localhost:29536)",
 }

@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from hstv_hil.canbus.codec import COMMAND, SENSOR_MESSAGES, Codec, RxCounters
 from hstv_hil.config import ConfigError
+from hstv_hil.signals import Fault
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -118,7 +119,8 @@ def read_bus_log(path: Path) -> DecodedLog:
         if row is None:
             continue
         if "mode" in sets[row]:
-            excess += 1
+            # the ECU's safe mode repeats its command while no set comes: not excess
+            excess += int(values["Fault"]) != Fault.SENSOR_FRAMES_TIMEOUT
             continue
         sets[row].update(_channels(values), answer_ms=(msg.timestamp - sets[row]["t_wall"]) * 1e3)
     if not sets:

@@ -4,11 +4,80 @@ from __future__ import annotations
 
 from typing import Any
 
-from hstv_hil.canbus.codec import load_database
+from hstv_hil.canbus.bus import BITRATES
+from hstv_hil.canbus.codec import COMMAND, DRIVER, GYRO, SENSOR_MESSAGES, WHEELS, load_database
+from hstv_hil.canbus.nodes import ECU_TIMEOUT_CYCLES, UNPAIRED_TICKS, LinkPolicy
+from hstv_hil.signals import Fault
 
 
 def _fmt(v: Any) -> str:
     return "" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _protocol() -> list[str]:
+    p = LinkPolicy()
+    gear = next(s for s in load_database().get_message_by_name(DRIVER).signals if s.name == "Gear")
+    rates = ", ".join(f"{b // 1000} k" for b in BITRATES)
+    return [
+        "",
+        "## The protocol",
+        "",
+        f"**Sensor set.** Each 10 ms tick the simulator sends {', '.join(SENSOR_MESSAGES)}, in",
+        "that order, all three with the same alive counter: that counter names the set. A set",
+        f"is complete when all three have arrived with the same counter; {GYRO} is always sent,",
+        f"also without a gyro or with an invalid one (then YawRate = 0 and {WHEELS}.GyroValid",
+        "= 0; likewise each wheel or engine speed is 0 with its Valid bit 0 when invalid).",
+        "",
+        f"**Answer.** The ECU answers each complete set with exactly one {COMMAND}, its",
+        "SensorCounter = the set's counter (the echo). More than one answer to a set is counted",
+        "(`excess_commands`) and named once; the first is applied.",
+        "",
+        "**Counters.** Each message has its own alive counter, +1 (mod 16) per frame. A",
+        "receiver rejects a frame whose counter repeats the previous one of that message (a",
+        "frozen sender: `counter_repeats`) and accepts but counts one that skips",
+        "(`counter_jumps`: frames lost in between). Wrong checksum or length: rejected and",
+        "counted.",
+        "",
+        "**Age, late, stale (the simulator's side).** A command's age is the number of ticks",
+        "since the set it answers was sent. The best possible is 0 in lock-step and 1",
+        "free-running (the simulator takes what arrived before it sends the next set). Older",
+        f"than that is *late* (`late_ticks`). At {p.stale_ticks} ticks it is *stale*",
+        f"(`stale_ticks`, `--stale-ticks`): the fallback applies, `{p.fallback}` by default:",
+        f"the stale command is held until {p.zero_after_ticks} ticks old, then the swashplate",
+        "command goes to 0 (`--fallback zero`: at once). A tick with no ECU command applied (none",
+        "yet, or h set to 0) is *link-down*; `hil` fails its verdict (exit 1) when no ECU",
+        "answered or more than `--max-link-loss` (1 %) of the ticks were link-down. The record",
+        "says for each tick: `link_ok`, `command_age_ticks`, `command_source` (0 in-process,",
+        "1 ecu, 2 fallback); `mode` and `fault` are as last received, `pump_h_cmd` as applied.",
+        "",
+        "**Deadlines.** Free-running, an answer must arrive within the tick (10 ms) to be",
+        f"applied at age 1. In lock-step each tick waits up to {p.answer_timeout_s:g} s",
+        "(`--answer-timeout`) for the answer to its own set while the link is up, and only",
+        "half a tick (5 ms) once a tick went unanswered, so that a silent ECU cannot stall",
+        "simulated time; the ticks go on (the record stays contiguous, 10 ms apart) with the",
+        "fallback applied. An ECU whose answers keep coming but never echo the set just sent",
+        f"is named after {UNPAIRED_TICKS} such ticks.",
+        "",
+        "**Lock-step pacing.** `hil --lockstep` is paced on the wall clock at 100 Hz and waits",
+        "each tick for the answer: a slow answer delays the tick (the lateness says by how",
+        "much), it is not counted late. `run --controller virtual-ecu` (the software ECU, CI)",
+        "runs lock-step as fast as the two threads allow.",
+        "",
+        f"**The ECU's safe mode** (the software ECU, `hstv-hil ecu`): {ECU_TIMEOUT_CYCLES} cycles",
+        f"({ECU_TIMEOUT_CYCLES * 10} ms) without a",
+        f"complete set put it in trn_emergency with fault {Fault.SENSOR_FRAMES_TIMEOUT.label}",
+        "and h = 0. It keeps sending that command every 10 ms while no set arrives (echoing",
+        "the last set's counter: the simulator does not count these as excess), and leaves",
+        "the safe mode only when sets are back and the steering wheel is in neutral.",
+        "",
+        f"**Ranges.** Gear: {gear.minimum:g} (reverse) .. {gear.maximum:g}, 0 = neutral; a",
+        "vehicle file has up to 7 forward gears, and a gear beyond the",
+        f"ECU's calibration is fault {Fault.GEAR_UNKNOWN.label} (code",
+        f"{int(Fault.GEAR_UNKNOWN)}). Every other signal's range is in the tables below; the",
+        "sender clips to it.",
+        "",
+        f"**Bitrates.** {rates} bit/s (`--bitrate`); the DBC's default below.",
+    ]
 
 
 def interface_markdown() -> str:
@@ -27,10 +96,10 @@ def interface_markdown() -> str:
         "selectable), 29-bit identifiers, J1939 Proprietary-B PGNs, priority 6.",
         "",
         "Every message is sent every 10 ms and carries an alive counter and a checksum (see",
-        "their signal comments). A receiver rejects a frame with a wrong checksum or length and",
-        "counts a counter that did not advance by one; 3 cycles (30 ms) without a valid frame is",
-        "a timeout: the simulator returns the swashplate to zero, the ECU enters its safe mode.",
+        "their signal comments). The rules both ends follow are in [The protocol](#the-protocol)",
+        "below; the figures there come from the link's own constants.",
     ]
+    lines += _protocol()
     lines += ["", "## Nodes", "", "| node | role |", "| --- | --- |"]
     lines += [f"| {n.name} | {n.comment} |" for n in db.nodes]
     lines += [

@@ -49,6 +49,7 @@ from hstv_hil.signals import (
     Mode,
 )
 
+ECU_TIMEOUT_CYCLES = 3  # the software ECU: cycles without a complete set before its safe mode
 UNPAIRED_TICKS = 3  # lock-step: ticks of answers that echo no set sent before it is named
 FALLBACKS = ("hold", "zero")
 
@@ -383,7 +384,7 @@ class EcuNode:
         controller: CommandSource,
         wheel_turned: Callable[[float], bool],
         *,
-        timeout_cycles: int | None = 3,
+        timeout_cycles: int | None = ECU_TIMEOUT_CYCLES,
         codec: Codec | None = None,
         answer_delay_s: float = 0.0,
     ) -> None:

@@ -289,7 +289,7 @@ def _progress_line(session: Session) -> None:
 
 def cmd_ecu(args: argparse.Namespace) -> int:
     from hstv_hil.canbus.bus import open_bus
-    from hstv_hil.canbus.nodes import EcuNode
+    from hstv_hil.canbus.nodes import ECU_TIMEOUT_CYCLES, EcuNode
 
     config, cal = load_controller(args.controller_config)
     if args.calibration:
@@ -300,7 +300,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         bus,
         Controller(config, cal),
         config.law.is_turned,
-        timeout_cycles=None if args.no_timeout else 3,
+        timeout_cycles=None if args.no_timeout else ECU_TIMEOUT_CYCLES,
         answer_delay_s=args.answer_delay_ms / 1000.0,
     )
     print(

@@ -15,7 +15,13 @@ import can
 from hstv_hil.canbus.bus import BusConfig, open_bus
 from hstv_hil.canbus.buslog import BusLog
 from hstv_hil.canbus.inject import InjectRule
-from hstv_hil.canbus.nodes import CanLink, EcuNode, LinkPolicy, start_ecu_thread
+from hstv_hil.canbus.nodes import (
+    ECU_TIMEOUT_CYCLES,
+    CanLink,
+    EcuNode,
+    LinkPolicy,
+    start_ecu_thread,
+)
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
 from hstv_hil.realtime import LINKS
@@ -75,7 +81,7 @@ def open_link(
             ecu_bus,
             controller,
             controller.config.law.is_turned,
-            timeout_cycles=3 if ecu_timeout else None,
+            timeout_cycles=ECU_TIMEOUT_CYCLES if ecu_timeout else None,
         )
         thread = start_ecu_thread(ecu)
 
