@@ -109,9 +109,12 @@ def test_the_controller_link_switches_while_running(window: MainWindow, qtbot: Q
     qtbot.waitUntil(lambda: session.seq > seq + 50, timeout=5000)
     can_stats = session.link_stats["simulator"]  # type: ignore[union-attr]
     assert can_stats["frames_received"] > 50 and can_stats["link_down_ticks"] == 0
+    link_row = window.instruments.values["link"]
+    qtbot.waitUntil(lambda: link_row.text() == "ecu, 0 ticks old", timeout=5000)
     window.law_box.setCurrentText("progressive")
     window.link_box.setCurrentText("in-process")
     qtbot.waitUntil(lambda: session.link_stats == {}, timeout=5000)  # type: ignore[union-attr]
+    qtbot.waitUntil(lambda: link_row.text() == "in-process", timeout=5000)
     seq = session.seq
     qtbot.waitUntil(lambda: session.seq > seq + 50, timeout=5000)
     events = session.drain_events()

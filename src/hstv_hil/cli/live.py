@@ -440,7 +440,9 @@ def _link_line(col: Mapping[str, np.ndarray]) -> str:
 
     source = col["command_source"].astype(int)
     shares = ", ".join(
-        f"{o.label} {np.count_nonzero(source == o)}" for o in CommandOrigin if np.any(source == o)
+        f"{o.label.replace('_', '-')} {np.count_nonzero(source == o)}"
+        for o in CommandOrigin
+        if np.any(source == o)
     )
     age = col["command_age_ticks"]
     worst = f"{np.nanmax(age):.0f}" if np.any(np.isfinite(age)) else "-"

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 import pyqtgraph as pg
 from PySide6 import QtWidgets
 
 from hstv_hil.realtime.telemetry import COLUMN
-from hstv_hil.signals import Fault, Mode
+from hstv_hil.signals import CommandOrigin, Fault, Mode
 from hstv_hil.verify.plots import MODE_COLOURS  # one colour per mode, in plots and window
 
 GEARS = {-1: "R", 0: "N"}
@@ -30,6 +32,7 @@ class Instruments(QtWidgets.QFrame):
             ("h", "pump h"),
             ("pressure", "lines"),
             ("curvature", "k req / act"),
+            ("link", "command"),
         )
         for i, (key, title) in enumerate(rows):
             name = QtWidgets.QLabel(title)
@@ -68,6 +71,21 @@ class Instruments(QtWidgets.QFrame):
         v["curvature"].setText(
             f"{row[c['curvature_req_1_m']]:+.4f} / {row[c['curvature_actual_1_m']]:+.4f} 1/m"
         )
+        v["link"].setText(link_text(row))
+        v["link"].setStyleSheet(
+            "font-size: 13px; font-weight: bold;"
+            + ("" if row[c["link_ok"]] else " color: #c0392b;")
+        )
+
+
+def link_text(row: npt.NDArray[np.float64]) -> str:
+    """Where the applied command came from: 'in-process', 'ecu, 0 ticks old', 'fallback,
+    7 ticks old' (a stale ECU command held or replaced by h = 0), 'fallback, none yet'."""
+    origin = CommandOrigin(int(row[COLUMN["command_source"]]))
+    if origin is CommandOrigin.IN_PROCESS:
+        return "in-process"
+    age = row[COLUMN["command_age_ticks"]]
+    return f"{origin.label}, " + ("none yet" if math.isnan(age) else f"{age:.0f} ticks old")
 
 
 class ScrollingPlots(pg.GraphicsLayoutWidget):

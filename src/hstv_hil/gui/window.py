@@ -12,7 +12,6 @@ Backspace reset.
 from __future__ import annotations
 
 import datetime
-import math
 import time
 from pathlib import Path
 
@@ -37,7 +36,6 @@ from hstv_hil.realtime.process import ProcessSession, SessionSpec
 from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.timetable import DriverTimeline
-from hstv_hil.signals import CommandOrigin
 
 REDRAW_HZ = 60
 STEER_RATE_DEG_S = 90.0  # keyboard steering
@@ -436,15 +434,8 @@ class MainWindow(QtWidgets.QMainWindow):
         rec = ", recording" if s.recording else ""
         if self.joystick is not None:
             rec += f" | wheel: {self.joystick.name or 'none (keyboard)'}"
-        link = self.link_kind
-        if self._n and link != "in-process":
-            row = self._buf[self._n - 1]
-            origin = CommandOrigin(int(row[COLUMN["command_source"]])).label
-            age = row[COLUMN["command_age_ticks"]]
-            link += f" {'ok' if row[COLUMN['link_ok']] else 'DOWN'} ({origin}"
-            link += ")" if math.isnan(age) else f", age {age:.0f} ticks)"
         self.status.setText(
-            f"{state}{rec} | link {link} | lateness p99 {lat.lateness_us_p99:.0f} us"
+            f"{state}{rec} | link {self.link_kind} | lateness p99 {lat.lateness_us_p99:.0f} us"
             f" | overruns {lat.overruns}"
         )
         if self._events:
