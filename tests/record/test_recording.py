@@ -13,8 +13,8 @@ import can
 import numpy as np
 import pytest
 from asammdf import MDF
-from asammdf.blocks.utils import MdfException
 
+from hstv_hil.config import ConfigError
 from hstv_hil.record import ChannelSpec, open_writer
 from hstv_hil.record.reader import read_recording
 
@@ -68,7 +68,6 @@ def test_mf4_holds_exactly_the_flushed_rows_whatever_follows(tmp_path: Path) -> 
 
 
 def test_unknown_recording_format_is_one_clear_error(tmp_path: Path) -> None:
-    from hstv_hil.config import ConfigError
 
     with pytest.raises(ConfigError, match=r"run\.txt: unknown recording format '\.txt'"):
         open_writer(tmp_path / "run.txt", CHANNELS, META)
@@ -86,11 +85,10 @@ def _flushed_time(path: Path) -> float:
     if not path.exists() or path.stat().st_size < 64:
         return 0.0
     try:
-        with MDF(path) as mdf:
-            t = mdf.get("vx_m_s").timestamps
-    except MdfException:
+        t = read_recording(path).columns.get("t_s")  # silences a half-read file's __del__
+    except ConfigError:
         return 0.0
-    return float(t[-1]) if len(t) else 0.0
+    return float(t[-1]) if t is not None and len(t) else 0.0
 
 
 def test_a_recording_killed_mid_run_opens_with_every_tick_up_to_the_last_flush(
