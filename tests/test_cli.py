@@ -50,6 +50,9 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
         "realtime_factor",
     ):
         assert out[key] > 0, key
+    assert out["sil_over_python_step_ratio"] == pytest.approx(
+        out["sil_controller_step_us_median"] / out["controller_step_us_median"], rel=0.01
+    )
     assert out["can_tick_over_raw_ratio"] == pytest.approx(
         out["can_tick_us_median"] / out["can_raw_roundtrip_us_median"], rel=0.01
     )

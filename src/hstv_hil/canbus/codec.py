@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.resources
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -135,9 +136,13 @@ class Packer:
     def frame(self, values: dict[str, float], counter: int) -> can.Message:
         """The frame of these values (each clipped to its signal's range), alive counter and
         checksum included."""
+        return self.frame_of([values[f[0]] for f in self._encoded], counter)
+
+    def frame_of(self, values: Sequence[float], counter: int) -> can.Message:
+        """``frame`` with the values in the DBC's signal order (Counter, Checksum left out):
+        the hot path, no dictionary."""
         word = (counter & 0xF) << COUNTER_BIT
-        for name, start, mask, scale, offset, lo, hi in self._encoded:
-            v = values[name]
+        for v, (_, start, mask, scale, offset, lo, hi) in zip(values, self._encoded, strict=True):
             raw = round((v - offset) / scale) if scale != 1 or offset else round(v)
             raw = lo if raw < lo else hi if raw > hi else raw
             word |= (raw & mask) << start
@@ -182,42 +187,41 @@ class Codec:
         we_ok = valid(m.engine_rad_s, _ENGINE)
         yaw_ok = valid(m.yaw_rate_rad_s, _GYRO)
         packers = self._by_name
-        return [
-            packers[DRIVER].frame(
-                {
-                    "SteeringAngle": m.steering_angle_deg,
-                    "Accelerator": m.accelerator,
-                    "Gear": gear_number(m.gear),
-                    "TurnInPlace": 1 if m.turn_in_place else 0,
-                },
+        return [  # the values in the DBC's signal order
+            packers[DRIVER].frame_of(
+                (
+                    m.steering_angle_deg,
+                    m.accelerator,
+                    gear_number(m.gear),
+                    1 if m.turn_in_place else 0,
+                ),
                 counter,
             ),
-            packers[WHEELS].frame(
-                {
-                    "WheelSpeedLeft": m.wheel_left_rad_s if wl_ok else 0.0,
-                    "WheelSpeedRight": m.wheel_right_rad_s if wr_ok else 0.0,
-                    "EngineSpeed": m.engine_rad_s if we_ok else 0.0,
-                    "WheelLeftValid": wl_ok,
-                    "WheelRightValid": wr_ok,
-                    "EngineValid": we_ok,
-                    "GyroValid": yaw_ok,
-                },
+            packers[WHEELS].frame_of(
+                (
+                    m.wheel_left_rad_s if wl_ok else 0.0,
+                    m.wheel_right_rad_s if wr_ok else 0.0,
+                    m.engine_rad_s if we_ok else 0.0,
+                    wl_ok,
+                    wr_ok,
+                    we_ok,
+                    yaw_ok,
+                ),
                 counter,
             ),
-            packers[GYRO].frame({"YawRate": m.yaw_rate_rad_s if yaw_ok else 0.0}, counter),
+            packers[GYRO].frame_of((m.yaw_rate_rad_s if yaw_ok else 0.0,), counter),
         ]
 
     def encode_command(self, c: Command, counter: int, sensor_counter: int) -> can.Message:
-        return self._frame(
-            COMMAND,
-            {
-                "PumpCommand": c.pump_h,
-                "CurvatureReq": c.curvature_req_1_m,
-                "GearboxBrake": int(c.gearbox_brake),
-                "Mode": int(c.mode),
-                "Fault": int(c.fault),
-                "SensorCounter": sensor_counter & 0xF,
-            },
+        return self._by_name[COMMAND].frame_of(
+            (
+                c.pump_h,
+                c.curvature_req_1_m,
+                1 if c.gearbox_brake else 0,
+                int(c.mode),
+                int(c.fault),
+                sensor_counter & 0xF,
+            ),
             counter,
         )
 

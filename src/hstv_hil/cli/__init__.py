@@ -24,6 +24,10 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "stage2": batch.cmd_verify_stage2,
             "curvature": batch.cmd_verify_curvature,
         }[args.stage]
+    if args.command == "firmware":
+        from hstv_hil.cli import firmware
+
+        return {"build": firmware.cmd_build, "export": firmware.cmd_export}[args.firmware_command]
     if args.command == "race":
         from hstv_hil.cli import race
 

@@ -27,6 +27,7 @@ from hstv_hil.signals import Mode
 if TYPE_CHECKING:
     from hstv_hil.canbus.bus import BusConfig
     from hstv_hil.canbus.nodes import LinkPolicy
+    from hstv_hil.firmware.sil import SilEcuNode
     from hstv_hil.realtime.clock import PacingConfig
     from hstv_hil.realtime.links import Link
     from hstv_hil.realtime.session import Session, SessionEvent
@@ -120,7 +121,16 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
         inject="; ".join(args.inject),
     )
     link = open_link(
-        link_kind, controller, bus=bus, lockstep=lockstep, inject=rules, log=args.log, policy=policy
+        link_kind,
+        controller,
+        bus=bus,
+        lockstep=lockstep,
+        inject=rules,
+        log=args.log,
+        policy=policy,
+        # the software ECU's sensor timeout runs on the wall clock: a lock-step simulator is
+        # not bound to it (a slow tick is not a lost frame)
+        ecu_timeout=realtime,
     )
     try:
         script = scenario.driver_timeline(vehicle)
@@ -294,17 +304,28 @@ def cmd_ecu(args: argparse.Namespace) -> int:
     config, cal = load_controller(args.controller_config)
     if args.calibration:
         cal = load_calibration(args.calibration)
+    if args.answer_delay_ms < 0 or (args.seconds is not None and args.seconds < 0):
+        raise ConfigError("--answer-delay-ms and --seconds: must be >= 0")
     bus_config = _bus_config(args)
-    bus = open_bus(bus_config)
-    node = EcuNode(
-        bus,
-        Controller(config, cal),
-        config.law.is_turned,
-        timeout_cycles=None if args.no_timeout else ECU_TIMEOUT_CYCLES,
-        answer_delay_s=args.answer_delay_ms / 1000.0,
-    )
+    node: EcuNode | SilEcuNode
+    if args.sil:
+        from hstv_hil.firmware.sil import SilEcuNode
+
+        if args.answer_delay_ms:
+            raise ConfigError("--answer-delay-ms is the Python ECU's: not with --sil")
+        node = SilEcuNode(open_bus(bus_config), config, cal, timeout=not args.no_timeout)
+    else:
+        node = EcuNode(
+            open_bus(bus_config),
+            Controller(config, cal),
+            config.law.is_turned,
+            timeout_cycles=None if args.no_timeout else ECU_TIMEOUT_CYCLES,
+            answer_delay_s=args.answer_delay_ms / 1000.0,
+        )
+    bus = node.bus
     print(
-        f"software ECU ({config.name or args.controller_config}) on {bus_config.interface} "
+        f"software ECU ({config.name or args.controller_config}{', C' if args.sil else ''}) on "
+        f"{bus_config.interface} "
         f"{bus_config.channel}; Ctrl-C stops",
         file=sys.stderr,
         flush=True,

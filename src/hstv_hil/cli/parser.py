@@ -94,7 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=LINKS,
         default="in-process",
         help="in-process (a direct call), virtual-ecu (the software ECU behind python-can's "
-        "virtual bus, frames only), can (whatever ECU answers on --interface/--channel)",
+        "virtual bus, frames only), sil (the same with the C ECU task), can (whatever ECU "
+        "answers on --interface/--channel)",
     )
     session_options(run)
 
@@ -120,12 +121,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ecu.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
     ecu.add_argument(
+        "--sil", action="store_true", help="run the C ECU task (hstv-hil firmware) instead"
+    )
+    ecu.add_argument(
         "--answer-delay-ms",
         type=float,
         default=0.0,
         help="hold each answer back this long: a slow ECU, to try the simulator's stale-command "
         "handling (0)",
     )
+
+    fw = sub.add_parser("firmware", help="the controller in C: host build (SIL), ECU export")
+    fw_sub = fw.add_subparsers(dest="firmware_command", required=True, metavar="WHAT")
+    fw_sub.add_parser(
+        "build", help="compile the C core for this host (cffi and the system C compiler)"
+    )
+    exp = fw_sub.add_parser(
+        "export",
+        help="write the C core, the generated CAN codec and calibration header, and a sample "
+        "10 ms task for an ECU project",
+    )
+    exp.add_argument("directory", type=Path)
+    exp.add_argument("--vehicle", default="hstv-18t", help="whose calibration (hstv-18t)")
+    controller_options(exp)
 
     bus = sub.add_parser("bus", help="a CAN bus shared by several processes")
     bus_sub = bus.add_subparsers(dest="bus_command", required=True, metavar="WHAT")

@@ -12,6 +12,7 @@ integrator is protected against wind-up by conditional integration and a bound.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from hstv_hil.config import build, read_toml, resolve, spec
@@ -252,14 +253,18 @@ class Controller:
         return modelled_curvature(m, self.cal, self._s.correction)
 
     def _gain(self, engine_rad_s: float) -> float:
-        w = max(engine_rad_s, self.config.speed_loop.min_engine_rad_s)
+        # the floor first: max() keeps it when the engine speed is not a number (a missing
+        # signal before the fault is debounced)
+        w = max(self.config.speed_loop.min_engine_rad_s, engine_rad_s)
         return self.cal.speed_difference_per_h(w)
 
     def _limit(self, h_target: float) -> float:
-        """Rate-limit and clip h; returns the h sent."""
+        """Rate-limit and clip h; returns the h sent. A target that is not a number (a
+        missing signal before its fault is debounced) holds h where it is."""
         step = self.config.speed_loop.h_rate_limit_per_s * TASK_PERIOD_S
         s = self._s
-        s.h = min(max(h_target, s.h - step, -1.0), s.h + step, 1.0)
+        if math.isfinite(h_target):
+            s.h = min(max(h_target, s.h - step, -1.0), s.h + step, 1.0)
         return s.h
 
     def _pi(self, error_rad_s: float, h_ff: float, engine_rad_s: float) -> float:
@@ -275,7 +280,7 @@ class Controller:
         pushing_out = (h_wanted > upper and error_rad_s > 0.0) or (
             h_wanted < lower and error_rad_s < 0.0
         )
-        if not pushing_out:
+        if not pushing_out and math.isfinite(error_rad_s):  # NaN must not enter the integral
             limit = p.integral_limit * gain
             i = s.integral_rad_s + TASK_PERIOD_S * p.integral_gain_1_s * error_rad_s
             s.integral_rad_s = min(max(i, -limit), limit)

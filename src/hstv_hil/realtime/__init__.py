@@ -2,4 +2,4 @@
 
 #: The controller links a Session can close the loop through (realtime/links.py); here, in
 #: the package's light module, so that the command line can offer them without loading CAN.
-LINKS = ("in-process", "virtual-ecu", "can")
+LINKS = ("in-process", "virtual-ecu", "sil", "can")

@@ -1,5 +1,6 @@
 """The controller link a Session runs with: ``in-process``, ``virtual-ecu`` (the software ECU
-on its own thread behind python-can's virtual bus: frames only), or ``can`` (whatever ECU
+on its own thread behind python-can's virtual bus: frames only), ``sil`` (the same with the C
+ECU task, hstv_hil/firmware), or ``can`` (whatever ECU
 answers on a real bus: a TTC 580 behind a CAN-USB adapter, or ``hstv-hil ecu`` elsewhere)."""
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import can
 
@@ -19,8 +21,8 @@ from hstv_hil.canbus.nodes import (
     ECU_TIMEOUT_CYCLES,
     CanLink,
     EcuNode,
+    EcuStats,
     LinkPolicy,
-    start_ecu_thread,
 )
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
@@ -30,6 +32,19 @@ from hstv_hil.signals import CommandSource
 _channel_numbers = itertools.count(1)
 
 
+class EcuLike(Protocol):
+    """What a link needs of an ECU it runs: EcuNode (Python) or SilEcuNode (the C task)."""
+
+    bus: can.BusABC
+
+    @property
+    def safe_mode(self) -> bool: ...
+    @property
+    def stats(self) -> EcuStats: ...
+    def run(self) -> None: ...
+    def stop(self) -> None: ...
+
+
 @dataclass
 class Link:
     """An opened controller link; ``close()`` stops what it started."""
@@ -37,7 +52,7 @@ class Link:
     source: CommandSource
     kind: str
     can_link: CanLink | None = None
-    ecu: EcuNode | None = None
+    ecu: EcuLike | None = None
     bitrate: int = 500_000
     _closers: list[Callable[[], None]] = field(default_factory=list)
 
@@ -73,23 +88,31 @@ def open_link(
     if kind not in LINKS:
         raise ConfigError(f"controller link {kind!r}: must be one of {', '.join(LINKS)}")
     closers: list[Callable[[], None]] = []
-    ecu = None
-    if kind == "virtual-ecu":
+    ecu: EcuLike | None = None
+    if kind in ("virtual-ecu", "sil"):
         channel = f"hstv-virtual-{next(_channel_numbers)}"
         ecu_bus = can.Bus(interface="virtual", channel=channel)
-        ecu = EcuNode(
-            ecu_bus,
-            controller,
-            controller.config.law.is_turned,
-            timeout_cycles=ECU_TIMEOUT_CYCLES if ecu_timeout else None,
-        )
-        thread = start_ecu_thread(ecu)
+        node: EcuLike
+        if kind == "sil":  # the C ECU task: frames decoded and answered in C
+            from hstv_hil.firmware.sil import SilEcuNode
 
-        def stop_ecu(node: EcuNode = ecu, th: threading.Thread = thread) -> None:
-            node.stop()
+            node = SilEcuNode(ecu_bus, controller.config, controller.cal, timeout=ecu_timeout)
+        else:
+            node = EcuNode(
+                ecu_bus,
+                controller,
+                controller.config.law.is_turned,
+                timeout_cycles=ECU_TIMEOUT_CYCLES if ecu_timeout else None,
+            )
+        thread = threading.Thread(target=node.run, name="hstv-ecu", daemon=True)
+        thread.start()
+
+        def stop_ecu(ecu_node: EcuLike = node, th: threading.Thread = thread) -> None:
+            ecu_node.stop()
             th.join()
-            node.bus.shutdown()
+            ecu_node.bus.shutdown()
 
+        ecu = node
         closers.append(stop_ecu)
         bus = BusConfig(interface="virtual", channel=channel)
     plant_bus = open_bus(bus or BusConfig())

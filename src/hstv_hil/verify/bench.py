@@ -12,7 +12,9 @@ import numpy as np
 
 from hstv_hil.canbus.codec import DRIVER, GYRO, WHEELS, Codec, RxCounters
 from hstv_hil.closedloop import ClosedLoop, controller_on, driver_at, run_open_loop
-from hstv_hil.control.controller import Controller
+from hstv_hil.config import ConfigError
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.model import _kernels
 from hstv_hil.model.params import VehicleParams, pack, to_kernel
 from hstv_hil.model.plant import (
@@ -25,7 +27,7 @@ from hstv_hil.model.plant import (
 )
 from hstv_hil.model.state import N_INPUT, T, U
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, load_scenario
-from hstv_hil.signals import Command, Measurements, Mode
+from hstv_hil.signals import Command, CommandSource, Measurements, Mode
 
 
 def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
@@ -33,9 +35,12 @@ def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
     return float(np.median(us)), float(np.percentile(us, 99))
 
 
-def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float]:
+def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float, float | None]:
     """Median and p99 of ``Controller.step`` (us), replaying the measurements of a closed-loop
-    S-manoeuvre (turning, straight and transitions, the paper's law with curvature feedback)."""
+    S-manoeuvre (turning, straight and transitions, the paper's law with curvature feedback);
+    and the median of the C core's step on the same measurements through its Python call
+    (``SilController.step``: struct in, Command out), in alternate steps of the same run
+    (None where no C compiler builds it)."""
     config, cal = controller_on(params, "curvature-feedback")
     scenario = load_scenario("s-manoeuvre-steering")
     loop = ClosedLoop(params, Controller(config, cal))
@@ -43,18 +48,36 @@ def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float]:
     timeline = scenario.driver_timeline(params)
     recorded = [loop.tick(driver_at(timeline, i))[0] for i in range(timeline.t_s.shape[0])]
     controller = Controller(config, cal)
+    sil = _sil_controller(config, cal)
     samples = np.empty(steps, dtype=np.int64)
+    sil_samples = np.empty(steps, dtype=np.int64)
     clock = time.perf_counter_ns
     n = len(recorded)
     for k in range(steps):
         if k % n == 0:
             controller.reset()
+            if sil is not None:
+                sil.reset()
         m = recorded[k % n]
         t = (k % n) * CONTROL_TICK_S
         t0 = clock()
         controller.step(m, t)
         samples[k] = clock() - t0
-    return _percentiles_us(samples)
+        if sil is not None:
+            t0 = clock()
+            sil.step(m, t)
+            sil_samples[k] = clock() - t0
+    med, p99 = _percentiles_us(samples)
+    return med, p99, (_percentiles_us(sil_samples)[0] if sil is not None else None)
+
+
+def _sil_controller(config: ControllerConfig, cal: Calibration) -> CommandSource | None:
+    try:
+        from hstv_hil.firmware.sil import SilController
+
+        return SilController(config, cal)
+    except ConfigError:  # no C compiler here
+        return None
 
 
 def bench_can(steps: int) -> tuple[float, float, float]:
@@ -139,7 +162,7 @@ def bench_rhs(params: VehicleParams, repeats: int = 20000) -> float:
 
 def bench_plant(
     params: VehicleParams, scenario: Scenario, steps: int = 20000, warmup: int = 2000
-) -> dict[str, float | int | str]:
+) -> dict[str, float | int | str | None]:
     """Time ``Plant.advance`` (the kernel tick as the loop calls it) and ``Plant.step``
     (with its outputs object) one call at a time, turning at 30 km/h in the gear for it; count
     the derivative evaluations per tick on the scenario and on the stiff scenarios."""
@@ -186,7 +209,7 @@ def bench_plant(
         [run_open_loop(params, load_scenario(n)).stats[:, T.RHS_EVALS] for n in STIFF_SCENARIOS]
     )
     rhs_us = bench_rhs(params)
-    ctrl_med, ctrl_p99 = bench_controller(params, steps)
+    ctrl_med, ctrl_p99, sil_med = bench_controller(params, steps)
     can_med, can_p99, can_raw = bench_can(max(steps // 4, 100))
     med, p99 = _percentiles_us(advance)
     med_out, p99_out = _percentiles_us(with_outputs)
@@ -205,6 +228,8 @@ def bench_plant(
         "plant_step_with_outputs_us_p99": round(p99_out, 2),
         "controller_step_us_median": round(ctrl_med, 2),
         "controller_step_us_p99": round(ctrl_p99, 2),
+        "sil_controller_step_us_median": None if sil_med is None else round(sil_med, 2),
+        "sil_over_python_step_ratio": None if sil_med is None else round(sil_med / ctrl_med, 3),
         "can_tick_us_median": round(can_med, 2),
         "can_tick_us_p99": round(can_p99, 2),
         "can_raw_roundtrip_us_median": round(can_raw, 2),

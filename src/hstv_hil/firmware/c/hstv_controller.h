@@ -1,0 +1,105 @@
+/* The curvilinear-motion controller of hstv-hil (src/hstv_hil/control/) in portable C99.
+ *
+ * One state struct, no heap, no recursion, no globals, no platform calls: call
+ * hstv_controller_init() once with the calibration and the controller configuration, then
+ * hstv_controller_step() every 10 ms with the measurements; it returns the command.
+ * docs/ecu.md maps every function here to its Python original, which it follows operation
+ * by operation so that the two agree bit for bit (tests/firmware/test_back_to_back.py).
+ */
+#ifndef HSTV_CONTROLLER_H
+#define HSTV_CONTROLLER_H
+
+#define HSTV_MAX_FORWARD_GEARS 7
+#define HSTV_TASK_PERIOD_S 0.01
+
+/* Modes (the DBC's ECU_Command.Mode) and faults (ECU_Command.Fault). */
+enum hstv_mode { HSTV_STRAIGHT = 0, HSTV_TRN_DEFAULT = 1, HSTV_TRN_B2 = 2, HSTV_TRN_EMERGENCY = 3 };
+enum hstv_fault {
+    HSTV_FAULT_NONE = 0,
+    HSTV_WHEEL_LEFT_MISSING = 1,
+    HSTV_WHEEL_RIGHT_MISSING = 2,
+    HSTV_WHEEL_LEFT_OUT_OF_RANGE = 3,
+    HSTV_WHEEL_RIGHT_OUT_OF_RANGE = 4,
+    HSTV_WHEEL_LEFT_STUCK = 5,
+    HSTV_WHEEL_RIGHT_STUCK = 6,
+    HSTV_WHEEL_SPEEDS_IMPLAUSIBLE = 7,
+    HSTV_ENGINE_MISSING = 8,
+    HSTV_ENGINE_OUT_OF_RANGE = 9,
+    HSTV_SENSOR_FRAMES_TIMEOUT = 10,
+    HSTV_GEAR_UNKNOWN = 11
+};
+/* Validity bits of hstv_measurements_t.sensor_ok (the DBC's *Valid signals). */
+enum { HSTV_OK_WHEEL_LEFT = 1, HSTV_OK_WHEEL_RIGHT = 2, HSTV_OK_ENGINE = 4, HSTV_OK_GYRO = 8 };
+enum hstv_law { HSTV_LAW_LINEAR = 0, HSTV_LAW_PROGRESSIVE = 1, HSTV_LAW_SPEED_LIMITED = 2,
+                HSTV_LAW_HARD_LINK = 3 };
+
+typedef struct {
+    double track_gauge_m, track_base_m, drive_wheel_radius_m, planetary_k, final_drive_ratio;
+    int forward_gears; /* 1 .. HSTV_MAX_FORWARD_GEARS */
+    double forward_ratios[HSTV_MAX_FORWARD_GEARS];
+    double reverse_ratio, pto_ratio, add_ratio, pump_displacement_cm3, motor_displacement_cm3;
+    double pump_volumetric_efficiency, motor_volumetric_efficiency, slip_correction;
+} hstv_calibration_t;
+
+typedef struct {
+    /* law (control/laws.py SteeringLaw) */
+    int law; /* enum hstv_law */
+    double alpha_max_deg, dead_zone_deg, k_max_1_m, centre_to_lock_ratio;
+    double lateral_accel_max_m_s2, hard_link_h_at_lock;
+    /* speed_loop (SpeedDifferenceLoop) */
+    double proportional_gain, integral_gain_1_s, integral_limit, h_rate_limit_per_s;
+    double min_engine_rad_s;
+    /* pivot, emergency */
+    double pivot_speed_limit_m_s, pivot_yaw_rate_max_rad_s, emergency_h_at_lock;
+    /* faults (FaultDetection) */
+    double wheel_speed_max_rad_s, engine_speed_max_rad_s;
+    int debounce_ticks;
+    double stuck_time_s, stuck_other_change_rad_s, implausible_margin, implausible_offset_rad_s;
+    double implausible_time_s, recovery_time_s;
+    /* feedback (CurvatureFeedback) */
+    int feedback_enabled;
+    double fb_integral_gain_1_s, fb_min_speed_m_s, fb_min_curvature_1_m;
+    double fb_adapt_tracking_tolerance, fb_correction_min, fb_correction_max;
+} hstv_config_t;
+
+typedef struct {
+    double steering_angle_deg; /* + = left */
+    int turn_in_place;         /* 0 / 1 */
+    int gear;                  /* -1 R, 0 N, 1 .. n */
+    double accelerator;
+    double wheel_left_rad_s, wheel_right_rad_s, engine_rad_s, yaw_rate_rad_s;
+    unsigned sensor_ok; /* HSTV_OK_* bits */
+} hstv_measurements_t;
+
+typedef struct {
+    double pump_h;
+    int gearbox_brake;
+    int mode;  /* enum hstv_mode */
+    int fault; /* enum hstv_fault */
+    double curvature_req_1_m;
+} hstv_command_t;
+
+typedef struct {
+    double value, since_s, other_at_change;
+} hstv_stuck_t;
+
+typedef struct {
+    hstv_calibration_t cal;
+    hstv_config_t cfg;
+    unsigned long ticks; /* t = ticks * HSTV_TASK_PERIOD_S, as the Python task is called */
+    /* fault monitor */
+    int pending_fault, pending_ticks;
+    hstv_stuck_t stuck[2];
+    int implausible_active;
+    double implausible_since_s, last_fault_s;
+    int any_fault_yet;
+    /* loop */
+    int mode, fault;
+    double h, integral_rad_s, correction, pivot_correction;
+} hstv_controller_t;
+
+void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
+                          const hstv_config_t *cfg);
+hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurements_t *m);
+
+#endif

@@ -1,0 +1,142 @@
+"""The C controller in the loop: ``SilController`` (a ``CommandSource`` calling the compiled
+core with Measurements) and ``SilEcuNode`` (the compiled ECU task on a CAN bus, frames in and
+out)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import can
+
+from hstv_hil.canbus.codec import COMMAND, TICK_S, Codec, gear_number
+from hstv_hil.canbus.nodes import EcuStats
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import ControllerConfig
+from hstv_hil.firmware import build
+from hstv_hil.firmware.cconfig import calibration_fields, config_fields
+from hstv_hil.signals import Command, Fault, Measurements, Mode
+
+COMMAND_ID = Codec().frame_id(COMMAND)
+_MODES = {int(m): m for m in Mode}
+_FAULTS = {int(f): f for f in Fault}
+
+
+def _fill(struct: Any, fields: dict[str, Any]) -> None:
+    for name, value in fields.items():
+        if isinstance(value, list):
+            for i, v in enumerate(value):
+                getattr(struct, name)[i] = v
+        else:
+            setattr(struct, name, value)
+
+
+class SilController:
+    """The C core behind the Python controller's interface: same config, same calibration,
+    same Measurements in, Command out (the time is the core's own tick count, as on the
+    ECU: the caller's ``t`` is not passed down)."""
+
+    def __init__(self, config: ControllerConfig, calibration: Calibration) -> None:
+        module = build.load()
+        self.ffi, self.lib = module.ffi, module.lib
+        self.config, self.cal = config, calibration
+        self.c_calibration = self.ffi.new("hstv_calibration_t *")
+        self.c_config = self.ffi.new("hstv_config_t *")
+        _fill(self.c_calibration, calibration_fields(calibration))
+        _fill(self.c_config, config_fields(config))
+        self._state = self.ffi.new("hstv_controller_t *")
+        self._m = self.ffi.new("hstv_measurements_t *")
+        self.reset()
+
+    def reset(self) -> None:
+        self.lib.hstv_controller_init(self._state, self.c_calibration, self.c_config)
+
+    def step(self, m: Measurements, t: float) -> Command:
+        c = self._m
+        c.steering_angle_deg = m.steering_angle_deg
+        c.turn_in_place = int(m.turn_in_place)
+        c.gear = gear_number(m.gear) if m.gear in ("R", "N") or m.gear.isdigit() else 99
+        c.accelerator = m.accelerator
+        c.wheel_left_rad_s = m.wheel_left_rad_s
+        c.wheel_right_rad_s = m.wheel_right_rad_s
+        c.engine_rad_s = m.engine_rad_s
+        c.yaw_rate_rad_s = m.yaw_rate_rad_s
+        c.sensor_ok = int(m.sensor_ok)
+        out = self.lib.hstv_controller_step(self._state, c)
+        return Command(
+            pump_h=out.pump_h,
+            gearbox_brake=bool(out.gearbox_brake),
+            mode=_MODES[out.mode],
+            fault=_FAULTS[out.fault],
+            curvature_req_1_m=out.curvature_req_1_m,
+        )
+
+
+class SilEcuNode:
+    """The C ECU task (hstv_task.c: the C codec, the checks, the safe mode, the core) behind a
+    python-can bus: Python only moves bytes between the bus and the library. The same
+    ``run`` / ``poll`` / ``stop`` / ``stats`` as ``EcuNode``."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        config: ControllerConfig,
+        calibration: Calibration,
+        *,
+        timeout: bool = True,
+    ) -> None:
+        module = build.load()
+        self.ffi, self.lib = module.ffi, module.lib
+        self.bus = bus
+        self.timeout = timeout
+        self.c_calibration = self.ffi.new("hstv_calibration_t *")
+        self.c_config = self.ffi.new("hstv_config_t *")
+        _fill(self.c_calibration, calibration_fields(calibration))
+        _fill(self.c_config, config_fields(config))
+        self._task = self.ffi.new("hstv_task_t *")
+        self._out = self.ffi.new("hstv_frame_t *")
+        self._stop = threading.Event()
+        self.stats = EcuStats()
+        self.reset()
+
+    def reset(self) -> None:
+        self.lib.hstv_task_init(self._task, self.c_calibration, self.c_config)
+        self._next_period = time.monotonic() + TICK_S
+
+    @property
+    def safe_mode(self) -> bool:
+        return bool(self._task.safe_mode)
+
+    def run(self) -> None:
+        while not self._stop.is_set():
+            self.poll(0.005)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def poll(self, timeout: float) -> None:
+        frame = self.bus.recv(timeout)
+        if frame is not None:
+            self.stats.received += 1
+            data = bytes(frame.data)
+            if self.lib.hstv_task_rx(self._task, frame.arbitration_id, data, len(data), self._out):
+                self.stats.sets += 1
+                self._send()
+        now = time.monotonic()
+        if now >= self._next_period:  # the ECU's own 10 ms period: the timeout's clock
+            self._next_period = max(self._next_period + TICK_S, now)
+            if self.timeout and self.lib.hstv_task_10ms(self._task, self._out):
+                self._send()
+
+    def _send(self) -> None:
+        frame = can.Message(
+            arbitration_id=COMMAND_ID,
+            data=bytes(self.ffi.buffer(self._out.data)),
+            is_extended_id=True,
+        )
+        try:
+            self.bus.send(frame)
+            self.stats.sent += 1
+        except can.CanError:
+            pass  # counted by the other side as missing

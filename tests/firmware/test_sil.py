@@ -1,0 +1,88 @@
+"""The C build: the export compiles with the strict flags and its generated calibration header
+holds exactly the structs the SIL runs with; the C ECU task behind the virtual bus gives the
+same run, tick for tick, as the Python software ECU; without a compiler, one line."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hstv_hil.cli import main
+from hstv_hil.config import ConfigError
+from hstv_hil.firmware import build
+from hstv_hil.realtime.telemetry import WALL_CLOCK_CHANNELS
+from hstv_hil.record.reader import read_recording
+
+try:
+    CC = build.compiler()
+    build.load()
+except ConfigError as exc:
+    pytest.skip(f"skipped: no C compiler ({exc})", allow_module_level=True)
+
+CHECK = """\
+#include <stdio.h>
+#include "hstv_calibration.h"
+int main(void) {
+    fwrite(&HSTV_CALIBRATION, sizeof HSTV_CALIBRATION, 1, stdout);
+    fwrite(&HSTV_CONFIG, sizeof HSTV_CONFIG, 1, stdout);
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "controller"), [("hstv-18t", "paper"), ("hstv-32t", "curvature-feedback")]
+)
+def test_the_export_builds_strict_and_carries_the_simulators_calibration(
+    vehicle: str, controller: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hstv_hil.closedloop import controller_on
+    from hstv_hil.firmware.sil import SilController
+    from hstv_hil.model.params import load_vehicle
+
+    out = tmp_path / "ecu"
+    argv = ["firmware", "export", str(out), "--vehicle", vehicle]
+    assert main([*argv, "--controller-config", controller]) == 0
+    for source in sorted(out.glob("*.c")):  # the sample task included
+        cmd = [CC, *build.STRICT_FLAGS, "-c", str(source), "-o", str(tmp_path / "x.o")]
+        done = subprocess.run(cmd, capture_output=True, text=True, cwd=out)
+        assert done.returncode == 0, (source.name, done.stderr)
+    (out / "check.c").write_text(CHECK)
+    exe = tmp_path / "check"
+    subprocess.run([CC, "-std=c99", str(out / "check.c"), "-o", str(exe)], check=True, cwd=out)
+    header_bytes = subprocess.run([str(exe)], capture_output=True, check=True).stdout
+    sil = SilController(*controller_on(load_vehicle(vehicle), controller))
+    ffi = sil.ffi
+    assert header_bytes == bytes(ffi.buffer(sil.c_calibration)) + bytes(ffi.buffer(sil.c_config))
+
+
+def test_the_c_ecu_task_behind_the_bus_matches_the_python_ecu(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Lock-step over the virtual bus: the C side decodes the frames (cantools' generated
+    codec), runs the core and encodes the answer; every recorded channel equals the Python
+    software ECU's run (wall-clock channels aside)."""
+    runs = {}
+    for link in ("sil", "virtual-ecu"):
+        csv = tmp_path / f"{link}.csv"
+        argv = ["run", "s-manoeuvre-steering", "--controller", link, "--record", str(csv)]
+        assert main(argv) == 0
+        runs[link] = read_recording(csv).columns
+    assert "verdict: PASS" in capsys.readouterr().out
+    for name, values in runs["sil"].items():
+        if name not in WALL_CLOCK_CHANNELS:
+            np.testing.assert_array_equal(values, runs["virtual-ecu"][name], err_msg=name)
+
+
+def test_without_a_compiler_the_build_says_what_to_install(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path))  # no cc, no gcc
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setattr(build, "build_dir", lambda: tmp_path / "fresh")  # nothing cached
+    assert main(["firmware", "build"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no C compiler found" in err[0] and "build-essential" in err[0]
