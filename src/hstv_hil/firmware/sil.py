@@ -23,6 +23,14 @@ _MODES = {int(m): m for m in Mode}
 _FAULTS = {int(f): f for f in Fault}
 
 
+def _gear_code(gear: str) -> int:
+    """The DBC's gear number; a name the Python controller would not know (e.g. '0', '9',
+    'x') becomes 99, which the C core does not know either."""
+    if gear in ("R", "N") or (gear.isdigit() and gear[0] != "0"):
+        return gear_number(gear)
+    return 99
+
+
 def _fill(struct: Any, fields: dict[str, Any]) -> None:
     for name, value in fields.items():
         if isinstance(value, list):
@@ -56,7 +64,7 @@ class SilController:
         c = self._m
         c.steering_angle_deg = m.steering_angle_deg
         c.turn_in_place = int(m.turn_in_place)
-        c.gear = gear_number(m.gear) if m.gear in ("R", "N") or m.gear.isdigit() else 99
+        c.gear = _gear_code(m.gear)
         c.accelerator = m.accelerator
         c.wheel_left_rad_s = m.wheel_left_rad_s
         c.wheel_right_rad_s = m.wheel_right_rad_s
