@@ -9,6 +9,7 @@ import importlib.machinery
 import importlib.resources
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -23,55 +24,17 @@ CORE_HEADERS = ("hstv_controller.h", "hstv_task.h")
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 MODULE = "_hstv_firmware"
 
-# The declarations cffi needs (hstv_controller.h without the preprocessor lines).
-CDEF = """
-typedef struct {
-    double track_gauge_m, track_base_m, drive_wheel_radius_m, planetary_k, final_drive_ratio;
-    int forward_gears;
-    double forward_ratios[7];
-    double reverse_ratio, pto_ratio, add_ratio, pump_displacement_cm3, motor_displacement_cm3;
-    double pump_volumetric_efficiency, motor_volumetric_efficiency, slip_correction;
-} hstv_calibration_t;
-typedef struct {
-    int law;
-    double alpha_max_deg, dead_zone_deg, k_max_1_m, centre_to_lock_ratio;
-    double lateral_accel_max_m_s2, hard_link_h_at_lock;
-    double proportional_gain, integral_gain_1_s, integral_limit, h_rate_limit_per_s;
-    double min_engine_rad_s;
-    double pivot_speed_limit_m_s, pivot_yaw_rate_max_rad_s, emergency_h_at_lock;
-    double wheel_speed_max_rad_s, engine_speed_max_rad_s;
-    int debounce_ticks;
-    double stuck_time_s, stuck_other_change_rad_s, implausible_margin, implausible_offset_rad_s;
-    double implausible_time_s, recovery_time_s;
-    int feedback_enabled;
-    double fb_integral_gain_1_s, fb_min_speed_m_s, fb_min_curvature_1_m;
-    double fb_adapt_tracking_tolerance, fb_correction_min, fb_correction_max;
-} hstv_config_t;
-typedef struct {
-    double steering_angle_deg;
-    int turn_in_place;
-    int gear;
-    double accelerator;
-    double wheel_left_rad_s, wheel_right_rad_s, engine_rad_s, yaw_rate_rad_s;
-    unsigned sensor_ok;
-} hstv_measurements_t;
-typedef struct {
-    double pump_h;
-    int gearbox_brake;
-    int mode;
-    int fault;
-    double curvature_req_1_m;
-} hstv_command_t;
-typedef struct { ...; } hstv_controller_t;
-void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
-                          const hstv_config_t *cfg);
-hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurements_t *m);
-typedef struct { uint8_t data[8]; } hstv_frame_t;
-typedef struct { ...; } hstv_task_t;
-void hstv_task_init(hstv_task_t *t, const hstv_calibration_t *cal, const hstv_config_t *cfg);
-int hstv_task_rx(hstv_task_t *t, uint32_t id, const uint8_t *data, size_t len, hstv_frame_t *out);
-int hstv_task_10ms(hstv_task_t *t, hstv_frame_t *out);
-"""
+_INT_DEFINE = re.compile(r"#define \w+ \d+\s*(/\*.*\*/)?$")
+
+
+def cdef() -> str:
+    """The headers as cffi reads them: preprocessor lines out, integer constants kept."""
+    lines = []
+    for name in CORE_HEADERS:
+        for line in (source_dir() / name).read_text().splitlines():
+            if not line.startswith("#") or _INT_DEFINE.match(line):
+                lines.append(line)
+    return "\n".join(lines)
 
 
 def source_dir() -> Path:
@@ -96,7 +59,7 @@ def _digest() -> str:
     h = hashlib.sha256(dbc_text().encode())
     for name in (*CORE_SOURCES, *CORE_HEADERS):
         h.update((source_dir() / name).read_bytes())
-    h.update(CDEF.encode() + " ".join(STRICT_FLAGS).encode() + sys.version.encode())
+    h.update(" ".join(STRICT_FLAGS).encode() + sys.version.encode())
     return h.hexdigest()[:16]
 
 
@@ -143,7 +106,7 @@ def _build(out_dir: Path) -> Path:
     work.mkdir(exist_ok=True)
     objects = compile_strict(work, cc)
     ffi = cffi.FFI()
-    ffi.cdef(CDEF)
+    ffi.cdef(cdef())
     ffi.set_source(
         MODULE,
         '#include "hstv_task.h"',
