@@ -56,7 +56,7 @@ from hstv_hil.signals import IN_PROCESS_LINK, Command, CommandSource, Fault, Mod
 
 @dataclass(frozen=True)
 class SessionEvent:
-    kind: str  # 'mode', 'fault', 'reset', 'finished', 'error', 'recording', 'engine', 'plant'
+    kind: str  # 'mode', 'fault', 'reset', 'finished', 'error', 'recording', 'engine', 'plant', 'link'
     t_s: float
     message: str
 
