@@ -56,7 +56,8 @@ from hstv_hil.signals import IN_PROCESS_LINK, Command, CommandSource, Fault, Mod
 
 @dataclass(frozen=True)
 class SessionEvent:
-    kind: str  # 'mode', 'fault', 'reset', 'finished', 'error', 'recording', 'engine', 'plant', 'link'
+    # 'mode', 'fault', 'reset', 'finished', 'error', 'recording', 'engine', 'plant', 'link'
+    kind: str
     t_s: float
     message: str
 
