@@ -124,7 +124,7 @@ def test_the_packer_agrees_with_cantools_bit_for_bit() -> None:
     codec = Codec()
     rng = random.Random(7)
     for msg in codec.db.messages:
-        packer = codec._packers[msg.frame_id]
+        packer = codec.packer(msg.name)
         for _ in range(300):
             values = {}
             for sig in msg.signals:
@@ -133,7 +133,7 @@ def test_the_packer_agrees_with_cantools_bit_for_bit() -> None:
                 if sig.scale == 1:
                     values[sig.name] = round(values[sig.name])
             counter = rng.randrange(16)
-            ours = packer.frame(dict(values), counter).data
+            ours = packer.frame_of([values[n] for n in packer.signal_names], counter).data
             clipped = {s.name: min(max(values[s.name], s.minimum), s.maximum) for s in msg.signals}
             clipped["Counter"], clipped["Checksum"] = counter, 0
             theirs = bytearray(msg.encode(clipped, strict=False))

@@ -59,19 +59,45 @@ def test_the_export_builds_strict_and_carries_the_simulators_calibration(
     assert header_bytes == bytes(ffi.buffer(sil.c_calibration)) + bytes(ffi.buffer(sil.c_config))
 
 
+@pytest.mark.parametrize(
+    ("scenario", "vehicle", "inject"),
+    [
+        ("s-manoeuvre-steering", "hstv-18t", []),
+        ("pivot-turn-steering", "hstv-32t", ["stuck_sensor:sensor=wheel_left,start_s=6"]),
+        (
+            "step-steer-wheel",
+            "hstv-18t",
+            [
+                "corrupt:message=SIM_WheelEngine,what=checksum,start_s=1.5,end_s=1.52",
+                "corrupt:message=SIM_Gyro,what=length,start_s=2,end_s=2.02",
+                "freeze:message=SIM_DriverInput,start_s=2.5,end_s=2.52",
+                "dead_sensor:sensor=engine,start_s=3",
+            ],
+        ),
+    ],
+)
 def test_the_c_ecu_task_behind_the_bus_matches_the_python_ecu(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    scenario: str,
+    vehicle: str,
+    inject: list[str],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     """Lock-step over the virtual bus: the C side decodes the frames (cantools' generated
-    codec), runs the core and encodes the answer; every recorded channel equals the Python
-    software ECU's run (wall-clock channels aside)."""
+    codec), checks them, runs the core and encodes the answer; every recorded channel equals
+    the Python software ECU's run (wall-clock channels aside): the plain S-manoeuvre, a pivot
+    turn on the other vehicle with a stuck wheel sensor, and frames with a wrong checksum,
+    a wrong length and a frozen counter, then a dead engine signal."""
     runs = {}
+    faults = [arg for rule in inject for arg in ("--inject", rule)]
     for link in ("sil", "virtual-ecu"):
         csv = tmp_path / f"{link}.csv"
-        argv = ["run", "s-manoeuvre-steering", "--controller", link, "--record", str(csv)]
-        assert main(argv) == 0
+        argv = ["run", scenario, "--vehicle", vehicle, "--controller", link, *faults]
+        assert main([*argv, "--record", str(csv)]) == 0
+        assert "verdict: PASS" in capsys.readouterr().out
         runs[link] = read_recording(csv).columns
-    assert "verdict: PASS" in capsys.readouterr().out
+    if inject:
+        assert np.any(runs["sil"]["fault"] != 0)  # the faults reached the ECU
     for name, values in runs["sil"].items():
         if name not in WALL_CLOCK_CHANNELS:
             np.testing.assert_array_equal(values, runs["virtual-ecu"][name], err_msg=name)

@@ -77,19 +77,26 @@ class RxCounters:
     def errors(self) -> int:
         return self.unknown_id + self.wrong_length + self.wrong_checksum + self.counter_repeat
 
+    def summary(self) -> dict[str, int]:
+        """The receiver's error counts, as the statistics and ``hil --json`` name them."""
+        return {
+            "checksum_errors": self.wrong_checksum,
+            "counter_errors": self.counter_repeat + self.counter_jump,
+            "counter_repeats": self.counter_repeat,
+            "counter_jumps": self.counter_jump,
+            "length_errors": self.wrong_length,
+            "unknown_ids": self.unknown_id,
+        }
+
 
 def _raw_range(sig: Any) -> tuple[int, int]:
     """A signal's [minimum, maximum] as raw integers (its bit range where the DBC gives none)."""
-    full = (
-        (-(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1)
-        if sig.is_signed
-        else (
-            0,
-            (1 << sig.length) - 1,
-        )
-    )
-    lo = full[0] if sig.minimum is None else round((sig.minimum - sig.offset) / sig.scale)
-    hi = full[1] if sig.maximum is None else round((sig.maximum - sig.offset) / sig.scale)
+    half = 1 << (sig.length - 1)
+    lo, hi = (-half, half - 1) if sig.is_signed else (0, 2 * half - 1)
+    if sig.minimum is not None:
+        lo = round((sig.minimum - sig.offset) / sig.scale)
+    if sig.maximum is not None:
+        hi = round((sig.maximum - sig.offset) / sig.scale)
     return lo, hi
 
 
@@ -133,14 +140,14 @@ class Packer:
             if s.name not in ("Counter", "Checksum")
         ]
 
-    def frame(self, values: dict[str, float], counter: int) -> can.Message:
-        """The frame of these values (each clipped to its signal's range), alive counter and
-        checksum included."""
-        return self.frame_of([values[f[0]] for f in self._encoded], counter)
+    @property
+    def signal_names(self) -> list[str]:
+        """The signals ``frame_of`` takes, in order (the DBC's, Counter and Checksum out)."""
+        return [f[0] for f in self._encoded]
 
     def frame_of(self, values: Sequence[float], counter: int) -> can.Message:
-        """``frame`` with the values in the DBC's signal order (Counter, Checksum left out):
-        the hot path, no dictionary."""
+        """The frame of these values in ``signal_names`` order, each clipped to its signal's
+        range, alive counter and checksum included (positional: the hot path)."""
         word = (counter & 0xF) << COUNTER_BIT
         for v, (_, start, mask, scale, offset, lo, hi) in zip(values, self._encoded, strict=True):
             raw = round((v - offset) / scale) if scale != 1 or offset else round(v)
@@ -164,16 +171,14 @@ class Packer:
 class Codec:
     def __init__(self) -> None:
         self.db = load_database()
-        self.messages: dict[str, DbcMessage] = {m.name: m for m in self.db.messages}
-        self.by_id: dict[int, DbcMessage] = {m.frame_id: m for m in self.db.messages}
         self._packers = {m.frame_id: Packer(m) for m in self.db.messages}
         self._by_name = {m.name: self._packers[m.frame_id] for m in self.db.messages}
 
     def frame_id(self, name: str) -> int:
-        return int(self.messages[name].frame_id)
+        return self._by_name[name].frame_id
 
-    def _frame(self, name: str, values: dict[str, float], counter: int) -> can.Message:
-        return self._by_name[name].frame(values, counter)
+    def packer(self, name: str) -> Packer:
+        return self._by_name[name]
 
     def encode_measurements(self, m: Measurements, counter: int) -> list[can.Message]:
         ok = int(m.sensor_ok)  # plain int: IntFlag arithmetic costs microseconds a bit

@@ -24,6 +24,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import can
 
@@ -104,7 +105,6 @@ class LinkStats:
     rx: RxCounters = field(default_factory=RxCounters)
 
     def summary(self, bitrate: int) -> dict[str, float | int]:
-        rx = self.rx
         return {
             "ticks": self.ticks,
             "frames_sent": self.sent,
@@ -118,12 +118,7 @@ class LinkStats:
             "excess_commands": self.excess_commands,
             "late_commands": self.late_commands,
             "fallbacks": self.fallbacks,
-            "checksum_errors": rx.wrong_checksum,
-            "counter_errors": rx.counter_repeat + rx.counter_jump,
-            "counter_repeats": rx.counter_repeat,
-            "counter_jumps": rx.counter_jump,
-            "length_errors": rx.wrong_length,
-            "unknown_ids": rx.unknown_id,
+            **self.rx.summary(),
             "bus_load_pct": round(bus_load_pct(self.sent + self.received, self.ticks, bitrate), 2),
         }
 
@@ -358,18 +353,37 @@ class EcuStats:
     rx: RxCounters = field(default_factory=RxCounters)
 
     def summary(self, bitrate: int) -> dict[str, float | int]:
-        rx = self.rx
         return {
             "sets": self.sets,
             "frames_sent": self.sent,
             "frames_received": self.received,
             "safe_mode_entries": self.safe_mode_entries,
-            "checksum_errors": rx.wrong_checksum,
-            "counter_errors": rx.counter_repeat + rx.counter_jump,
-            "length_errors": rx.wrong_length,
-            "unknown_ids": rx.unknown_id,
+            **self.rx.summary(),
             "bus_load_pct": round(bus_load_pct(self.sent + self.received, self.sets, bitrate), 2),
         }
+
+
+def transmit(bus: can.BusABC, frame: can.Message, stats: EcuStats) -> None:
+    """Send an ECU's frame; a full queue or a bus-off is left to the simulator to count as a
+    missing answer."""
+    try:
+        bus.send(frame)
+        stats.sent += 1
+    except can.CanError:
+        pass
+
+
+class EcuLike(Protocol):
+    """What a link needs of an ECU it runs: EcuNode (Python) or firmware.sil.SilEcuNode (C)."""
+
+    bus: can.BusABC
+
+    @property
+    def safe_mode(self) -> bool: ...
+    @property
+    def stats(self) -> EcuStats: ...
+    def run(self) -> None: ...
+    def stop(self) -> None: ...
 
 
 class EcuNode:
@@ -430,7 +444,7 @@ class EcuNode:
                 self._pending[checked[0]] = (counter, checked[1])
                 self._try_set(now)
         while self._outbox and self._outbox[0][0] <= now:
-            self._transmit(self._outbox.popleft()[1])
+            transmit(self.bus, self._outbox.popleft()[1], self.stats)
         cycles = self.timeout_cycles
         last = self._last_set
         silent = cycles is not None and last is not None and now - last > cycles * TICK_S
@@ -469,17 +483,10 @@ class EcuNode:
         if self.answer_delay_s > 0:
             self._outbox.append((now + self.answer_delay_s, frame))
         else:
-            self._transmit(frame)
-
-    def _transmit(self, frame: can.Message) -> None:
-        try:
-            self.bus.send(frame)
-            self.stats.sent += 1
-        except can.CanError:
-            pass  # counted by the other side as missing
+            transmit(self.bus, frame, self.stats)
 
 
-def start_ecu_thread(node: EcuNode) -> threading.Thread:
+def start_ecu_thread(node: EcuLike) -> threading.Thread:
     thread = threading.Thread(target=node.run, name="hstv-ecu", daemon=True)
     thread.start()
     return thread

@@ -88,13 +88,17 @@ def compile_strict(out_dir: Path, cc: str) -> list[Path]:
     return objects
 
 
+_loaded: dict[Path, ModuleType] = {}
+
+
 def load() -> Any:
-    """The compiled library (``lib``, ``ffi``), built now if this version is not cached."""
+    """The compiled library (``lib``, ``ffi``), built now if this version is not cached on
+    disk, imported once per process."""
     out_dir = build_dir()
-    found = sorted(out_dir.glob(f"{MODULE}*.so")) + sorted(out_dir.glob(f"{MODULE}*.pyd"))
-    if not found:
-        found = [_build(out_dir)]
-    return _import(found[0])
+    if out_dir not in _loaded:
+        found = sorted(out_dir.glob(f"{MODULE}*.so")) + sorted(out_dir.glob(f"{MODULE}*.pyd"))
+        _loaded[out_dir] = _import(found[0] if found else _build(out_dir))
+    return _loaded[out_dir]
 
 
 def _build(out_dir: Path) -> Path:

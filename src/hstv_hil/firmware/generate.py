@@ -20,8 +20,9 @@ SAMPLE_TASK = "hstv_ecu_main.c"
 
 
 def codec_sources() -> dict[str, str]:
-    """The DBC's pack / unpack / encode / decode functions (``hstv_*``). Rounding as the
-    Python codec rounds (``use_round``), so that both ends quantise alike."""
+    """The DBC's pack / unpack / encode / decode functions (``hstv_*``), rounding to the
+    nearest raw value (``use_round``) as the Python codec does; only exact ties differ (C
+    rounds them away from zero, Python to even)."""
     header, source, _, _ = generate(
         load_database(), "hstv", CODEC_HEADER, CODEC_SOURCE, "hstv_can_fuzzer.c", use_round=True
     )

@@ -11,14 +11,13 @@ from typing import Any
 import can
 
 from hstv_hil.canbus.codec import COMMAND, TICK_S, Codec, gear_number
-from hstv_hil.canbus.nodes import EcuStats
+from hstv_hil.canbus.nodes import EcuStats, transmit
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.firmware import build
 from hstv_hil.firmware.cconfig import calibration_fields, config_fields
 from hstv_hil.signals import Command, Fault, Measurements, Mode
 
-COMMAND_ID = Codec().frame_id(COMMAND)
 _MODES = {int(m): m for m in Mode}
 _FAULTS = {int(f): f for f in Fault}
 
@@ -40,19 +39,26 @@ def _fill(struct: Any, fields: dict[str, Any]) -> None:
             setattr(struct, name, value)
 
 
-class SilController:
+class _Compiled:
+    """The library, and the two configuration structs filled from the dataclasses."""
+
+    def __init__(self, config: ControllerConfig, calibration: Calibration) -> None:
+        module = build.load()
+        self.ffi, self.lib = module.ffi, module.lib
+        self.c_calibration = self.ffi.new("hstv_calibration_t *")
+        self.c_config = self.ffi.new("hstv_config_t *")
+        _fill(self.c_calibration, calibration_fields(calibration))
+        _fill(self.c_config, config_fields(config))
+
+
+class SilController(_Compiled):
     """The C core behind the Python controller's interface: same config, same calibration,
     same Measurements in, Command out (the time is the core's own tick count, as on the
     ECU: the caller's ``t`` is not passed down)."""
 
     def __init__(self, config: ControllerConfig, calibration: Calibration) -> None:
-        module = build.load()
-        self.ffi, self.lib = module.ffi, module.lib
+        super().__init__(config, calibration)
         self.config, self.cal = config, calibration
-        self.c_calibration = self.ffi.new("hstv_calibration_t *")
-        self.c_config = self.ffi.new("hstv_config_t *")
-        _fill(self.c_calibration, calibration_fields(calibration))
-        _fill(self.c_config, config_fields(config))
         self._state = self.ffi.new("hstv_controller_t *")
         self._m = self.ffi.new("hstv_measurements_t *")
         self.reset()
@@ -81,7 +87,7 @@ class SilController:
         )
 
 
-class SilEcuNode:
+class SilEcuNode(_Compiled):
     """The C ECU task (hstv_task.c: the C codec, the checks, the safe mode, the core) behind a
     python-can bus: Python only moves bytes between the bus and the library. The same
     ``run`` / ``poll`` / ``stop`` / ``stats`` as ``EcuNode``."""
@@ -94,14 +100,10 @@ class SilEcuNode:
         *,
         timeout: bool = True,
     ) -> None:
-        module = build.load()
-        self.ffi, self.lib = module.ffi, module.lib
+        super().__init__(config, calibration)
         self.bus = bus
         self.timeout = timeout
-        self.c_calibration = self.ffi.new("hstv_calibration_t *")
-        self.c_config = self.ffi.new("hstv_config_t *")
-        _fill(self.c_calibration, calibration_fields(calibration))
-        _fill(self.c_config, config_fields(config))
+        self._command_id = Codec().frame_id(COMMAND)
         self._task = self.ffi.new("hstv_task_t *")
         self._out = self.ffi.new("hstv_frame_t *")
         self._stop = threading.Event()
@@ -134,17 +136,12 @@ class SilEcuNode:
         now = time.monotonic()
         if now >= self._next_period:  # the ECU's own 10 ms period: the timeout's clock
             self._next_period = max(self._next_period + TICK_S, now)
+            was_safe = self.safe_mode
             if self.timeout and self.lib.hstv_task_10ms(self._task, self._out):
+                self.stats.safe_mode_entries += self.safe_mode and not was_safe
                 self._send()
 
     def _send(self) -> None:
-        frame = can.Message(
-            arbitration_id=COMMAND_ID,
-            data=bytes(self.ffi.buffer(self._out.data)),
-            is_extended_id=True,
-        )
-        try:
-            self.bus.send(frame)
-            self.stats.sent += 1
-        except can.CanError:
-            pass  # counted by the other side as missing
+        data = bytes(self.ffi.buffer(self._out.data))
+        frame = can.Message(arbitration_id=self._command_id, data=data, is_extended_id=True)
+        transmit(self.bus, frame, self.stats)

@@ -1,7 +1,7 @@
 """The controller link a Session runs with: ``in-process``, ``virtual-ecu`` (the software ECU
 on its own thread behind python-can's virtual bus: frames only), ``sil`` (the same with the C
-ECU task, hstv_hil/firmware), or ``can`` (whatever ECU
-answers on a real bus: a TTC 580 behind a CAN-USB adapter, or ``hstv-hil ecu`` elsewhere)."""
+ECU task, hstv_hil/firmware), or ``can`` (whatever ECU answers on a real bus: a TTC 580
+behind a CAN-USB adapter, or ``hstv-hil ecu`` elsewhere)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import can
 
@@ -20,9 +19,10 @@ from hstv_hil.canbus.inject import InjectRule
 from hstv_hil.canbus.nodes import (
     ECU_TIMEOUT_CYCLES,
     CanLink,
+    EcuLike,
     EcuNode,
-    EcuStats,
     LinkPolicy,
+    start_ecu_thread,
 )
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
@@ -30,19 +30,6 @@ from hstv_hil.realtime import LINKS
 from hstv_hil.signals import CommandSource
 
 _channel_numbers = itertools.count(1)
-
-
-class EcuLike(Protocol):
-    """What a link needs of an ECU it runs: EcuNode (Python) or SilEcuNode (the C task)."""
-
-    bus: can.BusABC
-
-    @property
-    def safe_mode(self) -> bool: ...
-    @property
-    def stats(self) -> EcuStats: ...
-    def run(self) -> None: ...
-    def stop(self) -> None: ...
 
 
 @dataclass
@@ -92,27 +79,24 @@ def open_link(
     if kind in ("virtual-ecu", "sil"):
         channel = f"hstv-virtual-{next(_channel_numbers)}"
         ecu_bus = can.Bus(interface="virtual", channel=channel)
-        node: EcuLike
         if kind == "sil":  # the C ECU task: frames decoded and answered in C
             from hstv_hil.firmware.sil import SilEcuNode
 
-            node = SilEcuNode(ecu_bus, controller.config, controller.cal, timeout=ecu_timeout)
+            ecu = SilEcuNode(ecu_bus, controller.config, controller.cal, timeout=ecu_timeout)
         else:
-            node = EcuNode(
+            ecu = EcuNode(
                 ecu_bus,
                 controller,
                 controller.config.law.is_turned,
                 timeout_cycles=ECU_TIMEOUT_CYCLES if ecu_timeout else None,
             )
-        thread = threading.Thread(target=node.run, name="hstv-ecu", daemon=True)
-        thread.start()
+        thread = start_ecu_thread(ecu)
 
-        def stop_ecu(ecu_node: EcuLike = node, th: threading.Thread = thread) -> None:
-            ecu_node.stop()
+        def stop_ecu(node: EcuLike = ecu, th: threading.Thread = thread) -> None:
+            node.stop()
             th.join()
-            ecu_node.bus.shutdown()
+            node.bus.shutdown()
 
-        ecu = node
         closers.append(stop_ecu)
         bus = BusConfig(interface="virtual", channel=channel)
     plant_bus = open_bus(bus or BusConfig())
