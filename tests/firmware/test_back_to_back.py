@@ -134,6 +134,27 @@ FAULTS: dict[str, Perturb] = {
 }
 
 
+def test_every_sensor_fault_case_of_the_acceptance_suite() -> None:
+    """The suite's cases with sensor faults (the frame cases need a bus: there the C task and
+    the Python ECU are compared record for record, tests/verify/test_acceptance.py)."""
+    from hstv_hil.verify.acceptance.suite import load_suite
+
+    suite, _ = load_suite("ecu-acceptance")
+    cases = [c for c in suite.case if c.faults and c.needs != "frames"]
+    assert len(cases) >= 8
+    v = load_vehicle("hstv-18t")
+    config, cal = controller_on(v, "paper")
+    for case in cases:
+        shadow = Shadow(
+            Controller(config, cal), SilController(config, cal), Injector(case.faults, {}).sensors
+        )
+        run_scenario(v, shadow, case.load_scenario())
+        assert_identical(shadow.pairs)
+        assert any(py.fault.value for py, _ in shadow.pairs) == (
+            case.name != "fault-short-glitch-debounced"
+        ), case.name
+
+
 @pytest.mark.parametrize("fault", sorted(FAULTS))
 def test_every_sensor_fault_and_its_recovery(fault: str) -> None:
     pairs = run_shadow("hstv-18t", "step-steer-wheel", perturb=FAULTS[fault])

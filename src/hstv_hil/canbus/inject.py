@@ -9,7 +9,9 @@ Each rule acts on one message (or a sensor) over a time window [start_s, end_s):
 - ``freeze``: the last frame before the window is sent again unchanged (payload and counter);
 - ``garbage``: a burst of ``count`` random frames with random identifiers and lengths each tick;
 - ``stuck_sensor`` / ``dead_sensor``: ``sensor`` = ``wheel_left`` | ``wheel_right`` |
-  ``engine``: the value frozen at its first value in the window, or marked invalid.
+  ``engine``: the value frozen at its first value in the window, or marked invalid;
+- ``set_sensor`` / ``offset_sensor``: the sensor reads ``value`` (rad/s), or its value plus
+  ``value`` (an out-of-range or an implausible reading).
 """
 
 from __future__ import annotations
@@ -26,7 +28,17 @@ from hstv_hil.canbus.codec import COMMAND, SENSOR_MESSAGES, bus_load_pct, checks
 from hstv_hil.config import ConfigError, build, spec
 from hstv_hil.signals import Measurements, SensorOk
 
-KINDS = ("drop", "delay", "corrupt", "freeze", "garbage", "stuck_sensor", "dead_sensor")
+KINDS = (
+    "drop",
+    "delay",
+    "corrupt",
+    "freeze",
+    "garbage",
+    "stuck_sensor",
+    "dead_sensor",
+    "set_sensor",
+    "offset_sensor",
+)
 SENSORS = {
     "wheel_left": ("wheel_left_rad_s", SensorOk.WHEEL_LEFT),
     "wheel_right": ("wheel_right_rad_s", SensorOk.WHEEL_RIGHT),
@@ -43,7 +55,8 @@ class InjectRule:
     ticks: int = spec("ticks", ge=1, default=5, doc="delay")
     what: str = spec(default="checksum", doc="corrupt: checksum | length | counter")
     count: int = spec("frames", ge=1, le=100, default=20, doc="garbage")
-    sensor: str = spec(default="", doc="stuck_sensor / dead_sensor")
+    sensor: str = spec(default="", doc="stuck_sensor / dead_sensor / set_sensor / offset_sensor")
+    value: float = spec("rad/s", ge=-1000, le=1000, default=0.0, doc="set / offset_sensor")
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -118,6 +131,9 @@ class Injector:
             self.injected += 1
             if r.kind == "dead_sensor":
                 m = dataclasses.replace(m, sensor_ok=m.sensor_ok & ~bit)
+            elif r.kind in ("set_sensor", "offset_sensor"):
+                value = r.value + (getattr(m, name) if r.kind == "offset_sensor" else 0.0)
+                m = dataclasses.replace(m, **{name: value})  # type: ignore[arg-type]
             else:
                 value = self._stuck.setdefault(r.sensor, getattr(m, name))
                 m = dataclasses.replace(m, **{name: value})  # type: ignore[arg-type]

@@ -153,9 +153,11 @@ class CanLink:
         codec: Codec | None = None,
         on_event: Callable[[str, str], None] | None = None,
         log: can.Listener | None = None,
+        ecu_clock: Callable[[], None] | None = None,
     ) -> None:
         self.bus = bus
         self.log = log
+        self.ecu_clock = ecu_clock  # lock-step with a software ECU: its period, once a tick
         self.codec = codec or Codec()
         self.lockstep = lockstep
         self.policy = policy or LinkPolicy()
@@ -183,6 +185,8 @@ class CanLink:
 
     def step(self, m: Measurements, t: float) -> Command:
         tick = self._tick
+        if self.ecu_clock is not None:
+            self.ecu_clock()  # before the set: a timeout's safe command is seen this tick
         arrived = self._take(self._poll(0.0))  # what came since the last tick
         m = self.injector.sensors(m, t)
         frames = self.codec.encode_measurements(m, tick & 0xF)
@@ -384,13 +388,19 @@ class EcuLike(Protocol):
     def stats(self) -> EcuStats: ...
     def run(self) -> None: ...
     def stop(self) -> None: ...
+    def clock_tick(self) -> None: ...
 
 
 class EcuNode:
     """The software ECU: a controller behind the DBC's frames. ``wheel_turned`` tells the
     safe mode when the steering wheel is out of neutral (the controller's dead zone).
     ``answer_delay_s`` holds each answer back that long: a slow ECU, to try the simulator's
-    stale-command handling on (``hstv-hil ecu --answer-delay-ms``)."""
+    stale-command handling on (``hstv-hil ecu --answer-delay-ms``).
+
+    The sensor timeout counts the ECU's 10 ms periods: on the wall clock, or, with
+    ``simulated_clock``, one period per ``clock_tick()`` (a lock-step simulator calls it once a
+    tick, before it sends that tick's set): a busy host cannot fake a timeout, and a lost set
+    times out after the same number of simulated ticks on every run."""
 
     def __init__(
         self,
@@ -401,8 +411,11 @@ class EcuNode:
         timeout_cycles: int | None = ECU_TIMEOUT_CYCLES,
         codec: Codec | None = None,
         answer_delay_s: float = 0.0,
+        simulated_clock: bool = False,
     ) -> None:
         self.bus = bus
+        self.simulated_clock = simulated_clock
+        self._lock = threading.Lock()  # poll (the ECU's thread) against clock_tick (the loop's)
         self.controller = controller
         self.wheel_turned = wheel_turned
         self.codec = codec or Codec()
@@ -419,6 +432,7 @@ class EcuNode:
         self._pending: dict[str, tuple[int, dict[str, float]]] = {}
         self._set_counter = 0
         self._last_set: float | None = None  # the timeout is armed by the first set
+        self._periods_silent = -1  # simulated clock: periods since the last set (-1: unarmed)
         self._next_safe = 0.0
         self._outbox: collections.deque[tuple[float, can.Message]] = collections.deque()
         self.safe_mode = False
@@ -431,10 +445,29 @@ class EcuNode:
     def stop(self) -> None:
         self._stop.set()
 
+    def clock_tick(self) -> None:
+        """One 10 ms period of the simulated clock (``simulated_clock``)."""
+        with self._lock:
+            if self._periods_silent < 0:
+                return
+            self._periods_silent += 1
+            if self.timeout_cycles is not None and self._periods_silent > self.timeout_cycles:
+                self._enter_safe_mode(time.monotonic())
+
+    def _enter_safe_mode(self, now: float) -> None:
+        if not self.safe_mode:
+            self.stats.safe_mode_entries += 1
+        self.safe_mode = True
+        self._send(self._safe_command(), now)
+
     def poll(self, timeout: float) -> None:
         if self._outbox:
             timeout = min(timeout, max(self._outbox[0][0] - time.monotonic(), 0.0))
         frame = self.bus.recv(timeout)
+        with self._lock:
+            self._handle(frame)
+
+    def _handle(self, frame: can.Message | None) -> None:
         now = time.monotonic()
         if frame is not None:
             self.stats.received += 1
@@ -448,11 +481,8 @@ class EcuNode:
         cycles = self.timeout_cycles
         last = self._last_set
         silent = cycles is not None and last is not None and now - last > cycles * TICK_S
-        if silent and now >= self._next_safe:
-            if not self.safe_mode:
-                self.stats.safe_mode_entries += 1
-            self.safe_mode = True
-            self._send(self._safe_command(), now)
+        if silent and not self.simulated_clock and now >= self._next_safe:
+            self._enter_safe_mode(now)
             self._next_safe = now + TICK_S
 
     def _try_set(self, now: float) -> None:
@@ -463,6 +493,7 @@ class EcuNode:
         self._set_counter = parts[1][0] if parts[1] else 0
         self._pending.clear()
         self._last_set = now
+        self._periods_silent = 0
         self.stats.sets += 1
         m = self.codec.measurements(driver, wheels, gyro)
         if self.safe_mode:

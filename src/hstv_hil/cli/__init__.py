@@ -28,6 +28,10 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
         from hstv_hil.cli import firmware
 
         return {"build": firmware.cmd_build, "export": firmware.cmd_export}[args.firmware_command]
+    if args.command == "test":
+        from hstv_hil.cli.acceptance import cmd_test
+
+        return cmd_test
     if args.command == "race":
         from hstv_hil.cli import race
 

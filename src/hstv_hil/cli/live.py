@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from hstv_hil.realtime.session import Session, SessionEvent
 
 
-def _bus_config(args: argparse.Namespace) -> BusConfig:
+def bus_from_args(args: argparse.Namespace) -> BusConfig:
     from hstv_hil.canbus.bus import BusConfig, load_bus_config
 
     base = load_bus_config(args.bus_config) if args.bus_config else BusConfig()
@@ -60,7 +60,7 @@ def _check_hil_bus(args: argparse.Namespace) -> None:
             "pcan PCAN_USBBUS1, or remote ws://127.0.0.1:54701/ for `hstv-hil bus serve`) or "
             "--bus-config F"
         )
-    if _bus_config(args).interface == "virtual":
+    if bus_from_args(args).interface == "virtual":
         raise ConfigError(
             "hil on the virtual bus: no other process can join it; run `hstv-hil bus serve` "
             "and give --interface remote --channel ws://127.0.0.1:54701/, or use "
@@ -98,7 +98,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
     if not 0 <= args.max_link_loss <= 100:
         raise ConfigError(f"--max-link-loss {args.max_link_loss:g}: must be 0 .. 100 (%)")
     controller = load_controller_checked(args, vehicle)
-    bus = _bus_config(args)
+    bus = bus_from_args(args)
     policy = link_policy(args)
     rules = [parse_rule(text) for text in args.inject]
     if (warning := bus_load_warning(rules, bus.bitrate)) is not None:
@@ -128,9 +128,6 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
         inject=rules,
         log=args.log,
         policy=policy,
-        # the software ECU's sensor timeout runs on the wall clock: a lock-step simulator is
-        # not bound to it (a slow tick is not a lost frame)
-        ecu_timeout=realtime,
     )
     try:
         script = scenario.driver_timeline(vehicle)
@@ -306,7 +303,7 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         cal = load_calibration(args.calibration)
     if args.answer_delay_ms < 0 or (args.seconds is not None and args.seconds < 0):
         raise ConfigError("--answer-delay-ms and --seconds: must be >= 0")
-    bus_config = _bus_config(args)
+    bus_config = bus_from_args(args)
     node: EcuNode | SilEcuNode
     if args.sil:
         from hstv_hil.firmware.sil import SilEcuNode
@@ -359,7 +356,7 @@ def cmd_bus(args: argparse.Namespace) -> int:
 
     from hstv_hil.canbus.serve import client_url, exposure_warning, make_server, tls_context
 
-    bus = _bus_config(args)
+    bus = bus_from_args(args)
     context = tls_context(args.cert, args.key)
     server = make_server(bus, args.host, args.port, context)
     if (warning := exposure_warning(args.host, context is not None)) is not None:
@@ -567,5 +564,5 @@ def cmd_gui(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"the GUI needs the gui extra ({exc.name} is missing): pip install 'hstv-hil[gui]'"
         ) from None
-    bus = _bus_config(args) if args.controller == "can" else None
+    bus = bus_from_args(args) if args.controller == "can" else None
     return run_gui(args, bus)

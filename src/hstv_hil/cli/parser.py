@@ -221,6 +221,34 @@ def build_parser() -> argparse.ArgumentParser:
 
     race_parser(sub)
 
+    tst = sub.add_parser(
+        "test",
+        help="run an acceptance suite (e.g. ecu-acceptance) on a controller link: verdicts, "
+        "JUnit XML",
+    )
+    tst.add_argument("suite", help="suite name (configs/tests) or a .toml path")
+    tst.add_argument(
+        "--controller",
+        choices=LINKS,
+        default="in-process",
+        help="the link the cases run on (in-process); every case is lock-step",
+    )
+    tst.add_argument("--vehicle", help="the vehicle (default: the suite's)")
+    controller_options(tst, default=None)
+    bus_options(tst)
+    tst.add_argument(
+        "--answer-timeout",
+        type=float,
+        metavar="S",
+        help="how long a tick waits for the ECU's answer (0.5 s; on can 0.02 s: below the "
+        "ECU's 30 ms sensor timeout)",
+    )
+    tst.add_argument(
+        "--case", action="append", default=[], metavar="PATTERN", help="only these (fnmatch)"
+    )
+    tst.add_argument("--junit", type=Path, help="write JUnit XML here (one testcase per case)")
+    tst.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
     fsm = sub.add_parser("fsm", help="print the controller's state machine (Mermaid text)")
     fsm.add_argument("--png", type=Path, help="also draw it to this PNG")
 

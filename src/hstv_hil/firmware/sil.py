@@ -90,7 +90,8 @@ class SilController(_Compiled):
 class SilEcuNode(_Compiled):
     """The C ECU task (hstv_task.c: the C codec, the checks, the safe mode, the core) behind a
     python-can bus: Python only moves bytes between the bus and the library. The same
-    ``run`` / ``poll`` / ``stop`` / ``stats`` as ``EcuNode``."""
+    ``run`` / ``poll`` / ``stop`` / ``stats`` / ``clock_tick`` as ``EcuNode`` (the 10 ms task
+    runs on the wall clock, or once per ``clock_tick()`` with ``simulated_clock``)."""
 
     def __init__(
         self,
@@ -99,10 +100,13 @@ class SilEcuNode(_Compiled):
         calibration: Calibration,
         *,
         timeout: bool = True,
+        simulated_clock: bool = False,
     ) -> None:
         super().__init__(config, calibration)
         self.bus = bus
         self.timeout = timeout
+        self.simulated_clock = simulated_clock
+        self._lock = threading.Lock()  # poll (the ECU's thread) against clock_tick (the loop's)
         self._command_id = Codec().frame_id(COMMAND)
         self._task = self.ffi.new("hstv_task_t *")
         self._out = self.ffi.new("hstv_frame_t *")
@@ -127,19 +131,30 @@ class SilEcuNode(_Compiled):
 
     def poll(self, timeout: float) -> None:
         frame = self.bus.recv(timeout)
-        if frame is not None:
-            self.stats.received += 1
-            data = bytes(frame.data)
-            if self.lib.hstv_task_rx(self._task, frame.arbitration_id, data, len(data), self._out):
-                self.stats.sets += 1
-                self._send()
-        now = time.monotonic()
-        if now >= self._next_period:  # the ECU's own 10 ms period: the timeout's clock
-            self._next_period = max(self._next_period + TICK_S, now)
-            was_safe = self.safe_mode
-            if self.timeout and self.lib.hstv_task_10ms(self._task, self._out):
-                self.stats.safe_mode_entries += self.safe_mode and not was_safe
-                self._send()
+        with self._lock:
+            if frame is not None:
+                self.stats.received += 1
+                data = bytes(frame.data)
+                if self.lib.hstv_task_rx(
+                    self._task, frame.arbitration_id, data, len(data), self._out
+                ):
+                    self.stats.sets += 1
+                    self._send()
+            now = time.monotonic()
+            if not self.simulated_clock and now >= self._next_period:  # the ECU's own period
+                self._next_period = max(self._next_period + TICK_S, now)
+                self._period()
+
+    def clock_tick(self) -> None:
+        """One 10 ms period of the simulated clock (``simulated_clock``)."""
+        with self._lock:
+            self._period()
+
+    def _period(self) -> None:
+        was_safe = self.safe_mode
+        if self.timeout and self.lib.hstv_task_10ms(self._task, self._out):
+            self.stats.safe_mode_entries += self.safe_mode and not was_safe
+            self._send()
 
     def _send(self) -> None:
         data = bytes(self.ffi.buffer(self._out.data))

@@ -79,16 +79,24 @@ def open_link(
     if kind in ("virtual-ecu", "sil"):
         channel = f"hstv-virtual-{next(_channel_numbers)}"
         ecu_bus = can.Bus(interface="virtual", channel=channel)
+        # lock-step: the ECU's 10 ms periods (its sensor timeout) follow simulated time
         if kind == "sil":  # the C ECU task: frames decoded and answered in C
             from hstv_hil.firmware.sil import SilEcuNode
 
-            ecu = SilEcuNode(ecu_bus, controller.config, controller.cal, timeout=ecu_timeout)
+            ecu = SilEcuNode(
+                ecu_bus,
+                controller.config,
+                controller.cal,
+                timeout=ecu_timeout,
+                simulated_clock=lockstep,
+            )
         else:
             ecu = EcuNode(
                 ecu_bus,
                 controller,
                 controller.config.law.is_turned,
                 timeout_cycles=ECU_TIMEOUT_CYCLES if ecu_timeout else None,
+                simulated_clock=lockstep,
             )
         thread = start_ecu_thread(ecu)
 
@@ -105,7 +113,14 @@ def open_link(
     if log is not None:
         listener = BusLog(log)  # .blf, .asc, .log: python-can's writers
         closers.append(listener.stop)
-    link = CanLink(plant_bus, lockstep=lockstep, inject=inject, log=listener, policy=policy)
+    link = CanLink(
+        plant_bus,
+        lockstep=lockstep,
+        inject=inject,
+        log=listener,
+        policy=policy,
+        ecu_clock=ecu.clock_tick if ecu is not None and lockstep else None,
+    )
     return Link(
         source=link,
         kind=kind,

@@ -66,7 +66,7 @@ def run_stage2(
     say("in-process reference (lock-step)")
     ref = run_scenario(vehicle, Controller(config, cal), scenario).trajectory.states[1:]
     say("software ECU over the virtual bus, lock-step")
-    link = open_link("virtual-ecu", Controller(config, cal), lockstep=True, ecu_timeout=False)
+    link = open_link("virtual-ecu", Controller(config, cal), lockstep=True)
     try:
         lock = run_scenario(vehicle, link.source, scenario).trajectory.states[1:]
         stats = {"lockstep": link.stats()}

@@ -1,0 +1,207 @@
+"""Running an acceptance suite on one controller link, case by case.
+
+Every case runs in a lock-step Session (simulated time, never the wall clock): on
+``in-process`` the controller is called directly (sensor faults applied to its inputs;
+frame faults do not exist there: those cases are skipped); on ``virtual-ecu`` and ``sil`` the
+software ECU (Python or the C task) answers over python-can's virtual bus and its 10 ms
+period follows simulated time (``EcuNode.clock_tick``); on ``can`` whatever ECU is on the
+bus answers on its own clock. Faults are injected on the simulator's side, as ``--inject``
+does. Each case's record (every telemetry channel) is judged against its expectations.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hstv_hil.canbus.bus import BusConfig
+from hstv_hil.canbus.inject import Injector, InjectRule
+from hstv_hil.canbus.nodes import LinkPolicy
+from hstv_hil.config import ConfigError
+from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.model.params import VehicleParams
+from hstv_hil.realtime.links import open_link
+from hstv_hil.realtime.session import Session
+from hstv_hil.realtime.telemetry import CHANNELS
+from hstv_hil.signals import Command, CommandSource, Measurements
+from hstv_hil.verify.acceptance.expect import ALIASES, LABELS, Array, Check, judge
+from hstv_hil.verify.acceptance.suite import Case
+
+VERDICTS = ("pass", "fail", "skip", "error")
+
+
+def constants(vehicle: VehicleParams, cal: Calibration) -> dict[str, float]:
+    """Named numbers an expectation may use besides the mode and fault names."""
+    hy = vehicle.hydrostatics
+    return {
+        **LABELS,
+        "relief_pa": hy.relief_pressure_pa,
+        "relief_override_pa": hy.relief_override_pa,
+        "charge_pa": hy.charge_pressure_pa,
+        "slip_ratio": cal.slip_ratio,
+    }
+
+
+def known_name(name: str) -> bool:
+    return name in ALIASES or name in LABELS or name in _CHANNEL_NAMES or name in _CONSTANTS
+
+
+_CHANNEL_NAMES = {c.name for c in CHANNELS}
+_CONSTANTS = ("relief_pa", "relief_override_pa", "charge_pa", "slip_ratio")
+
+
+@dataclass
+class CaseResult:
+    name: str
+    verdict: str  # pass | fail | skip | error
+    message: str = ""  # the first failure, the skip reason or the error
+    failures: list[str] = field(default_factory=list)
+    simulated_s: float = 0.0
+    wall_s: float = 0.0
+    record: dict[str, Array] | None = None  # every channel, when asked for (``keep``)
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "name": self.name,
+            "verdict": self.verdict,
+            "message": self.message,
+            "failures": self.failures,
+            "simulated_s": round(self.simulated_s, 2),
+            "wall_s": round(self.wall_s, 3),
+        }
+
+
+class SensorFaults:
+    """In-process: the case's sensor faults applied to what the controller reads (over CAN
+    the link's injector does the same before encoding the frames)."""
+
+    def __init__(self, controller: Controller, rules: tuple[InjectRule, ...]) -> None:
+        self.controller = controller
+        self.injector = Injector(rules, {})
+
+    @property
+    def diagnostics(self) -> object:
+        return self.controller.diagnostics
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def step(self, m: Measurements, t: float) -> Command:
+        return self.controller.step(self.injector.sensors(m, t), t)
+
+
+@dataclass(frozen=True)
+class LinkSetup:
+    """The link every case runs on."""
+
+    kind: str  # in-process | virtual-ecu | sil | can
+    bus: BusConfig | None = None
+    policy: LinkPolicy = field(default_factory=LinkPolicy)
+
+
+def run_case(
+    case: Case,
+    vehicle: VehicleParams,
+    config: ControllerConfig,
+    cal: Calibration,
+    link: LinkSetup,
+    keep: bool = False,
+) -> CaseResult:
+    t0 = time.perf_counter()
+    if case.needs == "frames" and link.kind == "in-process":
+        return CaseResult(case.name, "skip", "needs CAN frames (frame faults): not in-process")
+    checks = [Check(e.check, known_name) for e in case.expect]
+    scenario = case.load_scenario()
+    scenario.check_gears(vehicle)
+    controller = Controller(config, cal)
+    source: CommandSource
+    if link.kind == "in-process":
+        source = SensorFaults(controller, case.faults)
+        opened = open_link("in-process", controller)
+    else:
+        opened = open_link(
+            link.kind,
+            controller,
+            bus=link.bus,
+            lockstep=True,
+            inject=case.faults,
+            policy=link.policy,
+        )
+        source = opened.source
+    try:
+        session = Session(
+            vehicle,
+            source,
+            realtime=False,
+            initial=scenario.initial_state(vehicle),
+            script=scenario.driver_timeline(vehicle),
+            gyro=case.gyro,
+        )
+        session.start()
+        session.wait_finished()
+        session.stop()
+    finally:
+        opened.close()
+    errors = [e.message for e in session.drain_events() if e.kind == "error"]
+    batch = session.read_since(0)
+    wall = time.perf_counter() - t0
+    if errors or batch.lost or not len(batch.rows):
+        why = errors[0] if errors else f"{batch.lost} ticks lost from the record"
+        return CaseResult(case.name, "error", why or "no ticks ran", wall_s=wall)
+    columns = {c.name: batch.rows[:, i] for i, c in enumerate(CHANNELS)}
+    values = signal_values(columns, constants(vehicle, cal))
+    t = columns["t_s"]
+    failures = [
+        f"expect[{i}] {msg}"
+        for i, (exp, check) in enumerate(zip(case.expect, checks, strict=True))
+        if (msg := judge(exp, check, values, t)) is not None
+    ]
+    return CaseResult(
+        case.name,
+        "fail" if failures else "pass",
+        failures[0] if failures else "",
+        failures,
+        simulated_s=float(t[-1]),
+        wall_s=wall,
+        record=columns if keep else None,
+    )
+
+
+def signal_values(columns: Mapping[str, Array], numbers: Mapping[str, float]) -> dict[str, Array]:
+    values: dict[str, Array] = dict(columns)
+    values.update({name: derive(columns) for name, derive in ALIASES.items()})
+    values.update({name: np.asarray(v) for name, v in numbers.items()})
+    return values
+
+
+def run_suite(
+    cases: tuple[Case, ...],
+    vehicle: VehicleParams,
+    config: ControllerConfig,
+    cal: Calibration,
+    link: LinkSetup,
+    progress: Callable[[int, CaseResult], None] | None = None,
+    keep: bool = False,
+) -> list[CaseResult]:
+    """Every case in order; a case that raises is an error, the rest still run. Every
+    expectation is compiled first: a mistake in the file stops before any case runs."""
+    for case in cases:
+        for exp in case.expect:
+            try:
+                Check(exp.check, known_name)
+            except ConfigError as exc:
+                raise ConfigError(f"case {case.name!r}: {exc}") from None
+    results = []
+    for i, case in enumerate(cases):
+        try:
+            result = run_case(case, vehicle, config, cal, link, keep)
+        except Exception as exc:  # one broken case (or ECU) must not hide the others
+            result = CaseResult(case.name, "error", f"{type(exc).__name__}: {exc}")
+        results.append(result)
+        if progress is not None:
+            progress(i, result)
+    return results

@@ -1,0 +1,112 @@
+"""The expectation language: what parses, what is refused (one line), and how a window is
+judged, on hand-made signals whose answer is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hstv_hil.config import ConfigError, build
+from hstv_hil.verify.acceptance.expect import Check, Expectation, judge
+from hstv_hil.verify.acceptance.runner import known_name, signal_values
+
+T = np.round(np.arange(1, 301) * 0.01, 2)  # 3 s of ticks, the record's t_s
+
+
+def signals(**overrides: np.ndarray) -> dict[str, np.ndarray]:
+    zeros = np.zeros_like(T)
+    cols = {
+        "t_s": T,
+        "pump_h_cmd": zeros,
+        "curvature_req_1_m": zeros,
+        "curvature_actual_1_m": zeros,
+        "curvature_theoretical_1_m": zeros,
+        "pressure_pr_pa": zeros + 2e6,
+        "pressure_ret_pa": zeros + 1.5e6,
+        "speed_m_s": zeros,
+        "steering_angle_deg": zeros,
+        "mode": zeros,
+        "fault": zeros,
+    }
+    cols.update(overrides)
+    return signal_values(cols, {"straight": 0.0, "trn_emergency": 3.0, "relief_pa": 4e7})
+
+
+def verdict(text: str, values: dict[str, np.ndarray], **fields: object) -> str | None:
+    exp = build(Expectation, {"check": text, **fields})
+    return judge(exp, Check(text, known_name), values, T)
+
+
+def test_within_finds_the_first_tick_and_says_what_was_seen_when_late() -> None:
+    mode = np.where(T >= 1.5, 3.0, 0.0)
+    v = signals(mode=mode)
+    assert verdict("mode == trn_emergency", v, kind="within", from_s=1.45, within_s=0.05) is None
+    late = verdict("mode == trn_emergency", v, kind="within", from_s=1.4, within_s=0.05)
+    assert late is not None
+    assert "never true" in late and "1.45 s" in late and "mode = straight" in late
+
+
+def test_within_hold_fails_when_the_condition_drops_out() -> None:
+    mode = np.where((T >= 1.0) & (T < 1.2), 3.0, 0.0)
+    msg = verdict(
+        "mode == trn_emergency", signals(mode=mode), kind="within", from_s=1.0, hold_s=0.5
+    )
+    assert msg is not None and "false again at 1.20 s" in msg
+
+
+def test_always_and_never_name_the_first_offending_tick_and_count() -> None:
+    h = np.where((T > 2.0) & (T <= 2.1), 0.5, 0.0)
+    v = signals(pump_h_cmd=h)
+    assert verdict("abs(h) <= 0.1", v, to_s=2.0) is None
+    msg = verdict("abs(h) <= 0.1", v, from_s=1.0)
+    assert msg is not None and "false at 2.01 s (10 of 201 ticks)" in msg and "h = 0.5" in msg
+    never = verdict("h > 0.4", v, kind="never")
+    assert never is not None and "true at 2.01 s" in never
+
+
+def test_constants_aliases_chained_comparisons_and_nan() -> None:
+    v = signals()
+    assert verdict("line_pressure_pa == 2e6 and line_pressure_pa < relief_pa", v) is None
+    assert verdict("0 <= speed_kmh < 1", v) is None
+    assert verdict("not (mode == trn_emergency)", v) is None
+    nan = signals(pump_h_cmd=np.full_like(T, np.nan))
+    assert verdict("h <= 0 or h > 0", nan) is not None, "NaN satisfies no ordering"
+    assert verdict("h <= 1", nan) is not None
+
+
+def test_a_window_the_run_does_not_reach_is_a_failure_not_a_pass() -> None:
+    v = signals()
+    assert "before the window does" in (verdict("h == 0", v, from_s=1.0, to_s=5.0) or "")
+    assert "before the window" in (
+        verdict("h == 0", v, kind="within", from_s=4.0, within_s=0.1) or ""
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("mode ==", "not an expression"),
+        ("speed", "'speed' is no signal or constant"),
+        ("__import__('os')", "only abs, min and max"),
+        ("h.real > 0", "Attribute is not allowed"),
+        ("h > 'a'", "Constant is not allowed"),
+        ("abs(h, 1) > 0", "abs(x), min(a, b), max(a, b)"),
+        ("[h] == 0", "List is not allowed"),
+    ],
+)
+def test_bad_expressions_are_one_line_errors(text: str, words: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        Check(text, known_name)
+    assert words in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_number_is_not_a_condition() -> None:
+    with pytest.raises(ConfigError, match="is a number, not a condition"):
+        Check("h + 1", known_name).evaluate(signals())
+
+
+def test_expectation_fields_are_checked() -> None:
+    with pytest.raises(ConfigError, match="kind = 'sometimes'"):
+        build(Expectation, {"check": "h == 0", "kind": "sometimes"})
+    with pytest.raises(ConfigError, match=r"to_s = 1\.0: must be > from_s"):
+        build(Expectation, {"check": "h == 0", "from_s": 2.0, "to_s": 1.0})
