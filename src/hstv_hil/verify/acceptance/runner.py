@@ -94,6 +94,12 @@ class SensorFaults:
         return self.controller.step(self.injector.sensors(m, t), t)
 
 
+#: ``can``: the ECU outlives the cases. Silent this long before each case (longer than its
+#: 30 ms sensor timeout), it enters its safe mode and leaves it, reset, at the case's first
+#: set (every case starts with the wheel neutral): no state carried from the case before.
+ECU_RESET_SILENCE_S = 0.1
+
+
 @dataclass(frozen=True)
 class LinkSetup:
     """The link every case runs on."""
@@ -123,6 +129,8 @@ def run_case(
         source = SensorFaults(controller, case.faults)
         opened = open_link("in-process", controller)
     else:
+        if link.kind == "can":
+            time.sleep(ECU_RESET_SILENCE_S)  # a lower bound of silence, not a race
         opened = open_link(
             link.kind,
             controller,
