@@ -62,7 +62,6 @@ def test_the_export_builds_strict_and_carries_the_simulators_calibration(
 @pytest.mark.parametrize(
     ("scenario", "vehicle", "inject"),
     [
-        ("s-manoeuvre-steering", "hstv-18t", []),
         ("pivot-turn-steering", "hstv-32t", ["stuck_sensor:sensor=wheel_left,start_s=6"]),
         (
             "step-steer-wheel",
@@ -85,9 +84,10 @@ def test_the_c_ecu_task_behind_the_bus_matches_the_python_ecu(
 ) -> None:
     """Lock-step over the virtual bus: the C side decodes the frames (cantools' generated
     codec), checks them, runs the core and encodes the answer; every recorded channel equals
-    the Python software ECU's run (wall-clock channels aside): the plain S-manoeuvre, a pivot
-    turn on the other vehicle with a stuck wheel sensor, and frames with a wrong checksum,
-    a wrong length and a frozen counter, then a dead engine signal."""
+    the Python software ECU's run (wall-clock channels aside), through `run` and its
+    recording: a pivot turn on the other vehicle with a stuck wheel sensor, and frames with a
+    wrong checksum, a wrong length and a frozen counter, then a dead engine signal (every
+    case of the acceptance suite is compared too: tests/verify/test_acceptance.py)."""
     runs = {}
     faults = [arg for rule in inject for arg in ("--inject", rule)]
     for link in ("sil", "virtual-ecu"):
@@ -96,8 +96,7 @@ def test_the_c_ecu_task_behind_the_bus_matches_the_python_ecu(
         assert main([*argv, "--record", str(csv)]) == 0
         assert "verdict: PASS" in capsys.readouterr().out
         runs[link] = read_recording(csv).columns
-    if inject:
-        assert np.any(runs["sil"]["fault"] != 0)  # the faults reached the ECU
+    assert np.any(runs["sil"]["fault"] != 0)  # the faults reached the ECU
     for name, values in runs["sil"].items():
         if name not in WALL_CLOCK_CHANNELS:
             np.testing.assert_array_equal(values, runs["virtual-ecu"][name], err_msg=name)
