@@ -153,24 +153,26 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
 
 def _drive(session: Session, quiet: bool = False) -> str | None:
     """Run the session to its end with a progress line; the signal that stopped it early
-    (SIGINT or SIGTERM: both end the run the same way, files closed, summary printed)."""
+    (SIGINT or SIGTERM: both end the run the same way, files closed, summary printed).
+
+    The handlers only note the signal: an exception raised at an arbitrary point of the main
+    thread could leave a lock it holds (the telemetry ring's) taken, and the loop thread
+    waiting on it forever; the main loop looks at the note at least every 0.5 s."""
     stopped_by: list[str] = []
 
-    def on_term(signum: int, _frame: object) -> None:
+    def on_signal(signum: int, _frame: object) -> None:
         stopped_by.append(signal.Signals(signum).name)
-        raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, on_term)
-    session.start()
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        while not session.wait_finished(0.5):
+        session.start()
+        while not stopped_by and not session.wait_finished(0.5):
             if not quiet:
                 _progress_line(session)
-    except KeyboardInterrupt:
-        stopped_by.append("SIGINT")
     finally:
         session.stop()
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     if not quiet:
         print(file=sys.stderr)
     return stopped_by[0] if stopped_by else None
