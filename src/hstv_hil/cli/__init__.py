@@ -40,6 +40,7 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "report": race.cmd_race_report,
             "course": race.cmd_race_course,
             "status": race.cmd_race_status,
+            "limit": race.cmd_race_limit,
         }[args.race_command]
     return {
         "simulate": batch.cmd_simulate,

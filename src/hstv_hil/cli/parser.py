@@ -306,6 +306,23 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     rep.add_argument("--out", type=Path, help="HTML file (default: beside the campaign)")
     st = race_sub.add_parser("status", help="who has driven what in a campaign, what is next")
     st.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
+    lim = race_sub.add_parser(
+        "limit",
+        help="per law, the highest entry speed the automatic driver gets through an open "
+        "course without a penalty (bisection, several seeds)",
+    )
+    lim.add_argument("--course", required=True, help="an open course, e.g. double-lane-change")
+    lim.add_argument("--laws", required=True, help="e.g. linear,progressive,hard-link")
+    lim.add_argument("--vehicle", default="hstv-18t")
+    controller_options(lim)
+    lim.add_argument("--driver-config", default="auto", help="the automatic driver (auto)")
+    lim.add_argument("--low", type=float, default=10.0, help="lowest speed tried, km/h (10)")
+    lim.add_argument("--high", type=float, default=80.0, help="highest speed tried, km/h (80)")
+    lim.add_argument(
+        "--tolerance", type=float, default=0.5, help="bisection stops at this, km/h (0.5)"
+    )
+    lim.add_argument("--seeds", type=int, default=3, help="driver noise draws per law (3)")
+    lim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     crs = race_sub.add_parser("course", help="describe a course, draw it")
     crs.add_argument("course", help="course name (configs/courses) or a .toml path")
     crs.add_argument("--png", type=Path, help="draw it to this PNG")

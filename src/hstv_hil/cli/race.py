@@ -168,3 +168,64 @@ def cmd_race_status(args: argparse.Namespace) -> int:
             else:
                 print(f"    next: law {todo[0]}, lap {todo[1]}")
     return 0
+
+
+def cmd_race_limit(args: argparse.Namespace) -> int:
+    from hstv_hil.cli.batch import controller_for
+    from hstv_hil.config import build
+    from hstv_hil.model.params import load_vehicle
+    from hstv_hil.race.campaign import check_laws, parse_laws
+    from hstv_hil.race.limit import LimitSettings, SeedLimit, law_limits
+
+    vehicle = load_vehicle(args.vehicle)
+    config, cal = controller_for(args, vehicle)
+    course = load_course(args.course)
+    laws = parse_laws(args.laws, config.law)
+    check_laws(laws)
+    fields = {
+        "low_kmh": args.low,
+        "high_kmh": args.high,
+        "tolerance_kmh": args.tolerance,
+        "seeds": args.seeds,
+    }
+    settings = build(LimitSettings, fields, "race limit")
+    driver = load_driver(args.driver_config)
+    named = {law_label(law, config.law): law for law in laws}
+
+    def progress(name: str, seed: SeedLimit) -> None:
+        value = "none (not clean at --low)" if seed.limit_kmh is None else f"{seed.limit_kmh:.2f}"
+        cap = " (clean at --high: above the search)" if seed.capped else ""
+        print(
+            f"  [{name}] seed {seed.seed}: limit {value} km/h{cap}, {len(seed.tried)} runs",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    limits = law_limits(vehicle, config, cal, named, course, driver, settings, progress)
+    result = {
+        "course": course.name,
+        "vehicle": vehicle.name,
+        "driver": driver.name,
+        "search_kmh": [settings.low_kmh, settings.high_kmh],
+        "laws": {lim.law: lim.to_json() for lim in limits},
+    }
+    ranked = sorted(
+        result["laws"].items(),  # type: ignore[attr-defined]
+        key=lambda kv: -(kv[1]["limit_kmh"] if kv[1]["limit_kmh"] is not None else -1.0),
+    )
+    result["ranking"] = [name for name, _ in ranked]
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(
+        f"Limit test on {course.name} ({vehicle.name}, automatic driver {driver.name}, "
+        f"{settings.seeds} seeds, bisection to {settings.tolerance_kmh:g} km/h)"
+    )
+    print(f"  {'law':28s} {'limit km/h':>10s} {'spread':>7s} {'path rms m':>10s} {'peak ay':>8s}")
+    for name, row in ranked:
+        limit = "-" if row["limit_kmh"] is None else f"{row['limit_kmh']:.2f}"
+        spread = "-" if row["limit_kmh_spread"] is None else f"{row['limit_kmh_spread']:.2f}"
+        path = "-" if row["path_error_rms_m"] is None else f"{row['path_error_rms_m']:.3f}"
+        ay = "-" if row["peak_ay_m_s2"] is None else f"{row['peak_ay_m_s2']:.2f}"
+        print(f"  {name:28s} {limit:>10s} {spread:>7s} {path:>10s} {ay:>8s}")
+    return 0

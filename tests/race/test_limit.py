@@ -1,0 +1,72 @@
+"""The limit test: bisection brackets the threshold to the tolerance, the search bounds are
+reported honestly (no limit below --low, capped at --high), and the limit depends on the law
+(the automatic driver's lap time at the course's set speed did not)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hstv_hil.cli import main
+from hstv_hil.closedloop import controller_on
+from hstv_hil.config import ConfigError, build
+from hstv_hil.model.params import load_vehicle
+from hstv_hil.race.campaign import parse_laws
+from hstv_hil.race.driver import load_driver
+from hstv_hil.race.limit import LimitSettings, law_limits
+from hstv_hil.scenarios.course import load_course
+
+
+def limits(laws: str, **settings: float) -> list:  # type: ignore[type-arg]
+    v = load_vehicle("hstv-18t")
+    config, cal = controller_on(v, "paper")
+    named = {law.name: law for law in parse_laws(laws, config.law)}
+    s = build(LimitSettings, {"seeds": 1, **settings})
+    course = load_course("double-lane-change")
+    return law_limits(v, config, cal, named, course, load_driver("auto"), s)
+
+
+def test_bisection_brackets_the_limit_and_the_law_decides_it(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = ["race", "limit", "--course", "double-lane-change", "--laws", "linear,progressive"]
+    assert main([*argv, "--seeds", "1", "--low", "20", "--high", "45", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["course"] == "double-lane-change" and set(out["laws"]) == {"linear", "progressive"}
+    for row in out["laws"].values():
+        assert row["tolerance_kmh"] == 0.5 and row["seeds"] == 1 and row["above_search"] == 0
+        assert 20.0 < row["limit_kmh"] < 45.0 and row["limit_kmh_spread"] == 0.0
+        assert row["path_error_rms_m"] > 0.0 and row["peak_ay_m_s2"] > 0.5
+    a, b = (out["laws"][k]["limit_kmh"] for k in ("linear", "progressive"))
+    assert abs(a - b) > 2 * 0.5, "the two laws' limits must differ by more than the tolerance"
+    assert out["ranking"][0] == ("linear" if a > b else "progressive")
+
+
+def test_the_search_reports_its_bounds() -> None:
+    (below,) = limits("linear", low_kmh=38.0, high_kmh=45.0)
+    seed = below.seeds[0]
+    assert seed.limit_kmh is None and seed.tried == ((38.0, False),)
+    assert below.to_json()["limit_kmh"] is None
+    (capped,) = limits("linear", low_kmh=15.0, high_kmh=25.0)
+    seed = capped.seeds[0]
+    assert seed.capped and seed.limit_kmh == 25.0 and [c for _, c in seed.tried] == [True, True]
+
+
+def test_every_bisection_step_keeps_a_clean_speed_below_an_unclean_one() -> None:
+    (lim,) = limits("hard-link", low_kmh=20.0, high_kmh=45.0)
+    seed = lim.seeds[0]
+    assert seed.limit_kmh is not None
+    clean = [s for s, ok in seed.tried if ok]
+    unclean = [s for s, ok in seed.tried if not ok]
+    assert seed.limit_kmh == max(clean)
+    assert min(unclean) - seed.limit_kmh <= 0.5  # bracketed to the tolerance
+    assert max(clean) < min(unclean)  # one threshold over the speeds tried
+
+
+def test_bad_requests_are_one_line_errors() -> None:
+    with pytest.raises(ConfigError, match="must be above --low"):
+        build(LimitSettings, {"low_kmh": 30.0, "high_kmh": 30.2})
+    with pytest.raises(ConfigError, match="tolerance_kmh"):
+        build(LimitSettings, {"tolerance_kmh": 2.0})
+    assert main(["race", "limit", "--course", "circuit", "--laws", "linear"]) == 2
