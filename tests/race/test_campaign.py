@@ -46,6 +46,8 @@ def test_letters_hide_the_order_and_each_driver_has_an_order(tmp_path: Path) -> 
             assert sorted(c.laws) == ["A", "B", "C"]
             assert set(c.laws.values()) == set(LAWS)
             mappings.add(tuple(c.laws[k].name for k in "ABC"))
+            for d in ("anna", "ben", "chen", "dana"):
+                c.add_driver(d)
             orders.update(tuple(c.order(d)) for d in ("anna", "ben", "chen", "dana"))
             assert c.order("anna") == c.order("anna")  # stable
     assert len(mappings) > 1 and len(orders) > 1  # neither follows the order given

@@ -139,7 +139,7 @@ class RaceDirector(QtCore.QObject):
             return
         if self.driver is None:
             raise ValueError("a campaign needs the driver's name")
-        self.campaign.add_driver(self.driver)
+        self.driver = self.campaign.add_driver(self.driver)  # "anna " is "Anna"
         todo = self.campaign.next_stint(self.driver)
         if todo is None:
             self._done()

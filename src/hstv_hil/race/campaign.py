@@ -2,8 +2,10 @@
 the drivers, their stints, every lap and every rating.
 
 Blind: the laws are shuffled onto letters A, B, C ... once, when the campaign is created;
-each driver drives them in an order of their own (shuffled by the campaign's seed and the
-driver's name); screens and dialogs show only letters. Nothing is lost when the program
+each driver drives them in the order of a Williams design row (``race/design.py``), rows
+given in the order drivers arrive (people and the automatic driver counted apart; campaigns
+made before the design keep their per-name shuffle); screens and dialogs show only letters.
+Driver names are matched case- and space-insensitively ("Anna" is "anna "). Nothing is lost when the program
 dies: each lap and each rating is its own committed transaction (rollback journal,
 ``synchronous = FULL``: after a crash the file holds every commit, in one file).
 """
@@ -28,6 +30,7 @@ from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import ControllerConfig, load_controller_config
 from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.model.params import VehicleParams, load_vehicle
+from hstv_hil.race.design import canonical_name, williams_rows
 from hstv_hil.race.measures import HandlingMeasures
 from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import Course, course_from_text, course_text
@@ -114,6 +117,7 @@ class Campaign:
             controller=meta["controller"],
             vehicle=meta["vehicle"],
         )
+        self._orders = meta.get("orders", "shuffle")  # files made before the design: shuffle
         self._course_text = meta["course_toml"]
         self._configs = {
             k: json.loads(meta[k]) for k in ("controller_json", "calibration_json", "vehicle_json")
@@ -189,6 +193,7 @@ class Campaign:
                     "seed": str(seed),
                     "controller": controller,
                     "vehicle": vehicle,
+                    "orders": "williams",
                     "created": _now(),
                     "hstv_hil_version": __version__,
                 }
@@ -233,31 +238,52 @@ class Campaign:
         self.close()
 
     # ---- drivers and their stints ----
-    def add_driver(self, name: str, automatic: bool = False) -> None:
-        name = name.strip()
+    def add_driver(self, name: str, automatic: bool = False) -> str:
+        """The driver as stored: a name matching one already here (case and spaces aside) is
+        that driver; a new one is added, and takes the next row of the design."""
+        name = " ".join(name.split())
         if not name:
             raise ConfigError("driver name: must not be empty")
-        row = self._db.execute("SELECT automatic FROM drivers WHERE name = ?", (name,)).fetchone()
-        if row is not None and bool(row[0]) != automatic:
-            kind = "the automatic driver" if row[0] else "a person"
-            raise ConfigError(f"driver {name!r}: that name is {kind}'s here; choose another")
+        known = self._known(name)
+        if known is not None:
+            stored, was_automatic = known
+            if was_automatic != automatic:
+                kind = "the automatic driver" if was_automatic else "a person"
+                raise ConfigError(f"driver {name!r}: that name is {kind}'s here; choose another")
+            return stored
         with _transaction(self._db):
-            self._db.execute(
-                "INSERT OR IGNORE INTO drivers VALUES (?, ?, ?)", (name, int(automatic), _now())
-            )
+            self._db.execute("INSERT INTO drivers VALUES (?, ?, ?)", (name, int(automatic), _now()))
+        return name
+
+    def _known(self, name: str) -> tuple[str, bool] | None:
+        key = canonical_name(name)
+        for stored, automatic in self._db.execute("SELECT name, automatic FROM drivers"):
+            if canonical_name(stored) == key:
+                return str(stored), bool(automatic)
+        return None
 
     def drivers(self) -> list[str]:
-        return [r[0] for r in self._db.execute("SELECT name FROM drivers ORDER BY created, name")]
+        """In the order they arrived."""
+        return [r[0] for r in self._db.execute("SELECT name FROM drivers ORDER BY rowid")]
 
     def is_automatic(self, driver: str) -> bool:
-        row = self._db.execute("SELECT automatic FROM drivers WHERE name = ?", (driver,)).fetchone()
-        return bool(row and row[0])
+        known = self._known(driver)
+        return known is not None and known[1]
 
     def order(self, driver: str) -> list[str]:
-        """The driver's own order of the letters (the same every time it is asked)."""
+        """The driver's order of the letters: its row of the Williams design (rows in the
+        order people, and apart from them automatic drivers, arrived)."""
         letters = sorted(self.laws)
-        random.Random(f"{self.settings.seed}:{driver}").shuffle(letters)
-        return letters
+        if self._orders == "shuffle":
+            random.Random(f"{self.settings.seed}:{driver}").shuffle(letters)
+            return letters
+        known = self._known(driver)
+        if known is None:
+            raise ConfigError(f"driver {driver!r}: not in this campaign (add_driver first)")
+        stored, automatic = known
+        same_kind = [d for d in self.drivers() if self.is_automatic(d) == automatic]
+        rows = williams_rows(len(letters))
+        return [letters[i] for i in rows[same_kind.index(stored) % len(rows)]]
 
     def stints(self, driver: str | None = None) -> list[Stint]:
         sql = "SELECT id, driver, position, letter FROM stints"

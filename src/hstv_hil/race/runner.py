@@ -143,10 +143,10 @@ def drive_campaign(
         campaign.controller(),
         campaign.course(),
     )
-    campaign.add_driver(driver.name, automatic=True)
-    while (todo := campaign.next_stint(driver.name)) is not None:
+    name = campaign.add_driver(driver.name, automatic=True)
+    while (todo := campaign.next_stint(name)) is not None:
         letter, first = todo
-        stint = campaign.stint_id(driver.name, letter)
+        stint = campaign.stint_id(name, letter)
 
         def record(lap: LapResult, stint: int = stint, letter: str = letter) -> None:
             campaign.record_lap(stint, lap)
