@@ -5,9 +5,9 @@ Blind: the laws are shuffled onto letters A, B, C ... once, when the campaign is
 each driver drives them in the order of a Williams design row (``race/design.py``), rows
 given in the order drivers arrive (people and the automatic driver counted apart; campaigns
 made before the design keep their per-name shuffle); screens and dialogs show only letters.
-Driver names are matched case- and space-insensitively ("Anna" is "anna "). Nothing is lost when the program
-dies: each lap and each rating is its own committed transaction (rollback journal,
-``synchronous = FULL``: after a crash the file holds every commit, in one file).
+Driver names are matched case- and space-insensitively ("Anna" is "anna "). Nothing is lost
+when the program dies: each lap and each rating is its own committed transaction (rollback
+journal, ``synchronous = FULL``: after a crash the file holds every commit, in one file).
 """
 
 from __future__ import annotations
