@@ -8,7 +8,7 @@ from dataclasses import astuple
 from pathlib import Path
 
 import pytest
-from PySide6 import QtCore
+from PySide6 import QtCore, QtWidgets
 
 from hstv_hil.cli import main
 from hstv_hil.control.controller import load_controller
@@ -87,8 +87,8 @@ def rate(window: MainWindow, scores: tuple[int, int, int], comment: str) -> None
     dialog = window.race.dialog  # type: ignore[union-attr]
     assert dialog is not None and dialog.isVisible()
     for box, value in zip(dialog.scores.values(), scores, strict=True):
-        box.setValue(value)
-    dialog.comment.setText(comment)
+        box.set_value(value)
+    dialog.comment.setPlainText(comment)
     dialog.accept()
 
 
@@ -290,3 +290,43 @@ def test_campaign_refuses_a_real_ecus_own_law(
     assert main(argv) == 2
     assert "steers with its own law" in capsys.readouterr().err
     assert not (tmp_path / "c.sqlite").exists()
+
+
+@pytest.mark.parametrize("drive", ["auto", "s-manoeuvre-steering"])
+def test_a_replay_never_writes_into_a_campaign(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], drive: str
+) -> None:
+    """A scripted drive would be stored as the person's laps (and, for the automatic
+    driver's replay, computed with another law than the stint's): refused before the
+    campaign is opened, so neither a new nor an existing file is touched."""
+    path = tmp_path / "c.sqlite"
+    new = ["gui", "--campaign", str(path), "--course", "slalom", "--laws", "linear,hard-link"]
+    assert main([*new, "--driver", "anna", "--drive", drive, "--screenshot", "x.png"]) == 2
+    err = capsys.readouterr().err
+    assert "a scripted drive would go into the campaign" in err and len(err.splitlines()) == 1
+    assert not path.exists()
+    Campaign.create(path, course="slalom", laws=[SteeringLaw(name="linear")], laps=1).close()
+    before = path.read_bytes()
+    argv = ["gui", "--campaign", str(path), "--driver", "anna", "--drive", drive]
+    assert main([*argv, "--screenshot", str(tmp_path / "y.png")]) == 2
+    assert path.read_bytes() == before
+
+
+def test_the_rating_dialog_starts_empty_and_saves_only_complete_ratings(qtbot: object) -> None:
+    from hstv_hil.gui.race import RatingDialog
+
+    dialog = RatingDialog("B")
+    qtbot.addWidget(dialog)  # type: ignore[attr-defined]
+    assert all(scale.value() is None for scale in dialog.scores.values())
+    assert not dialog.save.isEnabled() and "controllability" in dialog.save.toolTip()
+    dialog.scores["controllability"].set_value(7)
+    dialog.scores["predictability"].set_value(3)
+    dialog.accept()
+    assert dialog.result() != dialog.DialogCode.Accepted  # effort still missing
+    assert not dialog.save.isEnabled()
+    dialog.scores["effort"].set_value(10)
+    assert dialog.save.isEnabled()
+    dialog.comment.setPlainText("first line\nsecond line ")
+    assert dialog.rating() == Rating(7, 3, 10, "first line\nsecond line")
+    labels = [w.text() for w in dialog.findChildren(QtWidgets.QLabel)]
+    assert "1 = exhausting" in labels and "10 = effortless" in labels

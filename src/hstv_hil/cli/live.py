@@ -534,6 +534,13 @@ def _no_display() -> bool:
 
 
 def cmd_gui(args: argparse.Namespace) -> int:
+    if args.campaign is not None and args.drive:
+        raise ConfigError(
+            f"--campaign with --drive {args.drive}: a scripted drive would go into the campaign "
+            "as the driver's laps; people drive a campaign (gui --campaign F), the automatic "
+            f"driver drives it headless (race run --campaign F); to watch the automatic driver: "
+            "gui --course C --drive auto"
+        )
     if args.campaign is not None and not args.screenshot and _no_display():
         raise ConfigError(
             "no display here: people drive a campaign in the window; headless, the automatic "

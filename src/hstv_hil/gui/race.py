@@ -27,10 +27,11 @@ from hstv_hil.scenarios.course import Course
 if TYPE_CHECKING:
     from hstv_hil.gui.window import MainWindow
 
+#: (key, question, anchor at 1, anchor at 10)
 CRITERIA_TEXT = (
-    ("controllability", "Controllability (10 = always under control)"),
-    ("predictability", "Predictability (10 = did what I expected)"),
-    ("effort", "Effort (10 = effortless)"),
+    ("controllability", "Controllability", "1 = out of control", "10 = always under control"),
+    ("predictability", "Predictability", "1 = never as I expected", "10 = always as expected"),
+    ("effort", "Effort", "1 = exhausting", "10 = effortless"),
 )
 _C = COLUMN
 
@@ -44,40 +45,86 @@ class RaceSetup:
     driver: str | None = None
 
 
+class Scale(QtWidgets.QWidget):
+    """One criterion: ten buttons 1 .. 10 between the scale's two anchors, none chosen."""
+
+    changed = QtCore.Signal()
+
+    def __init__(self, low: str, high: str) -> None:
+        super().__init__()
+        grid = QtWidgets.QGridLayout(self)
+        grid.setContentsMargins(0, 0, 0, 6)
+        grid.setVerticalSpacing(0)
+        self.group = QtWidgets.QButtonGroup(self)
+        for score in range(1, 11):
+            button = QtWidgets.QRadioButton(str(score))
+            self.group.addButton(button, score)
+            grid.addWidget(button, 0, score - 1)
+        anchor_low, anchor_high = QtWidgets.QLabel(low), QtWidgets.QLabel(high)
+        for label in (anchor_low, anchor_high):
+            label.setStyleSheet("color: #555; font-size: 9pt")
+        grid.addWidget(anchor_low, 1, 0, 1, 5, QtCore.Qt.AlignmentFlag.AlignLeft)
+        grid.addWidget(anchor_high, 1, 5, 1, 5, QtCore.Qt.AlignmentFlag.AlignRight)
+        self.group.idClicked.connect(lambda _id: self.changed.emit())
+
+    def value(self) -> int | None:
+        score = self.group.checkedId()
+        return score if score > 0 else None
+
+    def set_value(self, score: int) -> None:
+        self.group.button(score).setChecked(True)
+        self.changed.emit()
+
+
 class RatingDialog(QtWidgets.QDialog):
-    """1-10 on each criterion and a comment, for the stint just driven (law by letter)."""
+    """1-10 on each criterion, anchored at both ends, nothing pre-chosen (saving needs every
+    score), and a comment, for the stint just driven (law by letter)."""
 
     def __init__(self, letter: str, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
         self.setWindowTitle(f"Rate law {letter}")
-        self.setMinimumWidth(520)
+        self.setMinimumWidth(640)
         form = QtWidgets.QFormLayout(self)
         form.addRow(QtWidgets.QLabel(f"<b>How did law {letter} drive?</b>"))
-        self.scores: dict[str, QtWidgets.QSpinBox] = {}
-        for key, text in CRITERIA_TEXT:
-            box = QtWidgets.QSpinBox()
-            box.setRange(1, 10)
-            box.setValue(5)
-            box.setObjectName(key)
-            form.addRow(text, box)
-            self.scores[key] = box
-        self.comment = QtWidgets.QLineEdit()
+        self.scores: dict[str, Scale] = {}
+        for key, text, low, high in CRITERIA_TEXT:
+            scale = Scale(low, high)
+            scale.setObjectName(key)
+            scale.changed.connect(self._check_complete)
+            form.addRow(text, scale)
+            self.scores[key] = scale
+        self.comment = QtWidgets.QPlainTextEdit()
         self.comment.setPlaceholderText("what stood out (optional)")
+        self.comment.setFixedHeight(90)
         form.addRow("Comment", self.comment)
         buttons = QtWidgets.QDialogButtonBox()
-        buttons.addButton("Save rating", QtWidgets.QDialogButtonBox.ButtonRole.AcceptRole)
+        self.save = buttons.addButton(
+            "Save rating", QtWidgets.QDialogButtonBox.ButtonRole.AcceptRole
+        )
         buttons.addButton("Later", QtWidgets.QDialogButtonBox.ButtonRole.RejectRole)
         buttons.accepted.connect(self.accept)
         buttons.rejected.connect(self.reject)
         form.addRow(buttons)
+        self._check_complete()
+
+    def _check_complete(self) -> None:
+        missing = [key for key, scale in self.scores.items() if scale.value() is None]
+        self.save.setEnabled(not missing)
+        self.save.setToolTip(f"choose a score for: {', '.join(missing)}" if missing else "")
+
+    def accept(self) -> None:
+        if any(scale.value() is None for scale in self.scores.values()):
+            return  # every score, or no save (the button is disabled until then)
+        super().accept()
 
     def rating(self) -> Rating:
-        s = self.scores
+        s = {key: scale.value() for key, scale in self.scores.items()}
+        assert all(v is not None for v in s.values())
         return Rating(
-            s["controllability"].value(),
-            s["predictability"].value(),
-            s["effort"].value(),
-            self.comment.text().strip(),
+            s["controllability"] or 0,
+            s["predictability"] or 0,
+            s["effort"] or 0,
+            self.comment.toPlainText().strip(),
         )
 
 
