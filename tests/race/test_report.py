@@ -9,9 +9,8 @@ from pathlib import Path
 import pytest
 
 from hstv_hil.cli import main
-from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.race.campaign import Campaign, Rating
-from hstv_hil.race.stats import Estimate, rank_by_rating, rank_by_score, summarise
+from hstv_hil.race.stats import Estimate
 from tests.race.test_campaign import lap
 
 
@@ -20,45 +19,6 @@ def test_confidence_interval_by_hand() -> None:
     assert e.mean == 2.0 and e.n == 3
     assert e.half_width == pytest.approx(4.3027 / 3**0.5, rel=1e-4)
     assert Estimate.of([5.0]).text() == "5.00 (n = 1)" and Estimate.of([]).text() == "-"
-
-
-def campaign_with(tmp_path: Path, times: dict[str, list[float]], ratings: dict) -> Campaign:
-    laws = [SteeringLaw(name=n) for n in ("linear", "progressive", "hard-link")]
-    c = Campaign.create(tmp_path / "c.sqlite", course="slalom", laws=laws, laps=3, seed=1)
-    for driver, per_letter in ratings.items():
-        c.add_driver(driver)
-        for letter, score in per_letter.items():
-            stint = c.stint_id(driver, letter)
-            for i, t in enumerate(times[letter]):
-                c.record_lap(stint, lap(i + 1, t))
-            c.rate(stint, Rating(score, score, score))
-    return c
-
-
-def test_ranking_says_when_laws_cannot_be_separated(tmp_path: Path) -> None:
-    times = {"A": [30.0, 30.2, 29.9], "B": [30.1, 30.0, 30.2], "C": [35.0, 35.3, 34.8]}
-    ratings = {
-        "anna": {"A": 8, "B": 8, "C": 3},
-        "ben": {"A": 7, "B": 8, "C": 2},
-        "chen": {"A": 9, "B": 8, "C": 3},
-    }
-    with campaign_with(tmp_path, times, ratings) as c:
-        laws = summarise(c)
-        score = rank_by_score(laws)
-        assert [p.letter for p in score][2] == "C"
-        assert score[0].versus_next.startswith("not separated")  # A vs B: 0.03 s apart
-        assert score[1].versus_next.startswith("faster than C")
-        rating = rank_by_rating(laws)
-        assert rating[-1].letter == "C" and rating[1].versus_next.startswith("rated higher")
-        assert rating[0].versus_next.startswith("not separated")  # A 8.0 vs B 8.0
-        assert rating[0].value.n == 3
-
-
-def test_one_value_each_is_never_separated(tmp_path: Path) -> None:
-    times = {"A": [30.0], "B": [40.0], "C": [50.0]}
-    with campaign_with(tmp_path, times, {"anna": {"A": 9, "B": 5, "C": 1}}) as c:
-        places = rank_by_score(summarise(c))
-        assert all("too few values" in p.versus_next for p in places[:-1])
 
 
 def auto_campaign(tmp_path: Path) -> Path:
@@ -90,11 +50,11 @@ def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixtur
     for _, data in images:
         assert base64.b64decode(data)[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Laws (unblinded)" in page and "hard-link" in page and "linear" in page
-    assert page.count("<tr>") > 8  # laws, rankings, every lap
-    assert "against the next" in page
+    assert page.count("<tr>") > 8  # laws, orders, analysis, every lap
+    assert "Analysis by driver" in page and "Orders" in page
 
 
-def test_people_and_the_automatic_driver_are_ranked_apart(tmp_path: Path) -> None:
+def test_people_and_the_automatic_driver_are_analysed_apart(tmp_path: Path) -> None:
     path = auto_campaign(tmp_path)
     with Campaign.open(path) as c:
         c.add_driver("anna")
@@ -105,6 +65,36 @@ def test_people_and_the_automatic_driver_are_ranked_apart(tmp_path: Path) -> Non
     out = tmp_path / "r.html"
     assert main(["race", "report", str(path), "--out", str(out)]) == 0
     page = out.read_text()
-    assert "Objective, people (anna)" in page and "Objective, the automatic driver (auto)" in page
-    people = page.split("Objective, people (anna)")[1].split("</table>")[0]
-    assert "42.75 ± " in people  # anna's A: (40 + 40.5) / 2 + 2.5 s penalties a lap
+    people = page.split("<h3>People (anna)</h3>")[1].split("<h3>")[0]
+    auto = page.split("<h3>The automatic driver (auto)</h3>")[1].split("<h2>")[0]
+    assert "one driver: nothing to generalise" in people  # one person: no inference
+    assert "paired by lap" in auto and "95 % CI" in auto  # the seeds paired lap by lap
+
+
+def test_sesoi_is_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = auto_campaign(tmp_path)
+    assert main(["race", "report", str(path), "--sesoi", "speed=1"]) == 2
+    assert "the keys are score_s, rating" in capsys.readouterr().err
+    out = tmp_path / "r.html"
+    assert main(["race", "report", str(path), "--out", str(out), "--sesoi", "score_s=5"]) == 0
+    assert "smallest difference of interest 5 s" in out.read_text()
+
+
+def test_axes_show_a_meaningful_span() -> None:
+    """5 ms of lap-time noise must not fill a panel: the axis spans at least 1 s."""
+    from hstv_hil.race.report import _meaningful_span
+    from hstv_hil.verify.plots import _pyplot
+
+    plt = _pyplot()
+    fig, (a, b, c) = plt.subplots(1, 3)
+    a.plot([0, 1], [15.730, 15.735])
+    _meaningful_span(a, [15.730, 15.735], "lap time, s")
+    lo, hi = a.get_ylim()
+    assert hi - lo >= 1.0 and lo <= 15.730 and hi >= 15.735
+    _meaningful_span(b, [0.0, 0.3], "time off the course per lap, s")
+    assert b.get_ylim()[0] >= -0.06  # a time is never shown below 0 (but a margin)
+    c.plot([0, 1], [10.0, 30.0])
+    before = c.get_ylim()
+    _meaningful_span(c, [10.0, 30.0], "lap time, s")  # wide data keep their autoscale
+    assert c.get_ylim() == before
+    plt.close(fig)

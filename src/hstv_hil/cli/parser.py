@@ -304,6 +304,11 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     rep = race_sub.add_parser("report", help="write a campaign's HTML report with plots")
     rep.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
     rep.add_argument("--out", type=Path, help="HTML file (default: beside the campaign)")
+    rep.add_argument(
+        "--sesoi",
+        help="smallest differences of interest, e.g. score_s=0.5,rating=1 (lap time + "
+        "penalties 0.2 s, ratings 1 point)",
+    )
     st = race_sub.add_parser("status", help="who has driven what in a campaign, what is next")
     st.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
     lim = race_sub.add_parser(

@@ -121,10 +121,30 @@ def cmd_race_report(args: argparse.Namespace) -> int:
     from hstv_hil.race.report import write_report
 
     out = args.out or args.campaign.with_suffix(".html")
+    sesoi = _sesoi(args.sesoi)
     with Campaign.open(args.campaign) as campaign:
-        write_report(campaign, out)
+        write_report(campaign, out, sesoi)
     print(f"wrote {out}")
     return 0
+
+
+def _sesoi(text: str | None) -> dict[str, float]:
+    """``score_s=0.5,rating=1`` -> the smallest differences of interest (defaults otherwise)."""
+    from hstv_hil.race.analysis import DEFAULT_SESOI
+
+    out = dict(DEFAULT_SESOI)
+    for item in filter(None, (text or "").split(",")):
+        key, _, value = item.partition("=")
+        if key.strip() not in DEFAULT_SESOI:
+            raise ConfigError(f"--sesoi {item!r}: the keys are {', '.join(DEFAULT_SESOI)}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise ConfigError(f"--sesoi {item!r}: {value!r} is not a number") from None
+        if not number > 0:
+            raise ConfigError(f"--sesoi {item!r}: must be > 0")
+        out[key.strip()] = number
+    return out
 
 
 def cmd_race_course(args: argparse.Namespace) -> int:

@@ -12,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from hstv_hil.race.analysis import MeasureAnalysis, study
 from hstv_hil.race.campaign import CRITERIA, Campaign, law_label
 from hstv_hil.race.plots import draw_course, law_colour
-from hstv_hil.race.stats import LawSummary, Place, rank_by_rating, rank_by_score, summarise
+from hstv_hil.race.stats import LawSummary, summarise
 from hstv_hil.race.timing import LapResult
 from hstv_hil.verify.plots import _pyplot
 
@@ -42,8 +43,37 @@ def _png(fig: Any) -> str:
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
 
 
+#: The smallest span a panel's value axis shows, in its units: differences smaller than this
+#: do not matter, so they must not fill a panel (a lap time axis of 15.730-15.735 s made 5 ms
+#: of noise look like a result). Measures not named here: 10 % of the largest value.
+MIN_SPAN = {
+    "lap time, s": 1.0,
+    "penalties, s": 2.0,
+    "lap time + penalties, s": 1.0,
+    "cones hit per lap": 2.0,
+    "gates missed per lap": 2.0,
+    "time off the course per lap, s": 1.0,
+    "mean speed, km/h": 2.0,
+}
+
+
+def _meaningful_span(ax: Any, values: list[float], label: str) -> None:
+    """Widen the axis to MIN_SPAN around the data (never below 0 for a count or a time)."""
+    if not values:
+        return
+    lo, hi = min(values), max(values)
+    span = MIN_SPAN.get(label, 0.1 * max(abs(lo), abs(hi), 1e-9))
+    if hi - lo >= span:
+        return
+    mid = 0.5 * (lo + hi)
+    bottom = mid - 0.5 * span
+    if lo >= 0.0 and bottom < 0.0:
+        bottom = 0.0
+    ax.set_ylim(bottom - 0.05 * span, bottom + 1.05 * span)
+
+
 def _strip(ax: Any, laws: list[LawSummary], key: Callable[[LapResult], float], label: str) -> None:
-    """Every lap as a dot per law, the mean as a bar."""
+    """Every lap as a dot per law, the mean as a bar; the axis at least MIN_SPAN wide."""
     for i, s in enumerate(laws):
         v = np.asarray(s.lap_values(key))
         if v.size == 0:
@@ -51,6 +81,7 @@ def _strip(ax: Any, laws: list[LawSummary], key: Callable[[LapResult], float], l
         jitter = np.linspace(-0.15, 0.15, v.size) if v.size > 1 else np.zeros(1)
         ax.scatter(i + jitter, v, s=14, color=law_colour(i), alpha=0.8, zorder=3)
         ax.hlines(v.mean(), i - 0.3, i + 0.3, color="#222", lw=2, zorder=4)
+    _meaningful_span(ax, [v for s in laws for v in s.lap_values(key)], label)
     ax.set_xticks(range(len(laws)), [s.letter for s in laws])
     ax.set_title(label, fontsize=9)
     ax.ticklabel_format(axis="y", useOffset=False)
@@ -131,15 +162,46 @@ def _paths_figure(campaign: Campaign, laws: list[LawSummary]) -> str:
     return _png(fig)
 
 
-def _ranking_table(places: list[Place], names: dict[str, str], unit: str) -> str:
-    rows = "".join(
-        f"<tr><td>{i + 1}</td><td class=l>{p.letter}</td><td class=l>{html.escape(names[p.letter])}"
-        f"</td><td>{p.value.text()}</td><td>{p.value.n}</td><td class=l>{p.versus_next}</td></tr>"
-        for i, p in enumerate(places)
+def _analysis_tables(analysis: MeasureAnalysis, names: dict[str, str]) -> str:
+    m = analysis.measure
+    better = "lower" if m.lower_is_better else "higher"
+    head = (
+        f"<h4>{html.escape(m.name)}, {m.unit} ({better} is better): {analysis.method}</h4>"
+        f"<p class=note>{html.escape(analysis.why)}; smallest difference of interest "
+        f"{m.sesoi:g} {m.unit}"
+        + (f"; {html.escape(analysis.nonparametric)}" if analysis.nonparametric else "")
+        + "</p>"
+    )
+    if not analysis.contrasts:
+        return head
+    means = "".join(
+        f"<tr><td class=l>{k}</td><td class=l>{html.escape(names[k])}</td><td>{v:.2f}</td></tr>"
+        for k, v in analysis.means.items()
+    )
+    pairs = "".join(
+        f"<tr><td class=l>{c.a} - {c.b}</td><td>{c.diff:+.2f}</td>"
+        f"<td>[{c.low:+.2f}, {c.high:+.2f}]</td><td class=l>{html.escape(c.verdict)}</td></tr>"
+        for c in analysis.contrasts
     )
     return (
-        f"<table><tr><th>place</th><th class=l>letter</th><th class=l>law</th><th>{unit}</th>"
-        f"<th>n</th><th class=l>against the next</th></tr>{rows}</table>"
+        head
+        + f"<table><tr><th class=l>letter</th><th class=l>law</th><th>mean, {m.unit}</th></tr>"
+        + means
+        + "</table><table><tr><th class=l>difference</th><th>estimate</th><th>95 % CI</th>"
+        + f"<th class=l>verdict</th></tr>{pairs}</table>"
+    )
+
+
+def _orders_table(campaign: Campaign) -> str:
+    rows = "".join(
+        f"<tr><td>{i + 1}</td><td class=l>{html.escape(d)}"
+        f"{' (automatic)' if campaign.is_automatic(d) else ''}</td>"
+        f"<td class=l>{' '.join(campaign.order(d))}</td></tr>"
+        for i, d in enumerate(campaign.drivers())
+    )
+    return (
+        "<table><tr><th>arrived</th><th class=l>driver</th><th class=l>order of the laws</th>"
+        f"</tr>{rows}</table>"
     )
 
 
@@ -180,7 +242,7 @@ def _laps_table(campaign: Campaign) -> str:
     return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
 
 
-def write_report(campaign: Campaign, out: Path) -> None:
+def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None = None) -> None:
     s = campaign.settings
     base = campaign.controller()[0].law
     names = {k: law_label(law, base) for k, law in campaign.laws.items()}
@@ -202,24 +264,27 @@ def write_report(campaign: Campaign, out: Path) -> None:
             for x in laws
         )
         + "</table>",
-        "<h2>Ranking</h2><p class=note>By lap time + penalties over every lap (mean ± 95 % "
-        "confidence interval; Welch's t-test against the next law), and by the drivers' "
-        'overall rating (paired t-test across the drivers who rated both). "Not separated": '
-        "the data cannot tell the two apart at the 5 % level.</p>",
+        "<h2>Orders</h2><p class=note>Each driver's order of the laws: a row of a Williams "
+        "design (every law in every position equally often, every law followed by every "
+        "other equally often), rows in the order drivers arrived.</p>",
+        _orders_table(campaign),
+        "<h2>Analysis by driver</h2><p class=note>Law fixed, driver random (a mixed model); "
+        "with fewer than 4 drivers, paired within-driver differences; the automatic driver's "
+        "laws paired lap by lap. People and the automatic driver are analysed apart, never "
+        "pooled. 95 % confidence intervals of the differences, not adjusted for the pairs; "
+        '"faster" / "better" only when the interval lies beyond the smallest difference of '
+        'interest; "equivalent" when it lies within it (docs/races.md).</p>',
     ]
     automatic = [d for d in drivers if campaign.is_automatic(d)]
-    for group, who in (("people", humans), ("the automatic driver", automatic)):
-        places = rank_by_score(summarise(campaign, set(who)))
-        if places:  # ranked apart: a model's laps are not a person's
-            parts += [
-                f"<h3>Objective, {group} ({html.escape(', '.join(who))}): lap time + "
-                "penalties, s (lower is better)</h3>",
-                _ranking_table(places, names, "mean ± CI, s"),
-            ]
-    parts.append("<h3>Subjective: overall rating (higher is better)</h3>")
-    rating_places = rank_by_rating(laws)
-    if rating_places:
-        parts.append(_ranking_table(rating_places, names, "mean ± CI"))
+    for group, who, is_auto in (
+        ("People", humans, False),
+        ("The automatic driver", automatic, True),
+    ):
+        if not who:
+            continue
+        parts.append(f"<h3>{group} ({html.escape(', '.join(who))})</h3>")
+        parts += [_analysis_tables(a, names) for a in study(campaign, is_auto, sesoi)]
+    if any(x.ratings for x in laws):
         parts += ["<h2>Ratings</h2>", f'<img alt="ratings" src="{_ratings_figure(laws)}">']
     else:
         parts.append(
