@@ -4,7 +4,9 @@ reported honestly (no limit below --low, capped at --high), and the limit depend
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 
@@ -70,3 +72,37 @@ def test_bad_requests_are_one_line_errors() -> None:
     with pytest.raises(ConfigError, match="tolerance_kmh"):
         build(LimitSettings, {"tolerance_kmh": 2.0})
     assert main(["race", "limit", "--course", "circuit", "--laws", "linear"]) == 2
+
+
+def test_a_campaign_keeps_its_drivers_parameters_and_limits_and_the_report_ranks_by_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hstv_hil.race.campaign import Campaign
+
+    path = tmp_path / "c.sqlite"
+    run = ["race", "run", "--course", "double-lane-change", "--laws", "linear,progressive"]
+    assert main([*run, "--laps", "1", "--campaign", str(path), "--seed", "4"]) == 0
+    capsys.readouterr()
+    limit = ["race", "limit", "--campaign", str(path), "--seeds", "1", "--low", "25"]
+    assert main([*limit, "--high", "40", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    with Campaign.open(path) as c:
+        assert c.auto_driver("auto") == dataclasses.asdict(load_driver("auto"))
+        stored = c.limits("auto")
+        assert {r["letter"] for r in out["laws"].values()} == set(stored) == set(c.laws)
+        best = max(stored, key=lambda k: stored[k]["limit_kmh"])  # type: ignore[arg-type, return-value]
+        names = {k: law.name for k, law in c.laws.items()}
+    report = tmp_path / "r.html"
+    assert main(["race", "report", str(path), "--out", str(report)]) == 0
+    page = report.read_text()
+    table = page.split("limit speed, km/h")[1].split("</table>")[0]
+    first = table.split("<tr><td>1</td>")[1].split("</tr>")[0]
+    assert f"<td class=l>{best}</td>" in first and names[best] in first
+    # another automatic driver under the same name: refused, its laps would not compare
+    other = tmp_path / "other.toml"
+    other.write_text('name = "auto"\nlookahead_s = 1.5\n')
+    argv = ["race", "run", "--campaign", str(path), "--driver-config", str(other)]
+    assert main(argv) == 2
+    assert "drove this campaign with other parameters (lookahead_s 1.0 here, 1.5 now)" in (
+        capsys.readouterr().err
+    )

@@ -316,8 +316,14 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
         help="per law, the highest entry speed the automatic driver gets through an open "
         "course without a penalty (bisection, several seeds)",
     )
-    lim.add_argument("--course", required=True, help="an open course, e.g. double-lane-change")
-    lim.add_argument("--laws", required=True, help="e.g. linear,progressive,hard-link")
+    lim.add_argument("--course", help="an open course, e.g. double-lane-change")
+    lim.add_argument("--laws", help="e.g. linear,progressive,hard-link")
+    lim.add_argument(
+        "--campaign",
+        type=Path,
+        help="instead: a campaign's course, laws, vehicle and controller; the limits are "
+        "stored in it (the report ranks the automatic driver by them)",
+    )
     lim.add_argument("--vehicle", default="hstv-18t")
     controller_options(lim)
     lim.add_argument("--driver-config", default="auto", help="the automatic driver (auto)")

@@ -197,11 +197,6 @@ def cmd_race_limit(args: argparse.Namespace) -> int:
     from hstv_hil.race.campaign import check_laws, parse_laws
     from hstv_hil.race.limit import LimitSettings, SeedLimit, law_limits
 
-    vehicle = load_vehicle(args.vehicle)
-    config, cal = controller_for(args, vehicle)
-    course = load_course(args.course)
-    laws = parse_laws(args.laws, config.law)
-    check_laws(laws)
     fields = {
         "low_kmh": args.low,
         "high_kmh": args.high,
@@ -210,7 +205,28 @@ def cmd_race_limit(args: argparse.Namespace) -> int:
     }
     settings = build(LimitSettings, fields, "race limit")
     driver = load_driver(args.driver_config)
-    named = {law_label(law, config.law): law for law in laws}
+    campaign = None
+    if args.campaign is not None:  # its vehicle, controller, course and laws (by letter)
+        if args.course or args.laws:
+            raise ConfigError("race limit --campaign F: the campaign names course and laws")
+        campaign = Campaign.open(args.campaign)
+        vehicle, (config, cal), course = (
+            campaign.vehicle(),
+            campaign.controller(),
+            campaign.course(),
+        )
+        letters = {law_label(law, config.law): k for k, law in campaign.laws.items()}
+        named = {name: campaign.laws[k] for name, k in letters.items()}
+    else:
+        if not (args.course and args.laws):
+            raise ConfigError("race limit: give --course and --laws (or --campaign F)")
+        vehicle = load_vehicle(args.vehicle)
+        config, cal = controller_for(args, vehicle)
+        course = load_course(args.course)
+        laws = parse_laws(args.laws, config.law)
+        check_laws(laws)
+        named = {law_label(law, config.law): law for law in laws}
+        letters = {}
 
     def progress(name: str, seed: SeedLimit) -> None:
         value = "none (not clean at --low)" if seed.limit_kmh is None else f"{seed.limit_kmh:.2f}"
@@ -221,13 +237,24 @@ def cmd_race_limit(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    limits = law_limits(vehicle, config, cal, named, course, driver, settings, progress)
+    try:
+        limits = law_limits(vehicle, config, cal, named, course, driver, settings, progress)
+        if campaign is not None:
+            name = campaign.add_driver(driver.name, automatic=True)
+            campaign.keep_auto_driver(name, dataclasses.asdict(driver))
+            campaign.keep_limits(name, {letters[lim.law]: lim.to_json() for lim in limits})
+    finally:
+        if campaign is not None:
+            campaign.close()
     result = {
         "course": course.name,
         "vehicle": vehicle.name,
         "driver": driver.name,
         "search_kmh": [settings.low_kmh, settings.high_kmh],
-        "laws": {lim.law: lim.to_json() for lim in limits},
+        "laws": {
+            lim.law: lim.to_json() | ({"letter": letters[lim.law]} if letters else {})
+            for lim in limits
+        },
     }
     ranked = sorted(
         result["laws"].items(),  # type: ignore[attr-defined]

@@ -323,6 +323,46 @@ class Campaign:
             )
             return int(cur.lastrowid or 0)
 
+    # ---- the automatic driver: its parameters and its limit speeds ----
+    def _meta(self, key: str) -> object | None:
+        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return json.loads(row[0]) if row else None
+
+    def _set_meta(self, key: str, value: object) -> None:
+        with _transaction(self._db):
+            self._db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+
+    def keep_auto_driver(self, name: str, parameters: dict[str, object]) -> None:
+        """The automatic driver's parameters, stored with its first lap; another set of
+        parameters under the same name is refused (its laps would not be comparable)."""
+        stored = self._meta(f"auto_driver:{name}")
+        if stored is None:
+            self._set_meta(f"auto_driver:{name}", parameters)
+            return
+        assert isinstance(stored, dict)
+        diffs = [
+            f"{k} {stored.get(k)} here, {v} now"
+            for k, v in parameters.items()
+            if stored.get(k) != v
+        ]
+        if diffs:
+            raise ConfigError(
+                f"{self.path}: the automatic driver {name!r} drove this campaign with other "
+                f"parameters ({'; '.join(diffs)}): use the same driver config, or a new campaign"
+            )
+
+    def auto_driver(self, name: str) -> dict[str, object] | None:
+        stored = self._meta(f"auto_driver:{name}")
+        return stored if isinstance(stored, dict) else None
+
+    def keep_limits(self, driver: str, by_letter: dict[str, dict[str, object]]) -> None:
+        """``race limit --campaign``: each law's limit speed (LawLimit.to_json), by letter."""
+        self._set_meta(f"limits:{driver}", by_letter)
+
+    def limits(self, driver: str) -> dict[str, dict[str, object]]:
+        stored = self._meta(f"limits:{driver}")
+        return stored if isinstance(stored, dict) else {}
+
     def record_lap(self, stint: int, lap: LapResult) -> None:
         m = lap.measures
         with _transaction(self._db):

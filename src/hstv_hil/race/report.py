@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -192,6 +193,47 @@ def _analysis_tables(analysis: MeasureAnalysis, names: dict[str, str]) -> str:
     )
 
 
+def _limits_table(campaign: Campaign, driver: str, names: dict[str, str]) -> str:
+    """The automatic driver ranked by its limit speed (``race limit --campaign``): at the
+    course's set speed its lap time measures its own speed keeper, not the law."""
+    limits = campaign.limits(driver)
+    if not limits:
+        return (
+            "<p class=note>No limit speeds yet: <code>hstv-hil race limit --campaign "
+            f"{html.escape(str(campaign.path))}</code> ranks the automatic driver by the highest "
+            "entry speed it gets through without a penalty (its lap time at the set speed "
+            "measures its speed keeper, not the law).</p>"
+        )
+
+    def key(item: tuple[str, dict[str, Any]]) -> float:
+        value = item[1].get("limit_kmh")
+        return -float(value) if value is not None else math.inf
+
+    rows = []
+    for place, (letter, r) in enumerate(sorted(limits.items(), key=key), start=1):
+
+        def number(k: str, r: dict[str, Any] = r) -> str:
+            return "-" if r.get(k) is None else f"{r[k]:.2f}"
+
+        rows.append(
+            f"<tr><td>{place}</td><td class=l>{letter}</td><td class=l>"
+            f"{html.escape(names.get(letter, '?'))}</td><td>{number('limit_kmh')}</td>"
+            f"<td>{number('limit_kmh_spread')}</td><td>{r.get('seeds')}</td>"
+            f"<td>{number('path_error_rms_m')}</td><td>{number('peak_ay_m_s2')}</td></tr>"
+        )
+    tol = next(iter(limits.values())).get("tolerance_kmh")
+    return (
+        f"<h4>limit speed, km/h (higher is better; bisection to {tol} km/h)</h4>"
+        "<p class=note>The automatic driver is ranked by this: the highest entry speed at which "
+        "it gets through the course without a penalty, mean and spread (max - min) over its "
+        "seeds; path error and peak lateral acceleration at the limit.</p>"
+        "<table><tr><th>place</th><th class=l>letter</th><th class=l>law</th><th>limit</th>"
+        "<th>spread</th><th>seeds</th><th>path RMS, m</th><th>peak ay, m/s²</th></tr>"
+        + "".join(rows)
+        + "</table>"
+    )
+
+
 def _orders_table(campaign: Campaign) -> str:
     rows = "".join(
         f"<tr><td>{i + 1}</td><td class=l>{html.escape(d)}"
@@ -283,6 +325,8 @@ def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None =
         if not who:
             continue
         parts.append(f"<h3>{group} ({html.escape(', '.join(who))})</h3>")
+        if is_auto:
+            parts += [_limits_table(campaign, d, names) for d in who]
         parts += [_analysis_tables(a, names) for a in study(campaign, is_auto, sesoi)]
     if any(x.ratings for x in laws):
         parts += ["<h2>Ratings</h2>", f'<img alt="ratings" src="{_ratings_figure(laws)}">']

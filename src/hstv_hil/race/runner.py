@@ -144,6 +144,7 @@ def drive_campaign(
         campaign.course(),
     )
     name = campaign.add_driver(driver.name, automatic=True)
+    campaign.keep_auto_driver(name, dataclasses.asdict(driver))
     while (todo := campaign.next_stint(name)) is not None:
         letter, first = todo
         stint = campaign.stint_id(name, letter)
