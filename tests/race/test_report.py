@@ -41,6 +41,10 @@ def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixtur
     page = out.read_text()
     images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', page)
     assert [a for a, _ in images] == [
+        "differences to the best law, people",
+        "per driver, people",
+        "differences to the best law, the automatic driver",
+        "per driver, the automatic driver",
         "ratings",
         "lap times",
         "penalties",

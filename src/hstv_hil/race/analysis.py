@@ -232,9 +232,10 @@ def study(
     score: Cells = {}
     ratings: dict[str, Cells] = {c: {} for c in (*CRITERIA, "overall")}
     for st in campaign.stints():
-        if campaign.is_automatic(st.driver) != automatic or not st.laps:
+        if campaign.is_automatic(st.driver) != automatic:
             continue
-        score.setdefault(st.driver, {})[st.letter] = [lap.total_s for lap in st.laps]
+        if st.laps:
+            score.setdefault(st.driver, {})[st.letter] = [lap.total_s for lap in st.laps]
         if st.rating is not None:
             for c in CRITERIA:
                 ratings[c].setdefault(st.driver, {})[st.letter] = [float(getattr(st.rating, c))]

@@ -7,6 +7,7 @@ import base64
 import html
 import io
 import math
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -146,19 +147,158 @@ def _ratings_figure(laws: list[LawSummary]) -> str:
 
 
 def _paths_figure(campaign: Campaign, laws: list[LawSummary]) -> str:
+    """Every law's paths overlaid on the whole course, and zoomed on the stretch where the
+    laws' mean lateral offsets differ most (found along the lane, ZOOM_M long)."""
     plt = _pyplot()
     course = campaign.course()
-    n = len(laws)
-    span = np.ptp(course.xy, axis=0) + 20
-    cols = n if span[0] < 1.5 * span[1] else 1
-    rows = 1 if cols == n else n
-    panel_h = float(np.clip(11.0 / cols * span[1] / span[0], 2.6, 6.0))
-    fig, axes = plt.subplots(rows, cols, figsize=(11, panel_h * rows + 0.6), squeeze=False)
-    for ax, (i, s) in zip(axes.flat, enumerate(laws), strict=True):
-        draw_course(ax, course, labels=False)
+    fig, (whole, zoom) = plt.subplots(2, 1, figsize=(11, 7.5))
+    for ax in (whole, zoom):
+        draw_course(ax, course, labels=ax is whole)
+        for i, s in enumerate(laws):
+            for j, lap in enumerate(s.laps):
+                label = f"{s.letter}" if j == 0 else None
+                ax.plot(
+                    lap.path_x_m, lap.path_y_m, color=law_colour(i), lw=0.9, alpha=0.7, label=label
+                )
+    whole.legend(fontsize=8, ncol=len(laws))
+    whole.set_title("every lap of every law", fontsize=9)
+    lo, hi = _widest_spread(course, laws)
+    window = (course.station_m >= lo) & (course.station_m <= hi)
+    if window.any():
+        xy = course.xy[window]
+        x0, x1 = float(xy[:, 0].min()) - 2.0, float(xy[:, 0].max()) + 2.0
+        ys = [
+            y
+            for s in laws
+            for lap in s.laps
+            for x, y in zip(lap.path_x_m, lap.path_y_m, strict=True)
+            if x0 <= x <= x1
+        ] or list(xy[:, 1])
+        zoom.set_xlim(x0, x1)
+        zoom.set_ylim(min(ys) - 1.0, max(ys) + 1.0)  # the paths, 1 m around them
+        zoom.set_aspect("auto")
+        zoom.set_title(
+            f"zoomed where the laws' paths differ most: {lo:.0f}-{hi:.0f} m along "
+            "the lane (not to scale)",
+            fontsize=9,
+        )
+    fig.tight_layout()
+    return _png(fig)
+
+
+ZOOM_M = 40.0
+
+
+def _widest_spread(course: Any, laws: list[LawSummary]) -> tuple[float, float]:
+    """The ZOOM_M stretch of the lane where the laws' mean lateral offsets are furthest
+    apart (the whole lane when there is one law or no path)."""
+    step = 2.0
+    bins = np.arange(0.0, course.length_m + step, step)
+    means = []
+    for s in laws:
+        offsets: list[list[float]] = [[] for _ in bins]
         for lap in s.laps:
-            ax.plot(lap.path_x_m, lap.path_y_m, color=law_colour(i), lw=0.9, alpha=0.7)
-        ax.set_title(f"{s.letter}: {len(s.laps)} laps", fontsize=9)
+            hint = None
+            for x, y in zip(lap.path_x_m, lap.path_y_m, strict=True):
+                hint, station, lateral = course.locate(x, y, hint)
+                offsets[min(int(station // step), len(bins) - 1)].append(lateral)
+        means.append([float(np.mean(o)) if o else np.nan for o in offsets])
+    if len(means) < 2:
+        return 0.0, float(course.length_m)
+    with warnings.catch_warnings():  # stretches no lap reached: nan, then 0
+        warnings.simplefilter("ignore", RuntimeWarning)
+        spread = np.nanmax(means, axis=0) - np.nanmin(means, axis=0)
+    spread = np.nan_to_num(spread)
+    width = max(int(ZOOM_M / step), 1)
+    score = np.convolve(spread, np.ones(width), mode="valid")
+    start = int(np.argmax(score)) * step
+    return start, start + ZOOM_M
+
+
+def _differences_figure(analyses: list[MeasureAnalysis], names: dict[str, str]) -> str | None:
+    """Each law's difference to the best law with its 95 % CI, the SESOI band shaded."""
+    shown = [a for a in analyses if a.contrasts][:2]  # lap time + penalties, first rating
+    shown = [
+        a
+        for a in analyses
+        if (a is analyses[0] or "overall" in a.measure.name)
+        and any(math.isfinite(c.low) and math.isfinite(c.high) for c in a.contrasts)
+    ]
+    if not shown:
+        return None
+    plt = _pyplot()
+    fig, axes = plt.subplots(
+        1, len(shown), figsize=(11, 0.6 + 0.55 * len(names) + 1.2), squeeze=False
+    )
+    for ax, a in zip(axes[0], shown, strict=True):
+        sign = 1.0 if a.measure.lower_is_better else -1.0
+        best = min(a.means, key=lambda k: sign * a.means[k])
+        rows = []
+        for c in a.contrasts:
+            if best in (c.a, c.b) and math.isfinite(c.low) and math.isfinite(c.high):
+                other = c.b if c.a == best else c.a
+                flip = 1.0 if c.a == other else -1.0  # other - best
+                lo, hi = sorted((flip * c.low, flip * c.high))
+                rows.append((other, flip * c.diff, lo, hi))
+        for y, (_, d, lo, hi) in enumerate(rows):
+            ax.errorbar([d], [y], xerr=[[d - lo], [hi - d]], fmt="o", color="#222", capsize=4)
+        sesoi = a.measure.sesoi
+        ax.axvspan(-sesoi, sesoi, color="#2ecc71", alpha=0.15, label=f"within ±{sesoi:g}")
+        ax.axvline(0.0, color="#888", lw=1)
+        ax.set_yticks(range(len(rows)), [f"{o} ({names[o]}) - {best}" for o, *_ in rows])
+        ax.set_ylim(-0.7, len(rows) - 0.3)
+        span = max([abs(v) for _, _, lo, hi in rows for v in (lo, hi)] + [2 * sesoi])
+        ax.set_xlim(-1.15 * span, 1.15 * span)
+        ax.set_xlabel(f"difference to the best law ({best}), {a.measure.unit}")
+        ax.set_title(f"{a.measure.name} ({a.method})", fontsize=9)
+        ax.legend(fontsize=8, loc="lower right")
+        ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _per_driver_figure(campaign: Campaign, automatic: bool) -> str | None:
+    """Paired data drawn paired: each driver's mean lap time + penalties (and overall
+    rating) per law joined by a line; for the automatic driver, each lap number."""
+    letters = sorted(campaign.laws)
+    series: dict[str, dict[str, list[float]]] = {"lap time + penalties, s": {}}
+    if not automatic:
+        series["overall rating (10 = best)"] = {}
+    for st in campaign.stints():
+        if campaign.is_automatic(st.driver) != automatic:
+            continue
+        if automatic:
+            for lap in st.laps:
+                key = f"lap {lap.lap}"
+                series["lap time + penalties, s"].setdefault(key, [math.nan] * len(letters))
+                series["lap time + penalties, s"][key][letters.index(st.letter)] = lap.total_s
+            continue
+        if st.laps:
+            row = series["lap time + penalties, s"].setdefault(st.driver, [math.nan] * len(letters))
+            row[letters.index(st.letter)] = float(np.mean([lap.total_s for lap in st.laps]))
+        if st.rating is not None:
+            r = series["overall rating (10 = best)"].setdefault(
+                st.driver, [math.nan] * len(letters)
+            )
+            r[letters.index(st.letter)] = st.rating.overall
+    series = {k: v for k, v in series.items() if v}
+    if not series:
+        return None
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(series), figsize=(11, 3.4), squeeze=False)
+    for ax, (label, lines) in zip(axes[0], series.items(), strict=True):
+        for who, values in lines.items():
+            ax.plot(range(len(letters)), values, marker="o", lw=1, alpha=0.7, label=who)
+        ax.set_xticks(range(len(letters)), letters)
+        values = [v for vs in lines.values() for v in vs if math.isfinite(v)]
+        if "rating" in label:
+            ax.set_ylim(0.5, 10.5)
+        else:
+            _meaningful_span(ax, values, "lap time + penalties, s")
+        ax.set_title(f"{label}: one line per {'lap number' if automatic else 'driver'}", fontsize=9)
+        if len(lines) <= 8:
+            ax.legend(fontsize=7)
+        ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return _png(fig)
 
@@ -327,7 +467,14 @@ def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None =
         parts.append(f"<h3>{group} ({html.escape(', '.join(who))})</h3>")
         if is_auto:
             parts += [_limits_table(campaign, d, names) for d in who]
-        parts += [_analysis_tables(a, names) for a in study(campaign, is_auto, sesoi)]
+        analyses = study(campaign, is_auto, sesoi)
+        parts += [_analysis_tables(a, names) for a in analyses]
+        for alt, png in (
+            ("differences to the best law", _differences_figure(analyses, names)),
+            ("per driver", _per_driver_figure(campaign, is_auto)),
+        ):
+            if png is not None:
+                parts.append(f'<img alt="{alt}, {group.lower()}" src="{png}">')
     if any(x.ratings for x in laws):
         parts += ["<h2>Ratings</h2>", f'<img alt="ratings" src="{_ratings_figure(laws)}">']
     else:
