@@ -40,12 +40,15 @@ def campaign_window_for(
     course_text: str,
     laps: int,
     driver: str,
+    practice: bool = False,
     **window: object,
 ) -> tuple[MainWindow, Campaign, Path]:
     course_file = tmp_path / "course.toml"
     course_file.write_text(course_text)
     path = tmp_path / "c.sqlite"
-    campaign = Campaign.create(path, course=str(course_file), laws=LAWS, laps=laps, seed=4)
+    campaign = Campaign.create(
+        path, course=str(course_file), laws=LAWS, laps=laps, seed=4, practice=practice
+    )
     course = load_course(str(course_file))
     config, cal = load_controller("paper")
     settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
@@ -330,3 +333,44 @@ def test_the_rating_dialog_starts_empty_and_saves_only_complete_ratings(qtbot: o
     assert dialog.rating() == Rating(7, 3, 10, "first line\nsecond line")
     labels = [w.text() for w in dialog.findChildren(QtWidgets.QLabel)]
     assert "1 = exhausting" in labels and "10 = effortless" in labels
+
+
+def test_a_practice_stint_comes_first_unrated_and_stays_out_of_the_analysis(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> None:
+    from hstv_hil.race.analysis import study
+    from hstv_hil.race.campaign import PRACTICE
+
+    w, campaign, path = campaign_window_for(
+        qtbot,
+        vehicle,
+        tmp_path,
+        course_text=STRAIGHT,
+        laps=1,
+        driver="anna",
+        practice=True,
+        realtime=False,
+        own_process=False,
+    )
+    race = w.race
+    assert race is not None
+    try:
+        first = campaign.order("anna")[0]
+        assert race.letter == PRACTICE and "law P" in w.windowTitle()
+        assert w.law == campaign.controller()[0].law  # the controller's own law
+        w.start()
+        qtbot.waitUntil(lambda: race.letter == first, timeout=60_000)  # type: ignore[attr-defined]
+        assert race.dialog is None  # practice is not rated
+        assert w.law == campaign.laws[first]
+        qtbot.waitUntil(lambda: race.dialog is not None, timeout=60_000)  # type: ignore[attr-defined]
+        rate(w, (6, 6, 6), "")
+    finally:
+        w.close()
+    with Campaign.open(path) as c:
+        (practice,) = [s for s in c.stints("anna", practice=True) if s.letter == PRACTICE]
+        assert len(practice.laps) == 1 and practice.rating is None and practice.position == 0
+        letters = [s.letter for s in c.stints("anna")]  # the rated ones: practice left out
+        assert letters[0] == first and PRACTICE not in letters
+        assert PRACTICE not in c.laws
+        assert all(PRACTICE not in a.means for a in study(c, automatic=False))
+    campaign.close()

@@ -77,3 +77,25 @@ def test_a_campaign_made_before_the_design_keeps_its_orders(tmp_path: Path) -> N
         random.Random("7:anna").shuffle(letters)
         assert c.order("anna") == letters  # the per-name shuffle it was driven with
     assert sorted(new_order) == sorted(letters)
+
+
+def test_practice_comes_first_for_people_only_and_is_never_compared(tmp_path: Path) -> None:
+    from hstv_hil.race.campaign import PRACTICE
+
+    path = tmp_path / "p.sqlite"
+    with Campaign.create(path, course="slalom", laws=laws(2), laps=2, practice=True) as c:
+        assert sorted(c.laws) == ["A", "B"] and c.practice_law == c.controller()[0].law
+        c.add_driver("anna")
+        c.add_driver("auto", automatic=True)
+        assert c.next_stint("anna") == (PRACTICE, 1)
+        assert c.next_stint("auto") == (c.order("auto")[0], 1)  # the model needs no practice
+        stint = c.stint_id("anna", PRACTICE)
+        from tests.race.test_campaign import lap
+
+        c.record_lap(stint, lap(1))
+        assert c.next_stint("anna") == (PRACTICE, 2)
+        c.record_lap(stint, lap(2))
+        assert c.next_stint("anna") == (c.order("anna")[0], 1)  # no rating asked
+        assert c.stints("anna") == [] and len(c.stints("anna", practice=True)) == 1
+    with Campaign.open(path) as c:
+        assert c.settings.practice and PRACTICE not in c.laws

@@ -203,6 +203,12 @@ def build_parser() -> argparse.ArgumentParser:
     gui.add_argument("--laps", type=int, help="new --campaign: laps per law (2)")
     gui.add_argument("--seed", type=int, help="new --campaign: seed of letters and orders")
     gui.add_argument(
+        "--practice",
+        action="store_true",
+        help="new --campaign: each person first drives a practice stint (the controller's "
+        "own law, unrated, left out of the analysis)",
+    )
+    gui.add_argument(
         "--joystick",
         nargs="?",
         const="default",

@@ -47,6 +47,7 @@ def _race(args: argparse.Namespace) -> RaceSetup | None:
             vehicle=args.vehicle,
             seed=args.seed,
             calibration=args.calibration,
+            practice=args.practice,
         )
         driver = args.driver
         while not driver:

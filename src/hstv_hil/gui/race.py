@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from PySide6 import QtCore, QtWidgets
 
-from hstv_hil.race.campaign import Campaign, Rating
+from hstv_hil.race.campaign import PRACTICE, Campaign, Rating
 from hstv_hil.race.runner import course_start
 from hstv_hil.race.timing import Footprint, LapResult, LapTimer, TimingEvent
 from hstv_hil.realtime.telemetry import COLUMN
@@ -193,12 +193,16 @@ class RaceDirector(QtCore.QObject):
             return
         self.letter, self.lap_number = todo
         self.stint = self.campaign.stint_id(self.driver, self.letter)
-        position = self.campaign.order(self.driver).index(self.letter) + 1
-        self._show("stint", f"law {self.letter} ({position} of {len(self.campaign.laws)})")
+        if self.letter == PRACTICE:
+            self._show("stint", "practice (not rated)")
+        else:
+            position = self.campaign.order(self.driver).index(self.letter) + 1
+            self._show("stint", f"law {self.letter} ({position} of {len(self.campaign.laws)})")
         self.window.setWindowTitle(f"hstv-hil - {self.driver} - law {self.letter}")
-        self.window.set_law(self.campaign.laws[self.letter])
+        self.window.set_law(self.campaign.stint_law(self.letter))
         self.panel.laps.clear()
-        for lap in next(s for s in self.campaign.stints(self.driver) if s.id == self.stint).laps:
+        stints = self.campaign.stints(self.driver, practice=True)
+        for lap in next(s for s in stints if s.id == self.stint).laps:
             self._list(lap)
         if self.lap_number > self.campaign.settings.laps:  # laps driven, rating missing
             self._ask_rating()
@@ -304,7 +308,10 @@ class RaceDirector(QtCore.QObject):
         if self.campaign is not None and self.stint is not None:
             self.campaign.record_lap(self.stint, lap)  # committed now: nothing lost on a crash
             if self.lap_number > self.campaign.settings.laps:
-                self._ask_rating()
+                if self.letter == PRACTICE:  # unrated: on to the first rated stint
+                    self.begin()
+                else:
+                    self._ask_rating()
 
     def _list(self, lap: LapResult) -> None:
         dnf = "" if lap.finished else " DNF"

@@ -61,6 +61,9 @@ CREATE TABLE IF NOT EXISTS ratings (
     comment TEXT NOT NULL, rated TEXT NOT NULL);
 """
 MEASURES = tuple(f.name for f in dataclasses.fields(HandlingMeasures))
+#: The practice stint's letter: the controller's own law, before a person's first rated
+#: stint; unrated, never in the analysis (``Campaign.laws`` does not hold it).
+PRACTICE = "P"
 CRITERIA = ("controllability", "predictability", "effort")  # 10 = best (effort: effortless)
 
 
@@ -103,6 +106,7 @@ class Settings:
     seed: int
     controller: str
     vehicle: str
+    practice: bool = False  # people drive a practice stint first
 
 
 class Campaign:
@@ -116,16 +120,19 @@ class Campaign:
             seed=int(meta["seed"]),
             controller=meta["controller"],
             vehicle=meta["vehicle"],
+            practice=meta.get("practice") == "1",
         )
         self._orders = meta.get("orders", "shuffle")  # files made before the design: shuffle
         self._course_text = meta["course_toml"]
         self._configs = {
             k: json.loads(meta[k]) for k in ("controller_json", "calibration_json", "vehicle_json")
         }
-        self.laws = {
+        every = {
             letter: build(SteeringLaw, json.loads(law), f"{path}: law {letter}")
             for letter, law in db.execute("SELECT letter, law FROM laws ORDER BY letter")
         }
+        self.practice_law = every.pop(PRACTICE, None)
+        self.laws = every  # the laws compared
 
     # ---- opening ----
     @staticmethod
@@ -163,6 +170,7 @@ class Campaign:
         vehicle: str = "hstv-18t",
         seed: int | None = None,
         calibration: str | None = None,
+        practice: bool = False,
     ) -> Campaign:
         if path.exists():
             raise ConfigError(f"{path}: exists already (open it, or choose a new file)")
@@ -194,6 +202,7 @@ class Campaign:
                     "controller": controller,
                     "vehicle": vehicle,
                     "orders": "williams",
+                    "practice": "1" if practice else "0",
                     "created": _now(),
                     "hstv_hil_version": __version__,
                 }
@@ -203,7 +212,10 @@ class Campaign:
                     [
                         (string.ascii_uppercase[i], json.dumps(dataclasses.asdict(law)))
                         for i, law in enumerate(shuffled)
-                    ],
+                    ]
+                    + (
+                        [(PRACTICE, json.dumps(dataclasses.asdict(config.law)))] if practice else []
+                    ),
                 )
             return cls(path, db)
         except BaseException:  # no half-made file left to trip the next attempt
@@ -285,19 +297,35 @@ class Campaign:
         rows = williams_rows(len(letters))
         return [letters[i] for i in rows[same_kind.index(stored) % len(rows)]]
 
-    def stints(self, driver: str | None = None) -> list[Stint]:
+    def stints(self, driver: str | None = None, practice: bool = False) -> list[Stint]:
+        """The rated stints (and with ``practice`` the practice stints too)."""
         sql = "SELECT id, driver, position, letter FROM stints"
         rows = self._db.execute(
             sql
             + (" WHERE driver = ? ORDER BY position" if driver else " ORDER BY driver, position"),
             (driver,) if driver else (),
         ).fetchall()
-        return [Stint(i, d, p, letter, self._laps(i), self._rating(i)) for i, d, p, letter in rows]
+        return [
+            Stint(i, d, p, letter, self._laps(i), self._rating(i))
+            for i, d, p, letter in rows
+            if practice or letter != PRACTICE
+        ]
+
+    def stint_law(self, letter: str) -> SteeringLaw:
+        """The law a stint drives: a compared one, or the practice law."""
+        if letter == PRACTICE and self.practice_law is not None:
+            return self.practice_law
+        return self.laws[letter]
 
     def next_stint(self, driver: str) -> tuple[str, int] | None:
         """(letter, first lap to drive) of the driver's next unfinished stint, or None when
         all are done. A stint is done with all its laps and, for a human, a rating."""
-        done = {s.letter: s for s in self.stints(driver)}
+        done = {s.letter: s for s in self.stints(driver, practice=True)}
+        practice = self.settings.practice and not self.is_automatic(driver)
+        if practice:
+            stint = done.get(PRACTICE)
+            if stint is None or len(stint.laps) < self.settings.laps:
+                return PRACTICE, len(stint.laps) + 1 if stint else 1
         for letter in self.order(driver):
             stint = done.get(letter)
             if stint is None:
@@ -316,7 +344,7 @@ class Campaign:
             ).fetchone()
             if row:
                 return int(row[0])
-            position = self.order(driver).index(letter) + 1
+            position = 0 if letter == PRACTICE else self.order(driver).index(letter) + 1
             cur = self._db.execute(
                 "INSERT INTO stints (driver, position, letter, started) VALUES (?, ?, ?, ?)",
                 (driver, position, letter, _now()),
@@ -477,6 +505,7 @@ def open_or_create(
     vehicle: str = "hstv-18t",
     seed: int | None = None,
     calibration: str | None = None,
+    practice: bool = False,
 ) -> Campaign:
     """An existing campaign (whose settings the arguments given must match: None = not
     given), or a new one (which needs the course and the laws)."""
@@ -509,6 +538,7 @@ def open_or_create(
         vehicle=vehicle,
         seed=seed,
         calibration=calibration,
+        practice=practice,
     )
 
 

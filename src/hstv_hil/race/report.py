@@ -374,11 +374,15 @@ def _limits_table(campaign: Campaign, driver: str, names: dict[str, str]) -> str
     )
 
 
+def _practice(campaign: Campaign, driver: str) -> str:
+    return "(practice) " if campaign.settings.practice and not campaign.is_automatic(driver) else ""
+
+
 def _orders_table(campaign: Campaign) -> str:
     rows = "".join(
         f"<tr><td>{i + 1}</td><td class=l>{html.escape(d)}"
         f"{' (automatic)' if campaign.is_automatic(d) else ''}</td>"
-        f"<td class=l>{' '.join(campaign.order(d))}</td></tr>"
+        f"<td class=l>{_practice(campaign, d)}{' '.join(campaign.order(d))}</td></tr>"
         for i, d in enumerate(campaign.drivers())
     )
     return (
