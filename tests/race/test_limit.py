@@ -29,20 +29,22 @@ def limits(laws: str, **settings: float) -> list:  # type: ignore[type-arg]
     return law_limits(v, config, cal, named, course, load_driver("auto"), s)
 
 
-def test_bisection_brackets_the_limit_and_the_law_decides_it(
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    argv = ["race", "limit", "--course", "double-lane-change", "--laws", "linear,progressive"]
-    assert main([*argv, "--seeds", "1", "--low", "20", "--high", "45", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["course"] == "double-lane-change" and set(out["laws"]) == {"linear", "progressive"}
-    for row in out["laws"].values():
+def test_bisection_brackets_the_limit_and_the_law_decides_it() -> None:
+    found = {lim.law: lim for lim in limits("linear,progressive", low_kmh=20.0, high_kmh=45.0)}
+    for lim in found.values():
+        row = lim.to_json()
         assert row["tolerance_kmh"] == 0.5 and row["seeds"] == 1 and row["above_search"] == 0
-        assert 20.0 < row["limit_kmh"] < 45.0 and row["limit_kmh_spread"] == 0.0
-        assert row["path_error_rms_m"] > 0.0 and row["peak_ay_m_s2"] > 0.5
-    a, b = (out["laws"][k]["limit_kmh"] for k in ("linear", "progressive"))
+        assert 20.0 < row["limit_kmh"] < 45.0 and row["limit_kmh_spread"] == 0.0  # type: ignore[operator]
+        assert row["path_error_rms_m"] > 0.0 and row["peak_ay_m_s2"] > 0.5  # type: ignore[operator]
+        seed = lim.seeds[0]
+        clean = [v for v, ok in seed.tried if ok]
+        unclean = [v for v, ok in seed.tried if not ok]
+        assert seed.limit_kmh == max(clean)
+        assert min(unclean) - max(clean) <= 0.5  # bracketed to the tolerance
+        assert max(clean) < min(unclean)  # one threshold over the speeds tried
+    a, b = (found[k].seeds[0].limit_kmh for k in ("linear", "progressive"))
+    assert a is not None and b is not None
     assert abs(a - b) > 2 * 0.5, "the two laws' limits must differ by more than the tolerance"
-    assert out["ranking"][0] == ("linear" if a > b else "progressive")
 
 
 def test_the_search_reports_its_bounds() -> None:
@@ -53,17 +55,6 @@ def test_the_search_reports_its_bounds() -> None:
     (capped,) = limits("linear", low_kmh=15.0, high_kmh=25.0)
     seed = capped.seeds[0]
     assert seed.capped and seed.limit_kmh == 25.0 and [c for _, c in seed.tried] == [True, True]
-
-
-def test_every_bisection_step_keeps_a_clean_speed_below_an_unclean_one() -> None:
-    (lim,) = limits("hard-link", low_kmh=20.0, high_kmh=45.0)
-    seed = lim.seeds[0]
-    assert seed.limit_kmh is not None
-    clean = [s for s, ok in seed.tried if ok]
-    unclean = [s for s, ok in seed.tried if not ok]
-    assert seed.limit_kmh == max(clean)
-    assert min(unclean) - seed.limit_kmh <= 0.5  # bracketed to the tolerance
-    assert max(clean) < min(unclean)  # one threshold over the speeds tried
 
 
 def test_bad_requests_are_one_line_errors() -> None:
@@ -92,6 +83,7 @@ def test_a_campaign_keeps_its_drivers_parameters_and_limits_and_the_report_ranks
         assert {r["letter"] for r in out["laws"].values()} == set(stored) == set(c.laws)
         best = max(stored, key=lambda k: stored[k]["limit_kmh"])  # type: ignore[arg-type, return-value]
         names = {k: law.name for k, law in c.laws.items()}
+    assert out["ranking"][0] == names[best]
     report = tmp_path / "r.html"
     assert main(["race", "report", str(path), "--out", str(report)]) == 0
     page = report.read_text()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -21,16 +22,25 @@ def test_confidence_interval_by_hand() -> None:
     assert Estimate.of([5.0]).text() == "5.00 (n = 1)" and Estimate.of([]).text() == "-"
 
 
-def auto_campaign(tmp_path: Path) -> Path:
-    """A campaign the automatic driver has driven: 2 laws x 2 laps of the slalom."""
-    path = tmp_path / "c.sqlite"
+@pytest.fixture(scope="module")
+def driven(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A campaign the automatic driver has driven: 2 laws x 2 laps of the slalom (once for
+    the module; each test works on its own copy)."""
+    path = tmp_path_factory.mktemp("driven") / "c.sqlite"
     argv = ["race", "run", "--course", "slalom", "--laws", "linear,hard-link", "--laps", "2"]
     assert main([*argv, "--campaign", str(path), "--seed", "9"]) == 0
     return path
 
 
-def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = auto_campaign(tmp_path)
+@pytest.fixture
+def auto_campaign(driven: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "c.sqlite"
+    shutil.copyfile(driven, copy)
+    return copy
+
+
+def test_report_html_has_every_plot(tmp_path: Path, auto_campaign: Path) -> None:
+    path = auto_campaign
     with Campaign.open(path) as c:  # two people rate what the automatic driver drove
         for driver, scores in (("anna", (6, 4)), ("ben", (7, 5))):
             c.add_driver(driver)
@@ -58,8 +68,10 @@ def test_report_html_has_every_plot(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "Analysis by driver" in page and "Orders" in page
 
 
-def test_people_and_the_automatic_driver_are_analysed_apart(tmp_path: Path) -> None:
-    path = auto_campaign(tmp_path)
+def test_people_and_the_automatic_driver_are_analysed_apart(
+    tmp_path: Path, auto_campaign: Path
+) -> None:
+    path = auto_campaign
     with Campaign.open(path) as c:
         c.add_driver("anna")
         for letter, t in (("A", 40.0), ("B", 41.0)):
@@ -75,8 +87,10 @@ def test_people_and_the_automatic_driver_are_analysed_apart(tmp_path: Path) -> N
     assert "paired by lap" in auto and "95 % CI" in auto  # the seeds paired lap by lap
 
 
-def test_sesoi_is_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = auto_campaign(tmp_path)
+def test_sesoi_is_checked(
+    tmp_path: Path, auto_campaign: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = auto_campaign
     assert main(["race", "report", str(path), "--sesoi", "speed=1"]) == 2
     assert "the keys are score_s, rating" in capsys.readouterr().err
     out = tmp_path / "r.html"
