@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import math
 import re
 import shutil
 from pathlib import Path
@@ -19,7 +20,8 @@ def test_confidence_interval_by_hand() -> None:
     e = Estimate.of([1.0, 2.0, 3.0])  # sd 1, sem 1/sqrt(3), t(0.975, 2) = 4.3027
     assert e.mean == 2.0 and e.n == 3
     assert e.half_width == pytest.approx(4.3027 / 3**0.5, rel=1e-4)
-    assert Estimate.of([5.0]).text() == "5.00 (n = 1)" and Estimate.of([]).text() == "-"
+    one, none = Estimate.of([5.0]), Estimate.of([])
+    assert one.n == 1 and math.isnan(one.half_width) and none.n == 0
 
 
 @pytest.fixture(scope="module")

@@ -48,15 +48,6 @@ class Contrast:
     high: float
     verdict: str
 
-    def to_json(self) -> dict[str, object]:
-        return {
-            "a": self.a,
-            "b": self.b,
-            "diff": round(self.diff, 4),
-            "ci95": [round(self.low, 4), round(self.high, 4)],
-            "verdict": self.verdict,
-        }
-
 
 @dataclass(frozen=True)
 class Measure:
@@ -79,20 +70,6 @@ class MeasureAnalysis:
     drivers: int
     nonparametric: str = ""  # ratings: Friedman / Wilcoxon
     fit: dict[str, float] = field(default_factory=dict)  # mixed model: variances
-
-    def to_json(self) -> dict[str, object]:
-        return {
-            "measure": self.measure.name,
-            "unit": self.measure.unit,
-            "method": self.method,
-            "why": self.why,
-            "sesoi": self.measure.sesoi,
-            "drivers": self.drivers,
-            "means": {k: round(v, 4) for k, v in self.means.items()},
-            "contrasts": [c.to_json() for c in self.contrasts],
-            "nonparametric": self.nonparametric,
-            "fit": {k: round(v, 6) for k, v in self.fit.items()},
-        }
 
 
 def verdict(a: str, b: str, low: float, high: float, sesoi: float, lower_better: bool) -> str:

@@ -32,13 +32,6 @@ class Estimate:
         sem = float(np.std(v, ddof=1)) / math.sqrt(v.size)
         return cls(float(v.mean()), float(stats.t.ppf(0.975, v.size - 1)) * sem, int(v.size))
 
-    def text(self, digits: int = 2) -> str:
-        if self.n == 0:
-            return "-"
-        if math.isnan(self.half_width):
-            return f"{self.mean:.{digits}f} (n = 1)"
-        return f"{self.mean:.{digits}f} ± {self.half_width:.{digits}f}"
-
 
 @dataclass(frozen=True)
 class LawSummary:
