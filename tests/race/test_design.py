@@ -99,3 +99,14 @@ def test_practice_comes_first_for_people_only_and_is_never_compared(tmp_path: Pa
         assert c.stints("anna") == [] and len(c.stints("anna", practice=True)) == 1
     with Campaign.open(path) as c:
         assert c.settings.practice and PRACTICE not in c.laws
+
+
+def test_practice_cannot_be_added_to_a_running_campaign(tmp_path: Path) -> None:
+    from hstv_hil.config import ConfigError
+    from hstv_hil.race.campaign import open_or_create
+
+    path = tmp_path / "c.sqlite"
+    Campaign.create(path, course="slalom", laws=laws(2), laps=1).close()
+    with pytest.raises(ConfigError, match="has no practice stint"):
+        open_or_create(path, course=None, laws=None, laps=None, controller=None, practice=True)
+    open_or_create(path, course=None, laws=None, laps=None, controller=None).close()

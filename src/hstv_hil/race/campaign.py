@@ -524,6 +524,12 @@ def open_or_create(
         if laws is not None and set(parse_laws(laws, base)) != set(campaign.laws.values()):
             campaign.close()
             raise ConfigError(f"{path}: the campaign compares other laws than --laws {laws}")
+        if practice and not s.practice:
+            campaign.close()
+            raise ConfigError(
+                f"{path}: the campaign has no practice stint (--practice is chosen when a "
+                "campaign is made: its drivers must all drive the same stints)"
+            )
         return campaign
     if course is None or laws is None:
         raise ConfigError(f"{path}: a new campaign needs --course and --laws")
