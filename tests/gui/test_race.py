@@ -359,10 +359,11 @@ def test_a_practice_stint_comes_first_unrated_and_stays_out_of_the_analysis(
         assert race.letter == PRACTICE and "law P" in w.windowTitle()
         assert w.law == campaign.controller()[0].law  # the controller's own law
         w.start()
-        qtbot.waitUntil(lambda: race.letter == first, timeout=60_000)  # type: ignore[attr-defined]
-        assert race.dialog is None  # practice is not rated
-        assert w.law == campaign.laws[first]
+        # the first rating asked for is the rated stint's: practice asked none (it would
+        # have stopped the stints at P)
         qtbot.waitUntil(lambda: race.dialog is not None, timeout=60_000)  # type: ignore[attr-defined]
+        assert race.letter == first and race.dialog.windowTitle() == f"Rate law {first}"  # type: ignore[union-attr]
+        assert w.law == campaign.laws[first]
         rate(w, (6, 6, 6), "")
     finally:
         w.close()
