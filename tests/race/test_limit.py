@@ -98,3 +98,18 @@ def test_a_campaign_keeps_its_drivers_parameters_and_limits_and_the_report_ranks
     assert "drove this campaign with other parameters (lookahead_s 1.0 here, 1.5 now)" in (
         capsys.readouterr().err
     )
+
+
+def test_a_course_the_vehicle_does_not_fit_gives_no_limit_and_says_why(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The lane change is sized for the 18 t vehicle (3.08 m wide): the 32 t one (3.41 m)
+    hits cones even at the lowest speed; no law gets a place, and the reason is named."""
+    argv = ["race", "limit", "--course", "double-lane-change", "--laws", "linear,hard-link"]
+    assert main([*argv, "--vehicle", "hstv-32t", "--seeds", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ranking"] == []
+    for row in out["laws"].values():
+        assert row["limit_kmh"] is None and row["runs"] == 1
+        (why,) = row["no_limit"]
+        assert why.startswith("not clean at 10 km/h:") and "cones hit" in why

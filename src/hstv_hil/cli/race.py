@@ -195,7 +195,7 @@ def cmd_race_limit(args: argparse.Namespace) -> int:
     from hstv_hil.config import build
     from hstv_hil.model.params import load_vehicle
     from hstv_hil.race.campaign import check_laws, parse_laws
-    from hstv_hil.race.limit import LimitSettings, SeedLimit, law_limits
+    from hstv_hil.race.limit import LimitSettings, SeedLimit, law_limits, ranked
 
     fields = {
         "low_kmh": args.low,
@@ -229,10 +229,12 @@ def cmd_race_limit(args: argparse.Namespace) -> int:
         letters = {}
 
     def progress(name: str, seed: SeedLimit) -> None:
-        value = "none (not clean at --low)" if seed.limit_kmh is None else f"{seed.limit_kmh:.2f}"
+        value = (
+            f"none ({seed.why_none})" if seed.limit_kmh is None else f"{seed.limit_kmh:.2f} km/h"
+        )
         cap = " (clean at --high: above the search)" if seed.capped else ""
         print(
-            f"  [{name}] seed {seed.seed}: limit {value} km/h{cap}, {len(seed.tried)} runs",
+            f"  [{name}] seed {seed.seed}: limit {value}{cap}, {len(seed.tried)} runs",
             file=sys.stderr,
             flush=True,
         )
@@ -256,11 +258,8 @@ def cmd_race_limit(args: argparse.Namespace) -> int:
             for lim in limits
         },
     }
-    ranked = sorted(
-        result["laws"].items(),  # type: ignore[attr-defined]
-        key=lambda kv: -(kv[1]["limit_kmh"] if kv[1]["limit_kmh"] is not None else -1.0),
-    )
-    result["ranking"] = [name for name, _ in ranked]
+    order = ranked(result["laws"])  # type: ignore[arg-type]
+    result["ranking"] = [name for name, _ in order]
     if args.json:
         print(json.dumps(result))
         return 0
@@ -269,10 +268,12 @@ def cmd_race_limit(args: argparse.Namespace) -> int:
         f"{settings.seeds} seeds, bisection to {settings.tolerance_kmh:g} km/h)"
     )
     print(f"  {'law':28s} {'limit km/h':>10s} {'spread':>7s} {'path rms m':>10s} {'peak ay':>8s}")
-    for name, row in ranked:
-        limit = "-" if row["limit_kmh"] is None else f"{row['limit_kmh']:.2f}"
-        spread = "-" if row["limit_kmh_spread"] is None else f"{row['limit_kmh_spread']:.2f}"
-        path = "-" if row["path_error_rms_m"] is None else f"{row['path_error_rms_m']:.3f}"
-        ay = "-" if row["peak_ay_m_s2"] is None else f"{row['peak_ay_m_s2']:.2f}"
-        print(f"  {name:28s} {limit:>10s} {spread:>7s} {path:>10s} {ay:>8s}")
+    for name, row in order:
+        print(
+            f"  {name:28s} {row['limit_kmh']:10.2f} {row['limit_kmh_spread']:7.2f} "
+            f"{row['path_error_rms_m']:10.3f} {row['peak_ay_m_s2']:8.2f}"
+        )
+    for name, row in result["laws"].items():  # type: ignore[attr-defined]
+        if row["no_limit"]:
+            print(f"  {name:28s} no limit: {'; '.join(row['no_limit'])}")
     return 0

@@ -107,25 +107,25 @@ class RatingDialog(QtWidgets.QDialog):
         form.addRow(buttons)
         self._check_complete()
 
+    def _missing(self) -> list[str]:
+        return [key for key, scale in self.scores.items() if scale.value() is None]
+
     def _check_complete(self) -> None:
-        missing = [key for key, scale in self.scores.items() if scale.value() is None]
+        missing = self._missing()
         self.save.setEnabled(not missing)
         self.save.setToolTip(f"choose a score for: {', '.join(missing)}" if missing else "")
 
     def accept(self) -> None:
-        if any(scale.value() is None for scale in self.scores.values()):
-            return  # every score, or no save (the button is disabled until then)
-        super().accept()
+        if not self._missing():  # every score, or no save (the button is disabled until then)
+            super().accept()
 
     def rating(self) -> Rating:
-        s = {key: scale.value() for key, scale in self.scores.items()}
-        assert all(v is not None for v in s.values())
-        return Rating(
-            s["controllability"] or 0,
-            s["predictability"] or 0,
-            s["effort"] or 0,
-            self.comment.toPlainText().strip(),
+        c, p, e = (
+            self.scores[key].value() for key in ("controllability", "predictability", "effort")
         )
+        if c is None or p is None or e is None:
+            raise ValueError(f"no score yet for: {', '.join(self._missing())}")
+        return Rating(c, p, e, self.comment.toPlainText().strip())
 
 
 class RacePanel(QtWidgets.QGroupBox):

@@ -93,9 +93,14 @@ def verdict(a: str, b: str, low: float, high: float, sesoi: float, lower_better:
 Cells = dict[str, dict[str, list[float]]]  # driver -> law -> values
 
 
-def analyse(cells: Cells, measure: Measure, paired_by_lap: bool = False) -> MeasureAnalysis:
+def complete(cells: Cells) -> tuple[list[str], list[str]]:
+    """The laws seen, and the drivers with values for every one of them."""
     laws = sorted({law for per in cells.values() for law in per})
-    drivers = sorted(d for d, per in cells.items() if all(per.get(law) for law in laws))
+    return laws, sorted(d for d, per in cells.items() if all(per.get(law) for law in laws))
+
+
+def analyse(cells: Cells, measure: Measure, paired_by_lap: bool = False) -> MeasureAnalysis:
+    laws, drivers = complete(cells)
     if len(laws) < 2 or not drivers:
         why = "fewer than two laws" if len(laws) < 2 else "no driver has data for every law"
         return MeasureAnalysis(measure, "none", why, {}, [], 0)
@@ -187,8 +192,7 @@ def _mixed(
 
 def rank_test(cells: Cells) -> str:
     """Friedman over the drivers with a value for every law (Wilcoxon for two laws)."""
-    laws = sorted({law for per in cells.values() for law in per})
-    drivers = [d for d, per in cells.items() if all(per.get(law) for law in laws)]
+    laws, drivers = complete(cells)
     columns = [[float(np.mean(cells[d][law])) for d in drivers] for law in laws]
     if len(laws) < 2 or len(drivers) < 3:
         return f"rank test: too few drivers ({len(drivers)}) with every law rated"
@@ -201,11 +205,9 @@ def rank_test(cells: Cells) -> str:
     return f"Friedman, {len(drivers)} drivers, {len(laws)} laws: p = {p:.3g}"
 
 
-def study(
-    campaign: Campaign, automatic: bool, sesoi: Mapping[str, float] | None = None
-) -> list[MeasureAnalysis]:
-    """Every measure for the people (``automatic`` False) or the automatic driver(s)."""
-    limits = {**DEFAULT_SESOI, **(sesoi or {})}
+def campaign_cells(campaign: Campaign, automatic: bool) -> tuple[Cells, dict[str, Cells]]:
+    """Lap time + penalties (every lap) and each rating (one value) by driver and law, of the
+    people (``automatic`` False) or of the automatic driver(s); practice stints left out."""
     score: Cells = {}
     ratings: dict[str, Cells] = {c: {} for c in (*CRITERIA, "overall")}
     for st in campaign.stints():
@@ -217,6 +219,15 @@ def study(
             for c in CRITERIA:
                 ratings[c].setdefault(st.driver, {})[st.letter] = [float(getattr(st.rating, c))]
             ratings["overall"].setdefault(st.driver, {})[st.letter] = [st.rating.overall]
+    return score, ratings
+
+
+def study(
+    campaign: Campaign, automatic: bool, sesoi: Mapping[str, float] | None = None
+) -> list[MeasureAnalysis]:
+    """Every measure for the people (``automatic`` False) or the automatic driver(s)."""
+    limits = {**DEFAULT_SESOI, **(sesoi or {})}
+    score, ratings = campaign_cells(campaign, automatic)
     measure = Measure("lap time + penalties", "s", True, limits["score_s"])
     out = [analyse(score, measure, paired_by_lap=automatic)]
     if not automatic:

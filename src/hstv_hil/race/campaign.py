@@ -22,6 +22,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from hstv_hil import __version__
 from hstv_hil.closedloop import controller_on
@@ -122,7 +123,8 @@ class Campaign:
             vehicle=meta["vehicle"],
             practice=meta.get("practice") == "1",
         )
-        self._orders = meta.get("orders", "shuffle")  # files made before the design: shuffle
+        # files made before the design keep the per-name shuffle they were driven with
+        self.williams_orders = meta.get("orders") == "williams"
         self._course_text = meta["course_toml"]
         self._configs = {
             k: json.loads(meta[k]) for k in ("controller_json", "calibration_json", "vehicle_json")
@@ -286,14 +288,15 @@ class Campaign:
         """The driver's order of the letters: its row of the Williams design (rows in the
         order people, and apart from them automatic drivers, arrived)."""
         letters = sorted(self.laws)
-        if self._orders == "shuffle":
+        if not self.williams_orders:
             random.Random(f"{self.settings.seed}:{driver}").shuffle(letters)
             return letters
         known = self._known(driver)
         if known is None:
             raise ConfigError(f"driver {driver!r}: not in this campaign (add_driver first)")
         stored, automatic = known
-        same_kind = [d for d in self.drivers() if self.is_automatic(d) == automatic]
+        rows_in_arrival = self._db.execute("SELECT name, automatic FROM drivers ORDER BY rowid")
+        same_kind = [name for name, auto in rows_in_arrival if bool(auto) == automatic]
         rows = williams_rows(len(letters))
         return [letters[i] for i in rows[same_kind.index(stored) % len(rows)]]
 
@@ -387,7 +390,7 @@ class Campaign:
         """``race limit --campaign``: each law's limit speed (LawLimit.to_json), by letter."""
         self._set_meta(f"limits:{driver}", by_letter)
 
-    def limits(self, driver: str) -> dict[str, dict[str, object]]:
+    def limits(self, driver: str) -> dict[str, dict[str, Any]]:
         stored = self._meta(f"limits:{driver}")
         return stored if isinstance(stored, dict) else {}
 

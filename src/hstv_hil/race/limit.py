@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from hstv_hil.config import ConfigError, spec
 from hstv_hil.control.calibration import Calibration
@@ -55,6 +56,16 @@ class SeedLimit:
     capped: bool  # clean at the high speed: the limit is above the search
     lap: LapResult | None  # the clean run at the limit
     tried: tuple[tuple[float, bool], ...]  # (speed, clean) in the order tried
+    why_none: str = ""  # no limit: what went wrong at the low speed
+
+
+def penalties_text(lap: LapResult) -> str:
+    if not lap.finished:
+        return "did not finish"
+    return (
+        f"{lap.cones_hit} cones hit, {lap.gates_missed} gates missed, "
+        f"{lap.off_course_s:.1f} s off the course"
+    )
 
 
 def at_speed(course: Course, vehicle: VehicleParams, speed_kmh: float) -> Course:
@@ -91,7 +102,8 @@ def seed_limit(
     lo, hi = settings.low_kmh, settings.high_kmh
     best = run(lo)
     if not is_clean(best):
-        return SeedLimit(seed, None, False, None, tuple(tried))
+        why = f"not clean at {lo:g} km/h: {penalties_text(best)}"
+        return SeedLimit(seed, None, False, None, tuple(tried), why)
     top = run(hi)
     if is_clean(top):
         return SeedLimit(seed, hi, True, top, tuple(tried))
@@ -128,7 +140,15 @@ class LawLimit:
             "path_error_rms_m": _mean([lap.measures.path_deviation_rms_m for lap in laps]),
             "peak_ay_m_s2": _mean([lap.measures.lateral_accel_peak_m_s2 for lap in laps]),
             "runs": sum(len(s.tried) for s in self.seeds),
+            "no_limit": [s.why_none for s in self.seeds if s.why_none],
         }
+
+
+def ranked(rows: Mapping[str, Mapping[str, Any]]) -> list[tuple[str, Mapping[str, Any]]]:
+    """The laws with a limit (``LawLimit.to_json`` rows, by name or letter), highest first: a
+    law with none on some seed has no place (its ``no_limit`` says why)."""
+    placed = [(k, r) for k, r in rows.items() if r.get("limit_kmh") is not None]
+    return sorted(placed, key=lambda item: -float(item[1]["limit_kmh"]))
 
 
 def law_limits(

@@ -8,17 +8,19 @@ import html
 import io
 import math
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hstv_hil.race.analysis import MeasureAnalysis, study
+from hstv_hil.race.analysis import MIN_DRIVERS_MIXED, MeasureAnalysis, campaign_cells, study
 from hstv_hil.race.campaign import CRITERIA, Campaign, law_label
+from hstv_hil.race.limit import ranked
 from hstv_hil.race.plots import draw_course, law_colour
 from hstv_hil.race.stats import LawSummary, summarise
 from hstv_hil.race.timing import LapResult
+from hstv_hil.scenarios.course import Course
 from hstv_hil.verify.plots import _pyplot
 
 MEASURE_PLOTS: tuple[tuple[str, str], ...] = (
@@ -189,7 +191,7 @@ def _paths_figure(campaign: Campaign, laws: list[LawSummary]) -> str:
 ZOOM_M = 40.0
 
 
-def _widest_spread(course: Any, laws: list[LawSummary]) -> tuple[float, float]:
+def _widest_spread(course: Course, laws: list[LawSummary]) -> tuple[float, float]:
     """The ZOOM_M stretch of the lane where the laws' mean lateral offsets are furthest
     apart (the whole lane when there is one law or no path)."""
     step = 2.0
@@ -217,7 +219,6 @@ def _widest_spread(course: Any, laws: list[LawSummary]) -> tuple[float, float]:
 
 def _differences_figure(analyses: list[MeasureAnalysis], names: dict[str, str]) -> str | None:
     """Each law's difference to the best law with its 95 % CI, the SESOI band shaded."""
-    shown = [a for a in analyses if a.contrasts][:2]  # lap time + penalties, first rating
     shown = [
         a
         for a in analyses
@@ -261,26 +262,29 @@ def _per_driver_figure(campaign: Campaign, automatic: bool) -> str | None:
     """Paired data drawn paired: each driver's mean lap time + penalties (and overall
     rating) per law joined by a line; for the automatic driver, each lap number."""
     letters = sorted(campaign.laws)
-    series: dict[str, dict[str, list[float]]] = {"lap time + penalties, s": {}}
-    if not automatic:
-        series["overall rating (10 = best)"] = {}
-    for st in campaign.stints():
-        if campaign.is_automatic(st.driver) != automatic:
-            continue
-        if automatic:
-            for lap in st.laps:
-                key = f"lap {lap.lap}"
-                series["lap time + penalties, s"].setdefault(key, [math.nan] * len(letters))
-                series["lap time + penalties, s"][key][letters.index(st.letter)] = lap.total_s
-            continue
-        if st.laps:
-            row = series["lap time + penalties, s"].setdefault(st.driver, [math.nan] * len(letters))
-            row[letters.index(st.letter)] = float(np.mean([lap.total_s for lap in st.laps]))
-        if st.rating is not None:
-            r = series["overall rating (10 = best)"].setdefault(
-                st.driver, [math.nan] * len(letters)
-            )
-            r[letters.index(st.letter)] = st.rating.overall
+    score, ratings = campaign_cells(campaign, automatic)
+
+    def at(values: list[float], k: int) -> float:
+        return values[k] if k < len(values) else math.nan
+
+    series: dict[str, dict[str, list[float]]] = {}
+    if automatic:  # lap k of every law: the same noise draw
+        series["lap time + penalties, s"] = {
+            (f"lap {k + 1}" if len(score) == 1 else f"{d} lap {k + 1}"): [
+                at(per.get(law, []), k) for law in letters
+            ]
+            for d, per in score.items()
+            for k in range(max(len(v) for v in per.values()))
+        }
+    else:
+        for label, cells in (
+            ("lap time + penalties, s", score),
+            ("overall rating (10 = best)", ratings["overall"]),
+        ):
+            series[label] = {
+                d: [float(np.mean(per[law])) if law in per else math.nan for law in letters]
+                for d, per in cells.items()
+            }
     series = {k: v for k, v in series.items() if v}
     if not series:
         return None
@@ -345,14 +349,10 @@ def _limits_table(campaign: Campaign, driver: str, names: dict[str, str]) -> str
             "measures its speed keeper, not the law).</p>"
         )
 
-    def key(item: tuple[str, dict[str, Any]]) -> float:
-        value = item[1].get("limit_kmh")
-        return -float(value) if value is not None else math.inf
-
     rows = []
-    for place, (letter, r) in enumerate(sorted(limits.items(), key=key), start=1):
+    for place, (letter, r) in enumerate(ranked(limits), start=1):
 
-        def number(k: str, r: dict[str, Any] = r) -> str:
+        def number(k: str, r: Mapping[str, Any] = r) -> str:
             return "-" if r.get(k) is None else f"{r[k]:.2f}"
 
         rows.append(
@@ -361,6 +361,14 @@ def _limits_table(campaign: Campaign, driver: str, names: dict[str, str]) -> str
             f"<td>{number('limit_kmh_spread')}</td><td>{r.get('seeds')}</td>"
             f"<td>{number('path_error_rms_m')}</td><td>{number('peak_ay_m_s2')}</td></tr>"
         )
+    for letter, r in limits.items():
+        if r.get("limit_kmh") is None:  # no place: why instead
+            why = list(r.get("no_limit") or ["no limit on some seed"])
+            rows.append(
+                f"<tr><td>-</td><td class=l>{letter}</td><td class=l>"
+                f"{html.escape(names.get(letter, '?'))}</td>"
+                f"<td colspan=5 class=l>{html.escape('; '.join(why))}</td></tr>"
+            )
     tol = next(iter(limits.values())).get("tolerance_kmh")
     return (
         f"<h4>limit speed, km/h (higher is better; bisection to {tol} km/h)</h4>"
@@ -450,12 +458,19 @@ def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None =
             for x in laws
         )
         + "</table>",
-        "<h2>Orders</h2><p class=note>Each driver's order of the laws: a row of a Williams "
-        "design (every law in every position equally often, every law followed by every "
-        "other equally often), rows in the order drivers arrived.</p>",
+        "<h2>Orders</h2><p class=note>"
+        + (
+            "Each driver's order of the laws: a row of a Williams design (every law in every "
+            "position equally often, every law followed by every other equally often), rows "
+            "in the order drivers arrived.</p>"
+            if campaign.williams_orders
+            else "Each driver's order of the laws: shuffled by the seed and the name (a "
+            "campaign made before the Williams design).</p>"
+        ),
         _orders_table(campaign),
         "<h2>Analysis by driver</h2><p class=note>Law fixed, driver random (a mixed model); "
-        "with fewer than 4 drivers, paired within-driver differences; the automatic driver's "
+        f"with fewer than {MIN_DRIVERS_MIXED} drivers, paired within-driver differences; the "
+        "automatic driver's "
         "laws paired lap by lap. People and the automatic driver are analysed apart, never "
         "pooled. 95 % confidence intervals of the differences, not adjusted for the pairs; "
         '"faster" / "better" only when the interval lies beyond the smallest difference of '

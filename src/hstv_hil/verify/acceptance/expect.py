@@ -209,29 +209,25 @@ def judge(exp: Expectation, check: Check, values: Mapping[str, Array], t: Array)
         return ", ".join(_value_text(n, float(values[n][i])) for n in shown)
 
     if exp.kind == "within":
-        end = exp.from_s + exp.within_s
-        window = np.flatnonzero((t >= exp.from_s - EPS_S) & (t <= end + EPS_S))
+        window = _ticks(t, exp.from_s, exp.from_s + exp.within_s)
         if window.size == 0:
             return f"{exp.describe()}: the run ended at {t[-1]:.2f} s, before the window"
         hits = window[ok[window]]
         if hits.size == 0:
             last = window[-1]
             return f"{exp.describe()}: never true; at {t[last]:.2f} s {seen(last)}"
-        first = hits[0]
+        first = t[hits[0]]
         if exp.hold_s:
-            held = np.flatnonzero((t >= t[first] - EPS_S) & (t <= t[first] + exp.hold_s + EPS_S))
+            held = _ticks(t, first, first + exp.hold_s)
             bad = held[~ok[held]]
-            if t[first] + exp.hold_s > t[-1] + EPS_S:
-                return f"{exp.describe()}: true at {t[first]:.2f} s, but the run ends first"
             if bad.size:
                 i = bad[0]
-                return (
-                    f"{exp.describe()}: true at {t[first]:.2f} s, false again at {t[i]:.2f} s: "
-                    f"{seen(i)}"
-                )
+                again = f"false again at {t[i]:.2f} s: {seen(i)}"
+                return f"{exp.describe()}: true at {first:.2f} s, {again}"
+            if first + exp.hold_s > t[-1] + EPS_S:
+                return f"{exp.describe()}: true at {first:.2f} s, but the run ends first"
         return None
-    end = exp.to_s if exp.to_s is not None else math.inf
-    window = np.flatnonzero((t >= exp.from_s - EPS_S) & (t <= end + EPS_S))
+    window = _ticks(t, exp.from_s, exp.to_s if exp.to_s is not None else math.inf)
     if window.size == 0:
         return f"{exp.describe()}: no tick in the window (the run ends at {t[-1]:.2f} s)"
     if exp.to_s is not None and t[-1] < exp.to_s - EPS_S:
@@ -244,3 +240,8 @@ def judge(exp: Expectation, check: Check, values: Mapping[str, Array], t: Array)
     return (
         f"{exp.describe()}: {what} at {t[i]:.2f} s ({wrong.size} of {window.size} ticks): {seen(i)}"
     )
+
+
+def _ticks(t: Array, start: float, end: float) -> npt.NDArray[np.intp]:
+    """The indices of the ticks in [start, end] (times on the 10 ms grid, with slack)."""
+    return np.flatnonzero((t >= start - EPS_S) & (t <= end + EPS_S))

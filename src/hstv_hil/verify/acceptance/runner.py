@@ -31,27 +31,23 @@ from hstv_hil.signals import Command, CommandSource, Measurements
 from hstv_hil.verify.acceptance.expect import ALIASES, LABELS, Array, Check, judge
 from hstv_hil.verify.acceptance.suite import Case
 
-VERDICTS = ("pass", "fail", "skip", "error")
-
-
-def constants(vehicle: VehicleParams, cal: Calibration) -> dict[str, float]:
-    """Named numbers an expectation may use besides the mode and fault names."""
-    hy = vehicle.hydrostatics
-    return {
-        **LABELS,
-        "relief_pa": hy.relief_pressure_pa,
-        "relief_override_pa": hy.relief_override_pa,
-        "charge_pa": hy.charge_pressure_pa,
-        "slip_ratio": cal.slip_ratio,
-    }
+#: Named numbers an expectation may use besides the mode and fault names, from the vehicle
+#: and its calibration.
+CONSTANTS: dict[str, Callable[[VehicleParams, Calibration], float]] = {
+    "relief_pa": lambda v, _: v.hydrostatics.relief_pressure_pa,
+    "relief_override_pa": lambda v, _: v.hydrostatics.relief_override_pa,
+    "charge_pa": lambda v, _: v.hydrostatics.charge_pressure_pa,
+    "slip_ratio": lambda _, cal: cal.slip_ratio,
+}
+_CHANNEL_NAMES = {c.name for c in CHANNELS}
 
 
 def known_name(name: str) -> bool:
-    return name in ALIASES or name in LABELS or name in _CHANNEL_NAMES or name in _CONSTANTS
+    return name in ALIASES or name in LABELS or name in _CHANNEL_NAMES or name in CONSTANTS
 
 
-_CHANNEL_NAMES = {c.name for c in CHANNELS}
-_CONSTANTS = ("relief_pa", "relief_override_pa", "charge_pa", "slip_ratio")
+def constants(vehicle: VehicleParams, cal: Calibration) -> dict[str, float]:
+    return {**LABELS, **{name: value(vehicle, cal) for name, value in CONSTANTS.items()}}
 
 
 @dataclass
@@ -159,7 +155,9 @@ def run_case(
     wall = time.perf_counter() - t0
     if errors or batch.lost or not len(batch.rows):
         why = errors[0] if errors else f"{batch.lost} ticks lost from the record"
-        return CaseResult(case.name, "error", why or "no ticks ran", wall_s=wall)
+        return CaseResult(
+            case.name, "error", why if len(batch.rows) else "no ticks ran", wall_s=wall
+        )
     columns = {c.name: batch.rows[:, i] for i, c in enumerate(CHANNELS)}
     values = signal_values(columns, constants(vehicle, cal))
     t = columns["t_s"]
