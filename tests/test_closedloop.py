@@ -24,14 +24,21 @@ from hstv_hil.model.plant import InitialState
 from hstv_hil.model.state import S
 from hstv_hil.scenarios.timetable import load_scenario
 from hstv_hil.signals import Command, Mode
+from hstv_hil.verify.calibrate import gear_envelope
 
 TICK = 0.01
 
 
 def closed(
-    vehicle: VehicleParams, scenario: str, controller: str = "paper", gyro: bool = True
+    vehicle: VehicleParams,
+    scenario: str,
+    controller: str = "paper",
+    gyro: bool = True,
+    slip_map: bool = True,
 ) -> ClosedLoopRun:
     config, cal = load_controller(controller)
+    if not slip_map:
+        cal = dataclasses.replace(cal, slip_map=())
     return run_scenario(vehicle, Controller(config, cal), load_scenario(scenario), gyro=gyro)
 
 
@@ -47,9 +54,14 @@ def test_shipped_calibration_matches_the_shipped_vehicle(name: str) -> None:
     cal = calibration_for(vehicle, load_controller("paper")[0].calibration)
     assert cal.vehicle == name and calibration_mismatches(vehicle, cal) == []
     own = calibration_from_vehicle(vehicle, cal.slip_correction)
-    assert dataclasses.replace(own, slip_correction=cal.slip_correction) == cal
+    assert dataclasses.replace(own, slip_map=cal.slip_map) == cal
     assert 1.1 < cal.slip_correction < 1.5  # Eq. 13's L/B understates the slip (docs/model.md)
-    wrong = dataclasses.replace(cal, add_ratio=3.3, forward_ratios=cal.forward_ratios[:-1])
+    # the fitted slip map covers every forward gear, and corrects the same way
+    assert [m.gear for m in cal.slip_map] == list(vehicle.forward_gears)
+    assert all(1.0 < c < 1.5 for m in cal.slip_map for c in m.correction)
+    wrong = dataclasses.replace(
+        cal, add_ratio=3.3, forward_ratios=cal.forward_ratios[:-1], slip_map=cal.slip_map[:-1]
+    )
     found = calibration_mismatches(vehicle, wrong)
     assert any(line.startswith("add_ratio: calibration 3.3") for line in found)
     assert any(line.startswith("forward_ratios") for line in found)
@@ -65,8 +77,9 @@ def test_a_vehicle_without_a_calibration_gets_one_derived(vehicle: VehicleParams
 
 def test_steering_angle_alone_drives_the_s_manoeuvre(vehicle: VehicleParams) -> None:
     """No pump command in the scenario: the controller turns the wheel angle into h. Held
-    parts: theoretical curvature (L/B) k_req (Eq. 13), left then right, mirror images."""
-    run = closed(vehicle, "s-manoeuvre-steering")
+    parts: theoretical curvature (L/B) k_req (Eq. 13, no slip map), left then right, mirror
+    images."""
+    run = closed(vehicle, "s-manoeuvre-steering", slip_map=False)
     st, ch = run.trajectory.states[1:], run.channels
     _, cal = load_controller("paper")
     k_t = run.trajectory.curvature_theoretical()[1:]
@@ -86,15 +99,22 @@ def test_steering_angle_alone_drives_the_s_manoeuvre(vehicle: VehicleParams) -> 
 
 def test_radius_does_not_change_with_the_gear(vehicle: VehicleParams) -> None:
     """A held angle through 2 -> 3 -> 4: the controller keeps the theoretical curvature at
-    (L/B) k_req in every gear; the hard link's changes with i_GB (Eq. 2)."""
-    paper = closed(vehicle, "gear-change-steering")
+    (L/B) k_req in every gear (Eq. 13 alone), and with the slip map the actual curvature at
+    k_req; the hard link's changes with i_GB (Eq. 2)."""
+    paper = closed(vehicle, "gear-change-steering", slip_map=False)
+    mapped = closed(vehicle, "gear-change-steering")
     hard = closed(vehicle, "gear-change-steering", "hard-link")
     ends = [window(paper, t - 1.0, t) for t in (10.0, 20.0, 30.0)]  # end of each gear
     k_req = paper.channels["curvature_req_1_m"][ends[0]].mean()
     _, cal = load_controller("paper")
-    for w in ends:
+    for w, gear in zip(ends, "234", strict=True):
         k_t = paper.trajectory.curvature_theoretical()[1:][w].mean()
         assert k_t == pytest.approx(cal.slip_ratio * k_req, rel=0.01)
+        error = abs(mapped.trajectory.curvature_actual()[1:][w].mean() / k_req - 1)
+        if k_req <= gear_envelope(cal, gear, 0.1):
+            assert error <= 0.03
+        else:  # 4th at 0.022 1/m (0.21 g) is beyond its map (0.016): the edge is held
+            assert error <= 0.06
     k_hard = [hard.trajectory.curvature_theoretical()[1:][w].mean() for w in ends]
     # same h, so k_t proportional to i_GB: 2.9 : 1.85 : 1.18
     assert k_hard[0] / k_hard[2] == pytest.approx(2.9 / 1.18, rel=0.03)
@@ -131,24 +151,29 @@ def test_pivot_turn_through_the_controller(vehicle: VehicleParams) -> None:
 def test_curvature_feedback_makes_the_angle_mean_the_actual_curvature(
     vehicle: VehicleParams,
 ) -> None:
-    paper = closed(vehicle, "s-manoeuvre-steering")
-    fb = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback")
-    no_gyro = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback", gyro=False)
-    held = window(paper, 5.0, 6.0)
-    k_req = paper.channels["curvature_req_1_m"][held]
+    """Eq. 13 alone (no slip map) falls short; the gyro loop, the constant slip correction
+    and the slip map each bring the held part of the turn to k_req, the map without a gyro."""
+    eq13 = closed(vehicle, "s-manoeuvre-steering", slip_map=False)
+    fb = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback", slip_map=False)
+    constant = closed(vehicle, "s-manoeuvre-steering", "curvature-feedback", False, False)
+    mapped = closed(vehicle, "s-manoeuvre-steering", gyro=False)
+    held = window(eq13, 5.0, 6.0)
+    k_req = eq13.channels["curvature_req_1_m"][held]
 
-    def k_actual(run: ClosedLoopRun) -> np.ndarray:
-        return run.trajectory.curvature_actual()[1:][held]
+    def error(run: ClosedLoopRun) -> float:
+        k_actual = run.trajectory.curvature_actual()[1:][held]
+        return float(np.abs(k_actual / k_req - 1).max())
 
-    np.testing.assert_allclose(k_actual(fb), k_req, rtol=0.02)
-    assert np.all(k_actual(paper) < 0.85 * k_req)  # Eq. 13's L/B underestimates the slip
-    # without a gyro nothing is observed: the correction stays the calibration's fitted slip
-    # correction, a feed-forward that brings the turn closer to k_req than Eq. 13 alone
+    assert error(eq13) > 0.15  # Eq. 13's L/B underestimates the slip
+    assert error(fb) <= 0.02
+    # without a gyro nothing is observed: the correction stays the calibration's constant
+    # slip correction, a feed-forward that brings the turn closer to k_req than Eq. 13 alone
     _, cal = load_controller("curvature-feedback")
-    assert set(no_gyro.channels["correction"]) == {cal.slip_correction}
-    err_paper = np.abs(k_actual(paper) / k_req - 1).max()
-    err_no_gyro = np.abs(k_actual(no_gyro) / k_req - 1).max()
-    assert err_no_gyro < 0.5 * err_paper and err_no_gyro < 0.1
+    assert set(constant.channels["correction"]) == {cal.slip_correction}
+    assert error(constant) < 0.5 * error(eq13) and error(constant) < 0.1
+    # the slip map follows speed and curvature: the paper's law with it, no gyro, within 3 %
+    assert error(mapped) <= 0.03
+    assert len(set(mapped.channels["correction"][held])) > 1  # looked up, not one constant
 
 
 SCENARIOS = sorted({p.stem for r in CONFIG_ROOTS for p in (r / "scenarios").glob("*.toml")})

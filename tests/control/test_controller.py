@@ -79,8 +79,12 @@ def test_integrator_does_not_wind_up_while_saturated() -> None:
     would unwind a stored integral): h leaves the limit as fast as the rate limit allows and
     settles on the feed-forward."""
     c = paper_controller()
-    k6 = c.config.law.required_curvature(6.0, 0.0)
     straight = cruising(CAL, "4")
+    speed = (
+        0.5 * (straight.wheel_left_rad_s + straight.wheel_right_rad_s) * CAL.drive_wheel_radius_m
+    )
+    k_req = c.config.law.required_curvature(6.0, 0.0)
+    k6 = k_req * CAL.slip_factor("4", speed, k_req)  # what the law commands: the map's share in
     dw = speed_difference_required(k6, straight.wheel_left_rad_s, straight.wheel_right_rad_s, CAL)
     eased = dataclasses.replace(
         straight,

@@ -32,6 +32,10 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
         from hstv_hil.cli.acceptance import cmd_test
 
         return cmd_test
+    if args.command == "sweep":
+        from hstv_hil.cli.sweep import cmd_sweep
+
+        return cmd_sweep
     if args.command == "race":
         from hstv_hil.cli import race
 

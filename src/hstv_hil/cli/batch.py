@@ -295,7 +295,14 @@ def cmd_verify_curvature(args: argparse.Namespace) -> int:
 
     vehicle = load_vehicle(args.vehicle)
     config, cal = controller_for(args, vehicle, strict=True)
-    result = run_curvature(vehicle, config, cal, progress=percent_printer("steady turns"))
+    result = run_curvature(
+        vehicle,
+        config,
+        cal,
+        progress=percent_printer("steady turns"),
+        workers=args.workers,
+        gyro=not args.no_gyro,
+    )
     plot_curvature(result, args.plot)
     if args.json:
         print(json.dumps({**result.to_json(), "plot": str(args.plot)}))
@@ -383,17 +390,35 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from hstv_hil.verify.calibrate import fit_calibration, write_calibration
+    from hstv_hil.verify.calibrate import fit_calibration, fit_slip_map, write_calibration
 
     vehicle = load_vehicle(args.vehicle)
     config, _ = load_controller(args.controller_config)
-    fit = fit_calibration(vehicle, config, progress=percent_printer("steady turns"))
+    progress = percent_printer("steady turns")
+    if args.fit_slip:
+        fit = fit_slip_map(vehicle, config, progress, args.workers, say=_say)
+    else:
+        fit = fit_calibration(vehicle, config, progress, args.workers)
     write_calibration(fit, args.out)
     info = fit.to_json()
+    if args.json:
+        print(json.dumps({**info, "out": str(args.out)}))
+        return 0
     print(
         f"wrote {args.out}: calibration of {vehicle.name}, slip correction "
         f"{info['slip_correction']} (median of {info['turns']} steady turns, "
         f"{info['slip_factor_min']} .. {info['slip_factor_max']})"
         + ("" if fit.all_steady else "; some turns were not steady")
     )
+    if "slip_map" in info:
+        m = info["slip_map"]
+        print(
+            f"  slip map: gears {', '.join(m['gears'])}, {m['points']} points, correction "
+            f"{m['correction_min']} .. {m['correction_max']}; max |k_act/k_req - 1| "
+            f"{m['grid_max_rel_dev']} at the points, {m['between_max_rel_dev']} between them"
+        )
     return 0
+
+
+def _say(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)

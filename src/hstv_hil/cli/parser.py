@@ -48,9 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot-dir", type=Path, default=Path("."), help="--all: stage1-<scenario>.png here (.)"
     )
     controller_options(s1)
-    s1.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="processes (the CPU count)"
-    )
+    workers_option(s1, default=os.cpu_count() or 1)
     s1.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
     cal = sub.add_parser(
@@ -58,6 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cal.add_argument("--vehicle", default="hstv-18t", help="vehicle name or .toml path")
     cal.add_argument("--out", type=Path, required=True, help="the calibration TOML to write")
+    cal.add_argument(
+        "--fit-slip",
+        action="store_true",
+        help="also fit the slip map: the curvature correction per gear over speed x curvature "
+        "(steady turns of the paper's law, no gyro; docs/control.md)",
+    )
+    workers_option(cal, default=1)
+    cal.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     controller_options(cal)
 
     s2 = ver_sub.add_parser(
@@ -75,6 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
     cv.add_argument("--vehicle", default="hstv-18t")
     controller_options(cv)
     cv.add_argument("--plot", type=Path, default=Path("curvature.png"), help="PNG")
+    cv.add_argument(
+        "--no-gyro",
+        action="store_true",
+        help="the vehicle has no gyro: every law without one (paper+feedback left out); the "
+        "paper's law then stands on the calibration's slip map",
+    )
+    workers_option(cv, default=1)
     cv.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
     run = sub.add_parser(
@@ -255,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
     tst.add_argument("--junit", type=Path, help="write JUnit XML here (one testcase per case)")
     tst.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
+    sweep_parser(sub)
+
     fsm = sub.add_parser("fsm", help="print the controller's state machine (Mermaid text)")
     fsm.add_argument("--png", type=Path, help="also draw it to this PNG")
 
@@ -343,6 +358,44 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     crs = race_sub.add_parser("course", help="describe a course, draw it")
     crs.add_argument("course", help="course name (configs/courses) or a .toml path")
     crs.add_argument("--png", type=Path, help="draw it to this PNG")
+
+
+def sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    sw = sub.add_parser(
+        "sweep",
+        help="many closed-loop runs on dask (a spec's design); `sweep report DIR` to look",
+        description="hstv-hil sweep SPEC [--workers N | --scheduler tcp://HOST:PORT] [--out DIR]"
+        " [--json] [--compare-serial K] [--case I];  hstv-hil sweep report DIR [--out F.html]"
+        " [--metric M ...] [--x INPUT] [--y INPUT]. docs/sweeps.md",
+    )
+    sw.add_argument("spec", help="a spec name (configs/sweeps) or .toml path; or: report")
+    sw.add_argument("dir", nargs="?", type=Path, help="report: the sweep's output directory")
+    workers_option(sw, default=os.cpu_count() or 1)
+    sw.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
+    sw.add_argument(
+        "--out", type=Path, help="results directory (sweeps/<spec>); report: the HTML file"
+    )
+    sw.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    sw.add_argument(
+        "--compare-serial",
+        type=int,
+        default=0,
+        metavar="K",
+        help="run K cases serially first, to report speedup_vs_serial",
+    )
+    sw.add_argument("--case", type=int, help="run this one case alone, here, and print it")
+    sw.add_argument("--metric", action="append", help="report: a metric to plot (repeatable)")
+    sw.add_argument("--x", help="report: the heat map's x input")
+    sw.add_argument("--y", help="report: the heat map's y input")
+
+
+def workers_option(p: argparse.ArgumentParser, default: int) -> None:
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=default,
+        help=f"run the cases on a LocalCluster of N processes; 1: serially here ({default})",
+    )
 
 
 def controller_options(p: argparse.ArgumentParser, default: str | None = "paper") -> None:

@@ -7,10 +7,64 @@ calibration is checked against the shipped vehicle by a test.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 from hstv_hil.config import ConfigError, load, spec
+
+SLIP_MAP_MAX_POINTS = 8  # per axis; HSTV_SLIP_MAP_MAX_POINTS in the C core
+
+
+@dataclass(frozen=True)
+class GearSlipMap:
+    """One forward gear's curvature correction c(v, k): the law commands c x k_req so that
+    the actual curvature is k_req (``hstv-hil calibrate --fit-slip`` fits it from steady
+    turns). Bilinear between the points, held at the edges."""
+
+    gear: str = spec(doc="a forward gear: 1 .. n")
+    speed_m_s: tuple[float, ...] = spec("m/s", ge=0, doc="increasing")
+    curvature_1_m: tuple[float, ...] = spec("1/m", ge=0, doc="increasing, |k_req|")
+    correction: tuple[float, ...] = spec("", gt=0, doc="speed-major: one row per speed")
+
+    def __post_init__(self) -> None:
+        for name in ("speed_m_s", "curvature_1_m"):
+            axis = getattr(self, name)
+            if not 2 <= len(axis) <= SLIP_MAP_MAX_POINTS:
+                raise ConfigError(
+                    f"slip_map gear {self.gear}: {name} has {len(axis)} points; "
+                    f"2 .. {SLIP_MAP_MAX_POINTS} allowed"
+                )
+            if any(b <= a for a, b in itertools.pairwise(axis)):
+                raise ConfigError(f"slip_map gear {self.gear}: {name} must be increasing")
+        n = len(self.speed_m_s) * len(self.curvature_1_m)
+        if len(self.correction) != n:
+            raise ConfigError(
+                f"slip_map gear {self.gear}: correction has {len(self.correction)} values, "
+                f"need {len(self.speed_m_s)} x {len(self.curvature_1_m)} = {n}"
+            )
+
+    def at(self, speed_m_s: float, curvature_1_m: float) -> float:
+        i, fi = _segment(self.speed_m_s, speed_m_s)
+        j, fj = _segment(self.curvature_1_m, curvature_1_m)
+        nk, c = len(self.curvature_1_m), self.correction
+        lo = c[i * nk + j] + fj * (c[i * nk + j + 1] - c[i * nk + j])
+        hi = c[(i + 1) * nk + j] + fj * (c[(i + 1) * nk + j + 1] - c[(i + 1) * nk + j])
+        return lo + fi * (hi - lo)
+
+
+def _segment(axis: tuple[float, ...], x: float) -> tuple[int, float]:
+    """(i, f): x lies a fraction f of the way from axis[i] to axis[i + 1], held at the ends
+    (a value that is not a number holds at the first point)."""
+    if not x > axis[0]:
+        return 0, 0.0
+    last = len(axis) - 1
+    if x >= axis[last]:
+        return last - 1, 1.0
+    i = 0
+    while x > axis[i + 1]:
+        i += 1
+    return i, (x - axis[i]) / (axis[i + 1] - axis[i])
 
 
 @dataclass(frozen=True)
@@ -36,10 +90,31 @@ class Calibration:
         "`hstv-hil calibrate` fits it from steady turns in every gear)",
     )
     vehicle: str = spec(default="", doc="the vehicle this calibration was made for")
+    slip_map: tuple[GearSlipMap, ...] = spec(
+        default=(),
+        doc="per forward gear, the curvature correction over speed x curvature; where there "
+        "is one it replaces slip_correction (`hstv-hil calibrate --fit-slip`)",
+    )
 
     def __post_init__(self) -> None:
         if not self.forward_ratios:
             raise ConfigError("forward_ratios = []: need at least one forward gear")
+        gears = [m.gear for m in self.slip_map]
+        for g in gears:
+            if g not in self.forward_gears:
+                raise ConfigError(
+                    f"slip_map gear {g!r}: not a forward gear ({', '.join(self.forward_gears)})"
+                )
+        if len(set(gears)) != len(gears):
+            raise ConfigError("slip_map: a gear is mapped twice")
+
+    def slip_factor(self, gear: str, speed_m_s: float, curvature_1_m: float) -> float:
+        """The slip map's correction in this gear at |speed|, |curvature|; 1 (Eq. 13 alone)
+        in a gear it does not map (R, N, or no map at all)."""
+        for m in self.slip_map:
+            if m.gear == gear:
+                return m.at(abs(speed_m_s), abs(curvature_1_m))
+        return 1.0
 
     @property
     def forward_gears(self) -> tuple[str, ...]:

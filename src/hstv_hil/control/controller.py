@@ -1,12 +1,13 @@
 """The curvilinear-motion controller: a 10 ms task, Measurements in, Command out (Fig. 6).
 
 Per tick: detect sensor faults -> evaluate the FSM -> in ``straight`` / ``trn_default`` turn the
-steering angle into k_req (the law), optionally scale it by the curvature feedback's correction,
-into the required drive-wheel speed difference (Eqs. 13-14) and a feed-forward h for the gear
-(Eqs. 15-16), add a PI correction on the measured speed difference; in ``trn_b2`` brake the
-gearbox and turn the steering deviation into a yaw-rate demand; in ``trn_emergency`` make h
-proportional to the steering deviation. h is rate limited and clipped to [-1, 1]; the PI
-integrator is protected against wind-up by conditional integration and a bound.
+steering angle into k_req (the law), scale it by the calibration's slip map (if it has one) and
+the curvature feedback's correction, into the required drive-wheel speed difference (Eqs.
+13-14) and a feed-forward h for the gear (Eqs. 15-16), add a PI correction on the measured
+speed difference; in ``trn_b2`` brake the gearbox and turn the steering deviation into a
+yaw-rate demand; in ``trn_emergency`` make h proportional to the steering deviation. h is
+rate limited and clipped to [-1, 1]; the PI integrator is protected against wind-up by
+conditional integration and a bound.
 """
 
 from __future__ import annotations
@@ -97,9 +98,9 @@ class Diagnostics:
 
     speed_m_s: float = 0.0
     curvature_req_1_m: float = 0.0
-    curvature_cmd_1_m: float = 0.0  # after the curvature-feedback correction
+    curvature_cmd_1_m: float = 0.0  # after the slip map's and the feedback's correction
     curvature_est_1_m: float = 0.0  # gyro-based, else the slip model's
-    correction: float = 1.0
+    correction: float = 1.0  # k_cmd / k_req
     dw_req_rad_s: float = 0.0
     dw_meas_rad_s: float = 0.0
     h_feedforward: float = 0.0
@@ -113,6 +114,7 @@ class _Demand:
     h_ff: float
     dw_req: float = 0.0
     k_req: float = 0.0
+    factor: float | None = None  # k_cmd / k_req: the slip map's x the outer loop's correction
     closed: bool = False  # whether the speed-difference PI acts
 
 
@@ -137,7 +139,9 @@ class Controller:
     def reset(self) -> None:
         self._monitor.reset()
         fb = self.config.feedback
-        correction = fb.initial(self.cal.slip_correction) if fb.enabled else 1.0
+        # with a slip map the outer loop learns only what the map leaves (it starts at 1)
+        constant = fb.enabled and not self.cal.slip_map
+        correction = fb.initial(self.cal.slip_correction) if constant else 1.0
         self._s = _LoopState(correction=correction)
 
     @property
@@ -170,12 +174,13 @@ class Controller:
         else:
             h_fb, s.integral_rad_s = 0.0, 0.0
             self._limit(demand.h_ff)
+        factor = s.correction if demand.factor is None else demand.factor
         s.last = Diagnostics(
             speed_m_s=speed,
             curvature_req_1_m=demand.k_req,
-            curvature_cmd_1_m=demand.k_req * s.correction,
-            curvature_est_1_m=self._estimate_for_display(m, speed, k_est),
-            correction=s.correction,
+            curvature_cmd_1_m=demand.k_req * factor,
+            curvature_est_1_m=self._estimate_for_display(m, speed, k_est, factor),
+            correction=factor,
             dw_req_rad_s=demand.dw_req,
             dw_meas_rad_s=dw_meas,
             h_feedforward=demand.h_ff,
@@ -223,7 +228,8 @@ class Controller:
         """straight / trn_default: Eqs. 12-16, the curvature feedback's correction applied."""
         cfg, s = self.config, self._s
         k_req = cfg.law.required_curvature(m.steering_angle_deg, abs(speed))
-        k_cmd = k_req * s.correction
+        factor = self.cal.slip_factor(m.gear, speed, k_req) * s.correction
+        k_cmd = k_req * factor
         dw_req = speed_difference_required(k_cmd, m.wheel_left_rad_s, m.wheel_right_rad_s, self.cal)
         if m.gear == "N":  # no gear: the feed-forward from the engine-driven pump alone
             h_ff = dw_req / self._gain(m.engine_rad_s)
@@ -237,7 +243,7 @@ class Controller:
             and self._tracks(dw_req, dw_meas)
         ):
             s.correction = self._adapted(s.correction, k_req, k_est)
-        return _Demand(k_req=k_req, dw_req=dw_req, h_ff=h_ff, closed=True)
+        return _Demand(k_req=k_req, factor=factor, dw_req=dw_req, h_ff=h_ff, closed=True)
 
     def _tracks(self, dw_req: float, dw_meas: float) -> bool:
         """The inner loop follows its demand: only then does the outer loop learn (while the
@@ -245,12 +251,14 @@ class Controller:
         tol = self.config.feedback.adapt_tracking_tolerance
         return abs(dw_req - dw_meas) <= tol * abs(dw_req)
 
-    def _estimate_for_display(self, m: Measurements, speed: float, k_est: float | None) -> float:
+    def _estimate_for_display(
+        self, m: Measurements, speed: float, k_est: float | None, factor: float
+    ) -> float:
         if k_est is not None:
             return k_est
         if abs(speed) < self.config.feedback.min_speed_m_s:
             return 0.0
-        return modelled_curvature(m, self.cal, self._s.correction)
+        return modelled_curvature(m, self.cal, factor)
 
     def _gain(self, engine_rad_s: float) -> float:
         # the floor first: max() keeps it when the engine speed is not a number (a missing

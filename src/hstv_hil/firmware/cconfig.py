@@ -4,13 +4,34 @@ as a header (``hstv_calibration.h``) for an ECU build."""
 
 from __future__ import annotations
 
-from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.calibration import SLIP_MAP_MAX_POINTS, Calibration
 from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.control.laws import LAW_NAMES
 
 MAX_FORWARD_GEARS = 7  # HSTV_MAX_FORWARD_GEARS in hstv_controller.h
 
-Value = float | int | list[float]
+Value = float | int | list[float] | list[int]
+
+
+def _slip_map_fields(cal: Calibration) -> dict[str, Value]:
+    """The slip map in the C core's fixed arrays: gear g's at [g - 1], unused points 0."""
+    n = SLIP_MAP_MAX_POINTS
+    speeds, curvatures = [0] * MAX_FORWARD_GEARS, [0] * MAX_FORWARD_GEARS
+    v_axis, k_axis = [0.0] * (MAX_FORWARD_GEARS * n), [0.0] * (MAX_FORWARD_GEARS * n)
+    table = [0.0] * (MAX_FORWARD_GEARS * n * n)
+    for m in cal.slip_map:
+        g = int(m.gear) - 1
+        speeds[g], curvatures[g] = len(m.speed_m_s), len(m.curvature_1_m)
+        v_axis[g * n : g * n + len(m.speed_m_s)] = m.speed_m_s
+        k_axis[g * n : g * n + len(m.curvature_1_m)] = m.curvature_1_m
+        table[g * n * n : g * n * n + len(m.correction)] = m.correction
+    return {
+        "slip_speeds": speeds,
+        "slip_curvatures": curvatures,
+        "slip_speed_m_s": v_axis,
+        "slip_curvature_1_m": k_axis,
+        "slip_map": table,
+    }
 
 
 def calibration_fields(cal: Calibration) -> dict[str, Value]:
@@ -33,6 +54,7 @@ def calibration_fields(cal: Calibration) -> dict[str, Value]:
         "pump_volumetric_efficiency": cal.pump_volumetric_efficiency,
         "motor_volumetric_efficiency": cal.motor_volumetric_efficiency,
         "slip_correction": cal.slip_correction,
+        **_slip_map_fields(cal),
     }
 
 

@@ -1,10 +1,22 @@
-"""An ECU calibration from a vehicle file (``hstv-hil calibrate``).
+"""An ECU calibration from a vehicle file (``hstv-hil calibrate [--fit-slip]``).
 
 Geometry, the ratios of every gear and the hydrostatics are copied from the vehicle file. The
 no-gyro slip correction is fitted: the paper's law (no feedback) drives steady turns in every
 gear at the three curvatures of ``verify curvature``; each turn gives the factor by which
 Eq. 13's model (B/L) k_theoretical overstates the actual curvature, and the calibration takes
 their median. The spread over gears and curvatures is reported: one constant cannot follow it.
+
+``--fit-slip`` fits the slip map instead: per forward gear a table of the correction c over
+speed x required curvature (the law commands c k_req), from steady turns of the paper's law
+at every grid point, no gyro. The envelope: the speeds each gear has at FIT_RPM engine
+speeds, the curvatures FIT_FRACTIONS x the gear's envelope (``gear_envelope``: the HSSM's
+reach with ``verify curvature``'s reserve, 0.3 g at the middle speed, the law's full lock;
+beyond it the map holds its edge). The correction a point needs depends on the slip at the
+curvature actually driven, so the map is found by repetition: start from c = 1 (Eq. 13
+alone), run every point with the map so far, correct each point's c (k_req / k_actual the
+first time, then the secant through the last two runs), until every grid point is within
+FIT_TOLERANCE or FIT_PASSES runs are spent. Then the map is checked between its points
+(BETWEEN_RPM x BETWEEN_FRACTIONS), where it interpolates.
 """
 
 from __future__ import annotations
@@ -14,12 +26,30 @@ import statistics
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from hstv_hil.closedloop import calibration_from_vehicle
-from hstv_hil.control.calibration import Calibration
+from hstv_hil.control.calibration import Calibration, GearSlipMap
 from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.verify.curvature import run_curvature
+from hstv_hil.verify.curvature import (
+    HSSM_RESERVE,
+    LATERAL_ACCEL_MAX_M_S2,
+    TurnCase,
+    gear_speed,
+    law_configs,
+    run_curvature,
+    run_turns,
+)
+
+FIT_RPM = (1400.0, 1800.0, 2200.0)
+FIT_FRACTIONS = (0.05, 0.2, 0.45, 0.7, 1.0)
+BETWEEN_RPM = (1600.0, 2000.0)
+BETWEEN_FRACTIONS = (0.12, 0.32, 0.58, 0.85)
+FIT_TOLERANCE = 0.005
+FIT_PASSES = 4
+
+Progress = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)
@@ -27,9 +57,11 @@ class SlipFit:
     calibration: Calibration
     factors: tuple[float, ...]  # (B/L) k_theoretical / k_actual of every steady turn
     all_steady: bool
+    passes: tuple[float, ...] = ()  # slip map: max |k_act/k_req - 1| on the grid, each run
+    between_max_rel_dev: float | None = None  # ... between the grid's points, final map
 
-    def to_json(self) -> dict[str, object]:
-        return {
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
             "vehicle": self.calibration.vehicle,
             "slip_correction": round(self.calibration.slip_correction, 5),
             "slip_factor_min": round(min(self.factors), 5),
@@ -37,19 +69,169 @@ class SlipFit:
             "turns": len(self.factors),
             "all_steady": self.all_steady,
         }
+        if self.passes:
+            maps = self.calibration.slip_map
+            out["slip_map"] = {
+                "gears": [m.gear for m in maps],
+                "points": sum(len(m.correction) for m in maps),
+                "correction_min": round(min(min(m.correction) for m in maps), 5),
+                "correction_max": round(max(max(m.correction) for m in maps), 5),
+                "grid_max_rel_dev_per_pass": [round(p, 5) for p in self.passes],
+                "grid_max_rel_dev": round(self.passes[-1], 5),
+                "between_max_rel_dev": round(self.between_max_rel_dev or 0.0, 5),
+                "tolerance": FIT_TOLERANCE,
+            }
+        return out
 
 
 def fit_calibration(
     vehicle: VehicleParams,
     config: ControllerConfig,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
+    workers: int = 1,
 ) -> SlipFit:
     base = calibration_from_vehicle(vehicle)
-    result = run_curvature(vehicle, config, base, progress=progress, laws=("paper",))
+    result = run_curvature(
+        vehicle, config, base, progress=progress, laws=("paper",), workers=workers
+    )
     b_over_l = 1.0 / base.slip_ratio
     factors = tuple(b_over_l * r.k_theoretical / r.k_actual for r in result.rows)
     cal = dataclasses.replace(base, slip_correction=statistics.median(factors))
     return SlipFit(cal, factors, all(r.steady for r in result.rows))
+
+
+@dataclass(frozen=True)
+class _Point:
+    gear: str
+    speed_m_s: float
+    k_req: float
+
+
+def gear_envelope(cal: Calibration, gear: str, k_max_law: float) -> float:
+    """The largest required curvature the map covers in a gear: what the HSSM reaches with
+    ``verify curvature``'s reserve, 0.3 g at the middle speed, and the law's full lock."""
+    hssm = HSSM_RESERVE * cal.max_curvature_theoretical(gear) / cal.slip_ratio
+    lateral = LATERAL_ACCEL_MAX_M_S2 / gear_speed(cal, gear, FIT_RPM[1]) ** 2
+    return min(hssm, lateral, k_max_law)
+
+
+@dataclass(frozen=True)
+class FitGrid:
+    rpm: tuple[float, ...] = FIT_RPM
+    fractions: tuple[float, ...] = FIT_FRACTIONS
+    between_rpm: tuple[float, ...] = BETWEEN_RPM
+    between_fractions: tuple[float, ...] = BETWEEN_FRACTIONS
+    gears: tuple[str, ...] | None = None  # None: every forward gear
+
+
+def _grid(
+    cal: Calibration,
+    k_max_law: float,
+    rpms: tuple[float, ...],
+    fractions: tuple[float, ...],
+    gears: tuple[str, ...] | None,
+) -> list[_Point]:
+    return [
+        _Point(g, gear_speed(cal, g, rpm), f * gear_envelope(cal, g, k_max_law))
+        for g in gears or cal.forward_gears
+        for rpm in rpms
+        for f in fractions
+    ]
+
+
+def _deviations(
+    vehicle: VehicleParams,
+    config: ControllerConfig,
+    cal: Calibration,
+    points: list[_Point],
+    workers: int,
+    progress: Progress | None,
+) -> tuple[list[float], bool]:
+    """k_actual / k_req of the paper's law, no gyro, at each point; and all steady."""
+    paper = law_configs(config)["paper"]
+    cases = [
+        TurnCase(vehicle, paper, cal, p.gear, paper.law.inverse(p.k_req, 0.0), p.speed_m_s, False)
+        for p in points
+    ]
+    results = run_turns(cases, workers, progress)
+    ratios = [r.k_actual / p.k_req for r, p in zip(results, points, strict=True)]
+    return ratios, all(r.steady for r in results)
+
+
+def _next_corrections(
+    c: list[float], r: list[float], before: tuple[list[float], list[float]] | None
+) -> list[float]:
+    """Each point's next correction: c / r (r = k_actual / k_req) the first time; then the
+    secant through this run and the one before, which also follows how the slip grows with
+    the curvature commanded (c / r alone converges only linearly: ~3x per run)."""
+    if before is None:
+        return [ci / ri for ci, ri in zip(c, r, strict=True)]
+    out = []
+    for ci, ri, c0, r0 in zip(c, r, *before, strict=True):
+        secant = ri != r0 and (ci - c0) / (ri - r0) > 0  # r rises with c: else fall back
+        out.append(ci + (1.0 - ri) * (ci - c0) / (ri - r0) if secant else ci / ri)
+    return out
+
+
+def _slip_map(cal: Calibration, points: list[_Point], correction: list[float]) -> Calibration:
+    maps = []
+    for g in sorted({p.gear for p in points}):
+        rows = [(p, c) for p, c in zip(points, correction, strict=True) if p.gear == g]
+        speeds = tuple(sorted({p.speed_m_s for p, _ in rows}))
+        curvatures = tuple(sorted({p.k_req for p, _ in rows}))
+        by_point = {(p.speed_m_s, p.k_req): c for p, c in rows}
+        table = tuple(by_point[(v, k)] for v in speeds for k in curvatures)
+        maps.append(GearSlipMap(g, speeds, curvatures, table))
+    return dataclasses.replace(cal, slip_map=tuple(maps))
+
+
+def fit_slip_map(
+    vehicle: VehicleParams,
+    config: ControllerConfig,
+    progress: Progress | None = None,
+    workers: int = 1,
+    say: Callable[[str], None] | None = None,
+    grid: FitGrid = FitGrid(),
+) -> SlipFit:
+    """The constant correction (as ``fit_calibration``) and the slip map (module docstring)."""
+    constant = fit_calibration(vehicle, config, progress, workers)
+    base = dataclasses.replace(constant.calibration, slip_map=())
+    k_max = law_configs(config)["paper"].law.k_max_1_m
+    points = _grid(base, k_max, grid.rpm, grid.fractions, grid.gears)
+    correction = [1.0] * len(points)
+    cal, passes, steady = base, [], True
+    history: tuple[list[float], list[float]] | None = None
+    for n in range(FIT_PASSES):
+        ratios, steady = _deviations(vehicle, config, cal, points, workers, progress)
+        passes.append(max(abs(r - 1.0) for r in ratios))
+        if say is not None:
+            say(f"slip map run {n + 1}: grid max |k_act/k_req - 1| = {passes[-1]:.4f}")
+        if passes[-1] <= FIT_TOLERANCE and cal.slip_map:
+            break
+        if n == FIT_PASSES - 1:
+            break  # the last map run is the one measured: keep it
+        correction, history = _next_corrections(correction, ratios, history), (correction, ratios)
+        cal = _slip_map(base, points, correction)
+    between = _grid(base, k_max, grid.between_rpm, grid.between_fractions, grid.gears)
+    ratios, steady_between = _deviations(vehicle, config, cal, between, workers, progress)
+    between_dev = max(abs(r - 1.0) for r in ratios)
+    if say is not None:
+        say(f"slip map between the grid's points: max |k_act/k_req - 1| = {between_dev:.4f}")
+    return SlipFit(
+        cal,
+        constant.factors,
+        constant.all_steady and steady and steady_between,
+        tuple(passes),
+        between_dev,
+    )
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
 
 
 def calibration_toml(fit: SlipFit) -> str:
@@ -63,16 +245,31 @@ def calibration_toml(fit: SlipFit) -> str:
         f'vehicle = "{c.vehicle}"',
     ]
     for f in dataclasses.fields(Calibration):
-        if f.name == "vehicle":
+        if f.name in ("vehicle", "slip_map"):
             continue
-        value = getattr(c, f.name)
-        text = (
-            "[" + ", ".join(f"{v:g}" for v in value) + "]"
-            if isinstance(value, tuple)
-            else (f"{value:.6g}")
-        )
         doc = f.metadata.get("doc", "")
-        lines.append(f"{f.name} = {text}" + (f"  # {doc}" if doc else ""))
+        lines.append(
+            f"{f.name} = {_toml_value(getattr(c, f.name))}" + (f"  # {doc}" if doc else "")
+        )
+    if c.slip_map:
+        lines += [
+            "",
+            "# The slip map (`hstv-hil calibrate --fit-slip`): per forward gear the correction c",
+            "# the law applies to k_req (k_cmd = c k_req), over speed (m/s) x |k_req| (1/m),",
+            "# one row of `correction` per speed; bilinear between the points, held at the edges.",
+            f"# Fitted to {FIT_TOLERANCE} at the points in {len(fit.passes)} runs (grid max "
+            f"|k_act/k_req - 1| per run: {', '.join(f'{p:.4f}' for p in fit.passes)}); between",
+            f"# them {fit.between_max_rel_dev:.4f}.",
+        ]
+        for m in c.slip_map:
+            lines += ["[[slip_map]]", f'gear = "{m.gear}"']
+            lines.append(f"speed_m_s = {_toml_value(m.speed_m_s)}")
+            lines.append(f"curvature_1_m = {_toml_value(m.curvature_1_m)}")
+            nk = len(m.curvature_1_m)
+            rows = [m.correction[i : i + nk] for i in range(0, len(m.correction), nk)]
+            lines.append("correction = [")
+            lines += [f"    {', '.join(f'{v:.6g}' for v in row)}," for row in rows]
+            lines.append("]")
     return "\n".join(lines) + "\n"
 
 

@@ -5,7 +5,9 @@ engine speed), and for three steering angles, the vehicle is driven to a steady 
 controllers: the hard link (h a fixed function of alpha), the paper's law (Eqs. 12-16 + PI on
 the drive-wheel speed difference), the paper's law with the curvature feedback (gyro), and the
 same without a gyro (the calibration's fitted slip correction as a feed-forward). The speed
-keeper holds each gear's speed, so the test means the same on any vehicle.
+keeper holds each gear's speed, so the test means the same on any vehicle. ``--no-gyro`` runs
+every law without a gyro (paper+feedback left out): the paper's law then stands on the
+calibration's slip map, if it has one (``hstv-hil calibrate --fit-slip``).
 
 How the angles are chosen: every gear must reach them. The common reach is
 k_common = min over gears of min(0.6 * HSSM reach, 0.3 g / v^2): the HSSM reach is the largest
@@ -29,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from hstv_hil import parallel
 from hstv_hil.closedloop import ClosedLoop, DriverControls
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
@@ -37,10 +40,17 @@ from hstv_hil.model.params import GRAVITY_M_S2, RPM, VehicleParams
 from hstv_hil.model.plant import InitialState, theoretical_curvature
 from hstv_hil.model.state import A, S
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S
+from hstv_hil.signals import Fault, Mode
 
 #: paper+no-gyro: the feedback enabled without a gyro, i.e. the calibration's slip correction
 #: applied as a feed-forward (the curvature is not observable)
 LAWS = ("hard-link", "paper", "paper+feedback", "paper+no-gyro")
+#: summary key -> law: max |k_actual / k_req - 1| over its turns
+SUMMARY_LAWS = {
+    "cs_max_rel_dev": "paper",
+    "fb_max_rel_dev": "paper+feedback",
+    "no_gyro_max_rel_dev": "paper+no-gyro",
+}
 NOMINAL_ENGINE_RPM = 1750.0  # each gear is driven at the speed this engine speed gives
 LATERAL_ACCEL_MAX_M_S2 = 0.3 * GRAVITY_M_S2
 HSSM_RESERVE = 0.6
@@ -66,6 +76,7 @@ class Row:
     k_theoretical: float
     k_actual: float
     steady: bool
+    k_cmd: float  # k_req x the controller's correction (the slip map's, the feedback's)
 
 
 def law_configs(base: ControllerConfig) -> dict[str, ControllerConfig]:
@@ -81,9 +92,9 @@ def law_configs(base: ControllerConfig) -> dict[str, ControllerConfig]:
     }
 
 
-def gear_speed(cal: Calibration, gear: str) -> float:
-    """The vehicle speed in a gear at the nominal engine speed (rolling, no slip)."""
-    w_carrier = NOMINAL_ENGINE_RPM * RPM / cal.gear_ratios[gear]
+def gear_speed(cal: Calibration, gear: str, engine_rpm: float = NOMINAL_ENGINE_RPM) -> float:
+    """The vehicle speed in a gear at this engine speed (rolling, no slip)."""
+    w_carrier = engine_rpm * RPM / cal.gear_ratios[gear]
     return 0.5 * cal.wheel_speed_sum_per_carrier * w_carrier * cal.drive_wheel_radius_m
 
 
@@ -95,39 +106,107 @@ def common_curvature(cal: Calibration, gears: tuple[str, ...]) -> float:
     return min(reach)
 
 
-def steady_turn(
-    vehicle: VehicleParams,
-    controller: Controller,
-    gear: str,
-    alpha_deg: float,
-    speed0: float,
-    gyro: bool = True,
-) -> tuple[float, float, float, bool]:
-    """(speed, k_theoretical, k_actual, steady) at the end of a run at a fixed angle, the
-    speed keeper holding speed0."""
-    loop = ClosedLoop(vehicle, controller, gyro=gyro)
-    loop.reset(InitialState(speed_m_s=speed0, gear=gear))
-    n = round(DURATION_S / CONTROL_TICK_S)
+@dataclass(frozen=True)
+class TurnCase:
+    """One steady turn: the controller at a fixed steering angle, the speed keeper holding
+    ``speed_m_s`` in ``gear`` (a picklable case for ``hstv_hil.parallel``)."""
+
+    vehicle: VehicleParams
+    config: ControllerConfig
+    cal: Calibration
+    gear: str
+    alpha_deg: float
+    speed_m_s: float
+    gyro: bool = True
+    duration_s: float = DURATION_S
+
+
+@dataclass(frozen=True)
+class TurnResult:
+    speed_m_s: float
+    k_theoretical: float
+    k_actual: float
+    steady: bool
+    lateral_accel_max_m_s2: float
+    pressure_max_pa: float
+    h_final: float
+    correction: float  # the controller's k_cmd / k_req at the end
+    mode_ticks: dict[str, int]
+    fault_ticks: int
+
+
+def steady_turn(case: TurnCase) -> TurnResult:
+    """The end of a run at a fixed angle (ramped in from 0.5 s to 1.5 s): the last second's
+    mean, and whether yaw rate and speed had settled (module docstring)."""
+    controller = Controller(case.config, case.cal)
+    loop = ClosedLoop(case.vehicle, controller, gyro=case.gyro)
+    loop.reset(InitialState(speed_m_s=case.speed_m_s, gear=case.gear))
+    n = round(case.duration_s / CONTROL_TICK_S)
     n_avg = round(AVERAGE_S / CONTROL_TICK_S)
-    n_window = round(STEADY_WINDOW_S / CONTROL_TICK_S)
-    log = np.zeros((n, 4))  # speed, yaw rate, w_left, w_right
+    n_window = min(round(STEADY_WINDOW_S / CONTROL_TICK_S), n)
+    log = np.zeros((n, 6))  # speed, yaw rate, w_left, w_right, |a_y|, line pressure
+    modes = dict.fromkeys((m.name.lower() for m in Mode), 0)
+    fault_ticks, h = 0, 0.0
     for i in range(n):
         t = i * CONTROL_TICK_S
         ramp = min(max((t - 0.5) / 1.0, 0.0), 1.0)
-        loop.tick(
-            DriverControls(steering_angle_deg=ramp * alpha_deg, gear=gear, target_speed_m_s=speed0)
+        controls = DriverControls(
+            steering_angle_deg=ramp * case.alpha_deg,
+            gear=case.gear,
+            target_speed_m_s=case.speed_m_s,
         )
+        _, cmd = loop.tick(controls)
+        modes[cmd.mode.name.lower()] += 1
+        fault_ticks += cmd.fault is not Fault.NONE
+        h = cmd.pump_h
         x, aux = loop.plant.state, loop.plant.aux
-        log[i] = (math.hypot(x[S.VX], x[S.VY]), x[S.WZ], aux[A.W_DW_L], aux[A.W_DW_R])
+        line = max(x[S.P_PR], x[S.P_RET])
+        log[i] = (
+            math.hypot(x[S.VX], x[S.VY]),
+            x[S.WZ],
+            aux[A.W_DW_L],
+            aux[A.W_DW_R],
+            abs(aux[A.AY]),
+            line,
+        )
     last = log[-n_avg:].mean(axis=0)
     start = log[-n_window]
     steady = bool(
         abs(log[-1, 0] - start[0]) <= STEADY_TOL * abs(last[0])
         and abs(log[-1, 1] - start[1]) <= STEADY_TOL * abs(last[1])
     )
-    speed, yaw_rate, w_left, w_right = (float(v) for v in last)
-    k_theoretical = float(theoretical_curvature(w_left, w_right, 0.5 * vehicle.body.track_gauge_m))
-    return speed, k_theoretical, yaw_rate / speed, steady
+    speed, yaw_rate, w_left, w_right = (float(v) for v in last[:4])
+    half_gauge = 0.5 * case.vehicle.body.track_gauge_m
+    return TurnResult(
+        speed_m_s=speed,
+        k_theoretical=float(theoretical_curvature(w_left, w_right, half_gauge)),
+        k_actual=yaw_rate / speed,
+        steady=steady,
+        lateral_accel_max_m_s2=float(log[:, 4].max()),
+        pressure_max_pa=float(log[:, 5].max()),
+        h_final=h,
+        correction=controller.diagnostics.correction,
+        mode_ticks=modes,
+        fault_ticks=fault_ticks,
+    )
+
+
+def _turn_row(case: TurnCase) -> dict[str, Any]:
+    return dataclasses.asdict(steady_turn(case))
+
+
+def run_turns(
+    cases: list[TurnCase],
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[TurnResult]:
+    """Steady turns on the sweep executor (serial for one worker), in the cases' order; a
+    verification does not go on past a failed case."""
+    outcomes = parallel.run_all(_turn_row, cases, workers, progress)
+    failed = [o for o in outcomes if not o.ok]
+    if failed:
+        raise RuntimeError(f"steady turn {failed[0].index} failed: {failed[0].error}")
+    return [TurnResult(**o.result) for o in outcomes]
 
 
 @dataclass(frozen=True)
@@ -135,30 +214,32 @@ class CurvatureResult:
     rows: tuple[Row, ...]
     k_common: float
     slip_ratio: float  # L/B
+    gyro: bool = True  # False: every law ran without one
 
     def _of(self, law: str) -> list[Row]:
         return [r for r in self.rows if r.law == law]
 
     def summary(self) -> dict[str, float]:
+        """The figures of the laws that ran (``run_curvature`` may run fewer)."""
         lb = self.slip_ratio
-        paper, fb, no_gyro = (
-            self._of("paper"),
-            self._of("paper+feedback"),
-            self._of("paper+no-gyro"),
-        )
-        spreads = []
-        for alpha in sorted({r.alpha_deg for r in self.rows}):
-            ks = [r.k_actual for r in self._of("hard-link") if r.alpha_deg == alpha]
-            spreads.append(max(ks) / min(ks))
-        return {
-            "cs_max_rel_dev_theoretical": max(
-                abs(r.k_theoretical - lb * r.k_req) / (lb * r.k_req) for r in paper
-            ),
-            "cs_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in paper),
-            "fb_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in fb),
-            "no_gyro_max_rel_dev": max(abs(r.k_actual - r.k_req) / r.k_req for r in no_gyro),
-            "hard_link_spread": min(spreads),
-        }
+        out = {}
+        for key, law in SUMMARY_LAWS.items():
+            rows = self._of(law)
+            if rows:
+                out[key] = max(abs(r.k_actual - r.k_req) / r.k_req for r in rows)
+        if paper := self._of("paper"):
+            # Eq. 1 on the wheel speeds against Eq. 13's model of what was commanded: the
+            # inner loop's accuracy (the slip map's correction is in k_cmd)
+            out["cs_max_rel_dev_theoretical"] = max(
+                abs(r.k_theoretical - lb * r.k_cmd) / (lb * r.k_cmd) for r in paper
+            )
+        if hard := self._of("hard-link"):
+            spreads = []
+            for alpha in sorted({r.alpha_deg for r in hard}):
+                ks = [r.k_actual for r in hard if r.alpha_deg == alpha]
+                spreads.append(max(ks) / min(ks))
+            out["hard_link_spread"] = min(spreads)
+        return out
 
     def to_json(self) -> dict[str, Any]:
         rows = [
@@ -174,6 +255,7 @@ class CurvatureResult:
                 f"gears of min({HSSM_RESERVE} x HSSM reach, 0.3 g / v^2)"
             ),
             "all_steady": all(r.steady for r in self.rows),
+            "gyro": self.gyro,
         }
 
 
@@ -189,29 +271,45 @@ def run_curvature(
     cal: Calibration,
     progress: Callable[[int, int], None] | None = None,
     laws: tuple[str, ...] = LAWS,
+    workers: int = 1,
+    gyro: bool = True,
 ) -> CurvatureResult:
+    """Every gear x angle x law; ``gyro=False`` runs every law without a gyro (the laws
+    that need one are left out)."""
     gears = vehicle.forward_gears
     configs = law_configs(base)
+    if not gyro:
+        laws = tuple(law for law in laws if law != "paper+feedback")
     k_common = common_curvature(cal, gears)
     targets = curvature_targets(cal, configs["paper"].law)
-    rows = []
-    total, done = len(gears) * len(targets) * len(laws), 0
-    for gear in gears:
-        for k_req, alpha in targets:
-            for law in laws:
-                speed, k_t, k_a, steady = steady_turn(
-                    vehicle,
-                    Controller(configs[law], cal),
-                    gear,
-                    alpha,
-                    gear_speed(cal, gear),
-                    gyro=law != "paper+no-gyro",
-                )
-                rows.append(Row(gear, alpha, law, speed, k_req, k_t, k_a, steady))
-                done += 1
-                if progress is not None:
-                    progress(done, total)
-    return CurvatureResult(rows=tuple(rows), k_common=k_common, slip_ratio=cal.slip_ratio)
+    keys = [(g, k_req, alpha, law) for g in gears for k_req, alpha in targets for law in laws]
+    cases = [
+        TurnCase(
+            vehicle,
+            configs[law],
+            cal,
+            g,
+            alpha,
+            gear_speed(cal, g),
+            gyro=gyro and law != "paper+no-gyro",
+        )
+        for g, _, alpha, law in keys
+    ]
+    rows = tuple(
+        Row(
+            g,
+            alpha,
+            law,
+            r.speed_m_s,
+            k_req,
+            r.k_theoretical,
+            r.k_actual,
+            r.steady,
+            k_req * r.correction,
+        )
+        for (g, k_req, alpha, law), r in zip(keys, run_turns(cases, workers, progress), strict=True)
+    )
+    return CurvatureResult(rows=rows, k_common=k_common, slip_ratio=cal.slip_ratio, gyro=gyro)
 
 
 def plot_curvature(result: CurvatureResult, path: Path) -> None:
@@ -228,6 +326,8 @@ def plot_curvature(result: CurvatureResult, path: Path) -> None:
         k_req = rows[0].k_req
         for law in LAWS:
             pts = [r for r in rows if r.law == law]
+            if not pts:
+                continue
             ax.plot([r.gear for r in pts], [r.k_actual for r in pts], styles[law], label=law)
         ax.axhline(k_req, color="k", lw=0.8, ls=":", label="k_req")
         ax.set_title(f"alpha = {alpha:.1f} deg, k_req = {k_req:.4f} 1/m")

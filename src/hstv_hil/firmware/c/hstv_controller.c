@@ -31,6 +31,40 @@ static double speed_difference_per_h(const hstv_calibration_t *cal, double engin
     return per_motor * motor_per_h * engine_rad_s / cal->pto_ratio;
 }
 
+/* _segment: x lies a fraction *f of the way from axis[i] to axis[i + 1], held at the ends */
+static int segment(const double *axis, int n, double x, double *f)
+{
+    int i = 0;
+    if (!(x > axis[0])) {
+        *f = 0.0;
+        return 0;
+    }
+    if (x >= axis[n - 1]) {
+        *f = 1.0;
+        return n - 2;
+    }
+    while (x > axis[i + 1]) i++;
+    *f = (x - axis[i]) / (axis[i + 1] - axis[i]);
+    return i;
+}
+
+/* Calibration.slip_factor and GearSlipMap.at */
+static double slip_factor(const hstv_calibration_t *cal, int gear, double speed, double k)
+{
+    int g = gear - 1, ns, nk, i, j;
+    double fi, fj, lo, hi;
+    const double *c;
+    if (gear < 1 || gear > cal->forward_gears || cal->slip_speeds[g] == 0) return 1.0;
+    ns = cal->slip_speeds[g];
+    nk = cal->slip_curvatures[g];
+    i = segment(&cal->slip_speed_m_s[g * HSTV_SLIP_MAP_MAX_POINTS], ns, fabs(speed), &fi);
+    j = segment(&cal->slip_curvature_1_m[g * HSTV_SLIP_MAP_MAX_POINTS], nk, fabs(k), &fj);
+    c = &cal->slip_map[g * HSTV_SLIP_MAP_MAX_POINTS * HSTV_SLIP_MAP_MAX_POINTS];
+    lo = c[i * nk + j] + fj * (c[i * nk + j + 1] - c[i * nk + j]);
+    hi = c[(i + 1) * nk + j] + fj * (c[(i + 1) * nk + j + 1] - c[(i + 1) * nk + j]);
+    return lo + fi * (hi - lo);
+}
+
 /* ---- laws (control/laws.py) ---- */
 
 /* SteeringLaw.deflection */
@@ -248,6 +282,14 @@ static double adapted(const hstv_config_t *cfg, double correction, double target
     return py_min(py_max(k, cfg->fb_correction_min), cfg->fb_correction_max);
 }
 
+static int has_slip_map(const hstv_calibration_t *cal)
+{
+    int g;
+    for (g = 0; g < cal->forward_gears; g++)
+        if (cal->slip_speeds[g] != 0) return 1;
+    return 0;
+}
+
 void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
                           const hstv_config_t *cfg)
 {
@@ -260,7 +302,7 @@ void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
     c->h = 0.0;
     c->integral_rad_s = 0.0;
     /* CurvatureFeedback.initial */
-    c->correction = cfg->feedback_enabled
+    c->correction = cfg->feedback_enabled && !has_slip_map(cal)
                         ? py_min(py_max(cal->slip_correction, cfg->fb_correction_min),
                                  cfg->fb_correction_max)
                         : 1.0;
@@ -309,7 +351,7 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
     } else { /* Controller._curvature */
         double k_cmd;
         k_req = required_curvature(cfg, m->steering_angle_deg, fabs(speed));
-        k_cmd = k_req * c->correction;
+        k_cmd = k_req * (slip_factor(cal, m->gear, speed, k_req) * c->correction);
         dw_req = k_cmd * 0.5 * (m->wheel_left_rad_s + m->wheel_right_rad_s) * cal->track_base_m;
         if (m->gear == 0) h_ff = dw_req / loop_gain(c, m->engine_rad_s);
         else h_ff = pump_feedforward(cal, k_cmd, m->gear);

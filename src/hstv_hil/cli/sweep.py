@@ -1,0 +1,96 @@
+"""`hstv-hil sweep SPEC` and `hstv-hil sweep report DIR`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from hstv_hil.config import ConfigError
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    if args.spec == "report":
+        return _report(args)
+    from hstv_hil.sweep.spec import load_spec
+
+    spec = load_spec(args.spec)
+    if args.case is not None:
+        return _one_case(spec, args.case, args.json)
+    from hstv_hil.sweep.run import run_sweep
+
+    out = args.out or Path("sweeps") / spec.name
+    if args.compare_serial < 0:
+        raise ConfigError(f"--compare-serial {args.compare_serial}: must be >= 0")
+    print(f"sweep {spec.name}: {spec.n_cases} cases ({spec.design}) -> {out}", file=sys.stderr)
+    run = run_sweep(spec, out, args.workers, args.scheduler, args.compare_serial)
+    _note_spec_path(out, args.spec)
+    result = {"spec": spec.name, "out": str(out), **run.to_json()}
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"{run.ok + run.failed} run ({run.ok} ok, {run.failed} failed), {run.skipped} done "
+            f"before, in {run.wall_s:.1f} s on {run.where or 'this process'}"
+            + (
+                f"; {result['speedup_vs_serial']} x the serial rate"
+                if "speedup_vs_serial" in result
+                else ""
+            )
+            + (" - interrupted: run it again to go on" if run.interrupted else "")
+        )
+        print(f"results: {out}/results (Parquet); `hstv-hil sweep report {out}` to look at them")
+    return 130 if run.interrupted else 0
+
+
+def _note_spec_path(out: Path, spec_arg: str) -> None:
+    """The spec as the user named it, for the report's reproduce commands."""
+    info_path = out / "sweep.json"
+    info = json.loads(info_path.read_text(encoding="utf-8"))
+    info["spec_path"] = spec_arg
+    info_path.write_text(json.dumps(info, indent=1), encoding="utf-8")
+
+
+def _one_case(spec: object, index: int, as_json: bool) -> int:
+    from hstv_hil.parallel import call
+    from hstv_hil.sweep.cases import run_case
+    from hstv_hil.sweep.spec import SweepSpec
+
+    assert isinstance(spec, SweepSpec)
+    cases = spec.cases()
+    if not 0 <= index < len(cases):
+        raise ConfigError(f"--case {index}: this sweep has cases 0 .. {len(cases) - 1}")
+    outcome = call(run_case, index, cases[index])
+    body = {
+        "case": index,
+        "inputs": cases[index],
+        "status": outcome.status,
+        "error": outcome.error,
+        "metrics": outcome.result,
+        "wall_s": round(outcome.wall_s, 3),
+    }
+    if as_json:
+        print(json.dumps(body))
+    else:
+        print(
+            f"case {index} of {spec.name}: {outcome.status}"
+            + (f" ({outcome.error})" if outcome.error else "")
+        )
+        for k, v in cases[index].items():
+            print(f"  in  {k:28s} {v}")
+        for k, v in outcome.result.items():
+            print(f"  out {k:28s} {v:.6g}" if isinstance(v, float) else f"  out {k:28s} {v}")
+    return 0 if outcome.ok else 1
+
+
+def _report(args: argparse.Namespace) -> int:
+    from hstv_hil.sweep.report import write_report
+
+    if args.dir is None:
+        raise ConfigError("sweep report DIR: which sweep's output directory?")
+    html_path = args.out or args.dir / "report.html"
+    inputs = [a for a in (args.x, args.y) if a]
+    files = write_report(args.dir, html_path, args.metric or None, inputs or None)
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0

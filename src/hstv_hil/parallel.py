@@ -1,0 +1,152 @@
+"""Many independent cases on one executor: in this process, or on dask.distributed.
+
+``executor(workers, scheduler)`` gives a serial executor for one worker and no scheduler,
+else a dask ``Client``: on a LocalCluster of ``workers`` single-threaded processes on
+127.0.0.1, or on an existing scheduler (``tcp://HOST:PORT``). Both run the same ``call``
+around the case function, so a case gives the same outcome on either.
+
+Every case has an outcome: an exception in the case is ``failed`` with its text; a case whose
+worker died more often than the scheduler allows (distributed's ``allowed-failures``; each
+death re-runs it on another worker) is ``failed`` with that reason. Outcomes arrive as they
+complete, each with its case's index, so the caller can keep them as they come.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from hstv_hil.config import ConfigError
+
+CaseFunction = Callable[[Any], dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    index: int
+    status: str  # "ok" | "failed"
+    result: dict[str, Any] = field(default_factory=dict)
+    error: str = ""
+    wall_s: float = 0.0
+    worker: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def _worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def call(fn: CaseFunction, index: int, case: Any) -> Outcome:
+    """Run one case and say how it went (never raises for the case's own errors)."""
+    t0 = time.perf_counter()
+    try:
+        result = fn(case)
+    except Exception as exc:  # a failing case is recorded, never fatal
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        where = f" ({os.path.basename(last.filename)}:{last.lineno})"
+        error = f"{type(exc).__name__}: {exc}{where}"
+        wall_s = time.perf_counter() - t0
+        return Outcome(index, "failed", error=error, wall_s=wall_s, worker=_worker_name())
+    return Outcome(index, "ok", result, wall_s=time.perf_counter() - t0, worker=_worker_name())
+
+
+class Executor:
+    """Serial: every case in this process, in order."""
+
+    workers = 1
+    where = "serial, in this process"
+
+    def run(self, fn: CaseFunction, cases: Sequence[tuple[int, Any]]) -> Iterator[Outcome]:
+        for index, case in cases:
+            yield call(fn, index, case)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class DaskExecutor(Executor):
+    def __init__(self, workers: int = 2, scheduler: str | None = None) -> None:
+        from dask.distributed import Client, LocalCluster
+
+        if scheduler:
+            try:
+                self._client = Client(scheduler, timeout="10s")
+            except OSError as exc:
+                raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from exc
+            self._cluster = None
+            self.where = f"scheduler {scheduler}"
+        else:
+            self._cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,  # the plant is one thread; one case per core
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            self._client = Client(self._cluster)
+            self.where = f"LocalCluster of {workers} processes"
+        self.workers = max(1, len(self._client.scheduler_info()["workers"]))
+
+    def run(self, fn: CaseFunction, cases: Sequence[tuple[int, Any]]) -> Iterator[Outcome]:
+        from dask.distributed import as_completed
+
+        run = uuid.uuid4().hex[:8]  # keys name the case: case-<index>-<run>
+        futures = {
+            self._client.submit(call, fn, index, case, key=f"case-{index}-{run}"): index
+            for index, case in cases
+        }
+        try:
+            for future in as_completed(futures):
+                try:
+                    yield future.result()
+                except Exception as exc:  # KilledWorker: it died with the case too often
+                    error = f"{type(exc).__name__}: {exc}"
+                    yield Outcome(futures[future], "failed", error=error)
+        finally:
+            self._client.cancel(list(futures))
+
+    def close(self) -> None:
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def executor(workers: int = 1, scheduler: str | None = None) -> Executor:
+    if workers < 1:
+        raise ConfigError(f"--workers {workers}: must be >= 1")
+    if scheduler is None and workers == 1:
+        return Executor()
+    return DaskExecutor(workers, scheduler)
+
+
+def run_all(
+    fn: CaseFunction,
+    cases: Sequence[Any],
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Outcome]:
+    """Every case's outcome, in the cases' order."""
+    out: dict[int, Outcome] = {}
+    with executor(workers) as ex:
+        for outcome in ex.run(fn, list(enumerate(cases))):
+            out[outcome.index] = outcome
+            if progress is not None:
+                progress(len(out), len(cases))
+    return [out[i] for i in range(len(cases))]

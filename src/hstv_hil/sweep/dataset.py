@@ -1,0 +1,161 @@
+"""A sweep's results: a Parquet dataset (pyarrow), one row per case.
+
+    DIR/sweep.json            the spec's name, digest and text, the versions, the case count
+    DIR/results/part-*.parquet  rows as they finished, written in batches, each file whole
+                                (written aside and renamed: a crash loses at most a batch)
+
+A row: ``index``, ``key`` (digest of the case's inputs), ``status`` (ok | failed),
+``error``, ``wall_s``, ``worker``, one ``in.<factor>`` column per varied field, and the
+metrics (null where the case failed). The spec and versions are also in every file's schema
+metadata, so a part read alone still says where it came from.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from hstv_hil import __version__
+from hstv_hil.config import ConfigError
+from hstv_hil.parallel import Outcome
+from hstv_hil.sweep.cases import BOOL_METRICS, METRICS
+from hstv_hil.sweep.spec import SweepSpec, case_key
+
+FIXED = [
+    ("index", pa.int64()),
+    ("key", pa.string()),
+    ("status", pa.string()),
+    ("error", pa.string()),
+    ("wall_s", pa.float64()),
+    ("worker", pa.string()),
+]
+
+
+def versions() -> dict[str, str]:
+    from importlib.metadata import version
+
+    return {
+        "hstv_hil": __version__,
+        "python": platform.python_version(),
+        "numpy": version("numpy"),
+        "dask": version("dask"),
+        "pyarrow": pa.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def metric_names(spec: SweepSpec) -> tuple[str, ...]:
+    return spec.metrics or METRICS[spec.base["kind"]]
+
+
+def schema(spec: SweepSpec) -> pa.Schema:
+    fields = [pa.field(n, t) for n, t in FIXED]
+    for f in spec.factors:
+        kinds = {type(v) for v in f.values}
+        if not f.values or kinds <= {float, int}:
+            tp = pa.float64()
+        elif kinds == {bool}:
+            tp = pa.bool_()
+        else:
+            tp = pa.string()
+        fields.append(pa.field(f"in.{f.name}", tp))
+    for m in metric_names(spec):
+        fields.append(pa.field(m, pa.bool_() if m in BOOL_METRICS else pa.float64()))
+    meta = {
+        "hstv_hil.spec": spec.text,
+        "hstv_hil.spec_name": spec.name,
+        "hstv_hil.digest": spec.digest,
+        "hstv_hil.versions": json.dumps(versions()),
+    }
+    return pa.schema(fields, metadata=meta)
+
+
+class ResultWriter:
+    """Rows in batches to part files; the batch is written every ``batch`` rows or
+    ``every_s`` seconds, and whatever is left on ``flush``."""
+
+    def __init__(self, out: Path, spec: SweepSpec, batch: int = 25, every_s: float = 5.0) -> None:
+        self.dir = out / "results"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.spec, self.schema = spec, schema(spec)
+        self._rows: list[dict[str, Any]] = []
+        self._batch, self._every_s, self._last = batch, every_s, time.monotonic()
+        self._part = 1 + max(
+            (int(p.stem.split("-")[1]) for p in self.dir.glob("part-*.parquet")), default=0
+        )
+
+    def add(self, case: dict[str, Any], outcome: Outcome) -> None:
+        row: dict[str, Any] = {
+            "index": outcome.index,
+            "key": case_key(case),
+            "status": outcome.status,
+            "error": outcome.error,
+            "wall_s": outcome.wall_s,
+            "worker": outcome.worker,
+        }
+        for f in self.spec.factors:
+            value = case[f.name]
+            row[f"in.{f.name}"] = (
+                str(value) if self.schema.field(f"in.{f.name}").type == pa.string() else value
+            )
+        for m in metric_names(self.spec):
+            value = outcome.result.get(m)
+            row[m] = None if value is None else (bool(value) if m in BOOL_METRICS else float(value))
+        self._rows.append(row)
+        if len(self._rows) >= self._batch or time.monotonic() - self._last >= self._every_s:
+            self.flush()
+
+    def flush(self) -> None:
+        self._last = time.monotonic()
+        if not self._rows:
+            return
+        table = pa.Table.from_pylist(self._rows, schema=self.schema)
+        path = self.dir / f"part-{self._part:06d}.parquet"
+        tmp = path.with_suffix(".tmp")
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)  # a part is there whole or not at all
+        self._part += 1
+        self._rows = []
+
+
+def open_output(out: Path, spec: SweepSpec) -> None:
+    """Create the output or check that it holds this spec's results (resume)."""
+    info = out / "sweep.json"
+    if info.exists():
+        held = json.loads(info.read_text(encoding="utf-8"))
+        if held.get("digest") != spec.digest:
+            raise ConfigError(
+                f"--out {out}: holds the results of another spec ({held.get('spec_name')}, "
+                f"digest {held.get('digest')}; this one {spec.digest}): choose another --out"
+            )
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    body = {
+        "spec_name": spec.name,
+        "digest": spec.digest,
+        "cases": spec.n_cases,
+        "spec": spec.text,
+        "versions": versions(),
+    }
+    info.write_text(json.dumps(body, indent=1), encoding="utf-8")
+
+
+def read_results(out: Path) -> pa.Table:
+    """Every row of the dataset (one per case: a resumed sweep only adds cases not done)."""
+    parts = sorted((out / "results").glob("part-*.parquet"))
+    if not parts:
+        raise ConfigError(f"{out}: no results yet (results/part-*.parquet)")
+    return pa.concat_tables([pq.read_table(p) for p in parts])
+
+
+def done_indices(out: Path) -> set[int]:
+    if not (out / "results").exists() or not any((out / "results").glob("part-*.parquet")):
+        return set()
+    return set(read_results(out).column("index").to_pylist())

@@ -1,0 +1,132 @@
+"""Run a sweep (``hstv-hil sweep SPEC``): the cases not done yet, on the executor, each row
+kept as it arrives; a progress line; Ctrl-C keeps what finished.
+
+``compare_serial = K`` first runs K of the pending cases serially in this process (they are
+kept like any other) to measure the serial throughput in the same command; the speed-up is
+the executor's throughput over it, start-up of the cluster included.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from hstv_hil import parallel
+from hstv_hil.sweep.cases import run_case
+from hstv_hil.sweep.dataset import ResultWriter, done_indices, open_output
+from hstv_hil.sweep.spec import SweepSpec
+
+
+@dataclass
+class SweepRun:
+    cases: int
+    skipped: int  # done before (resumed)
+    ok: int = 0
+    failed: int = 0
+    wall_s: float = 0.0
+    where: str = ""
+    workers: int = 1
+    interrupted: bool = False
+    serial_runs: int = 0
+    serial_wall_s: float = 0.0
+    parallel_runs: int = 0
+    parallel_wall_s: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        ran = self.ok + self.failed
+        out: dict[str, Any] = {
+            "cases": self.cases,
+            "skipped": self.skipped,
+            "ok": self.ok,
+            "failed": self.failed,
+            "wall_s": round(self.wall_s, 3),
+            "runs_per_s": round(ran / self.wall_s, 3) if self.wall_s > 0 else None,
+            "executor": self.where,
+            "workers": self.workers,
+            "interrupted": self.interrupted,
+        }
+        if self.serial_runs:
+            serial = self.serial_runs / self.serial_wall_s
+            out["serial_runs"] = self.serial_runs
+            out["serial_runs_per_s"] = round(serial, 3)
+            if self.parallel_runs and self.parallel_wall_s > 0:
+                rate = self.parallel_runs / self.parallel_wall_s
+                out["parallel_runs_per_s"] = round(rate, 3)
+                out["speedup_vs_serial"] = round(rate / serial, 3)
+        return out
+
+
+class Progress:
+    """done / failed / rate / ETA on one line (redrawn on a terminal, else every 5 s)."""
+
+    def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
+        self.total, self.stream = total, stream
+        self.t0 = self._last = time.monotonic()
+        self.tty = stream.isatty()
+
+    def update(self, run: SweepRun, final: bool = False) -> None:
+        now = time.monotonic()
+        if not (final or self.tty or now - self._last >= 5.0):
+            return
+        self._last = now
+        done = run.ok + run.failed
+        rate = done / (now - self.t0) if now > self.t0 else 0.0
+        left = self.total - done
+        eta = f"{left / rate:.0f} s" if rate > 0 else "?"
+        line = f"sweep: {done}/{self.total} done, {run.failed} failed, {rate:.2f} runs/s, ETA {eta}"
+        end = "\n" if final or not self.tty else ""
+        self.stream.write(("\r" if self.tty else "") + line + end)
+        self.stream.flush()
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    workers: int = 2,
+    scheduler: str | None = None,
+    compare_serial: int = 0,
+    progress: Progress | None = None,
+    on_start: Callable[[parallel.Executor], None] | None = None,
+) -> SweepRun:
+    open_output(out, spec)
+    cases = spec.cases()
+    done = done_indices(out)
+    pending = [(i, c) for i, c in enumerate(cases) if i not in done]
+    run = SweepRun(cases=len(cases), skipped=len(done))
+    writer = ResultWriter(out, spec)
+    progress = progress or Progress(len(pending))
+    t0 = time.perf_counter()
+
+    def keep(outcome: parallel.Outcome) -> None:
+        writer.add(cases[outcome.index], outcome)
+        if outcome.ok:
+            run.ok += 1
+        else:
+            run.failed += 1
+        progress.update(run)
+
+    try:
+        serial, rest = pending[:compare_serial], pending[compare_serial:]
+        for outcome in parallel.Executor().run(run_case, serial):
+            keep(outcome)
+        run.serial_runs, run.serial_wall_s = len(serial), time.perf_counter() - t0
+        t1 = time.perf_counter()
+        if rest:
+            with parallel.executor(workers, scheduler) as ex:
+                run.where, run.workers = ex.where, ex.workers
+                if on_start is not None:
+                    on_start(ex)
+                for outcome in ex.run(run_case, rest):
+                    keep(outcome)
+        run.parallel_runs, run.parallel_wall_s = len(rest), time.perf_counter() - t1
+    except KeyboardInterrupt:
+        run.interrupted = True
+    finally:
+        writer.flush()
+        run.wall_s = time.perf_counter() - t0
+        progress.update(run, final=True)
+    return run

@@ -1,0 +1,383 @@
+"""`hstv-hil sweep`: specs and designs, the Parquet dataset, resume, failures, and the same
+results serially, on a LocalCluster, and on a real scheduler with two worker processes
+(one of them killed mid-sweep)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pyarrow.parquet as pq
+import pytest
+
+from hstv_hil.cli import main
+from hstv_hil.config import ConfigError
+from hstv_hil.sweep.dataset import read_results
+from hstv_hil.sweep.run import run_sweep
+from hstv_hil.sweep.spec import load_spec, parse_spec
+
+BIN = Path(sys.executable).parent
+SMALL = """
+description = "16 short steady turns"
+metrics = ["k_rel_err", "k_actual_1_m", "steady", "pressure_max_pa", "ticks_trn_default"]
+[case]
+kind = "steady-turn"
+gyro = false
+duration_s = 5.0
+[design]
+kind = "grid"
+[[vary]]
+name = "gear"
+values = ["1", "2"]
+[[vary]]
+name = "engine_rpm"
+low = 1400.0
+high = 2000.0
+steps = 2
+[[vary]]
+name = "k_req_1_m"
+values = [0.005, 0.012]
+[[vary]]
+name = "soil.mu_y_max"
+values = [0.6, 0.8]
+"""
+
+
+def spec_file(tmp: Path, text: str = SMALL, name: str = "small") -> Path:
+    path = tmp / f"{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def rows_by_index(out: Path) -> dict[int, dict[str, Any]]:
+    table = read_results(out).to_pylist()
+    drop = ("wall_s", "worker")
+    return {r["index"]: {k: v for k, v in r.items() if k not in drop} for r in table}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[int, Any]]:
+    """The small sweep run serially, in this process."""
+    tmp = tmp_path_factory.mktemp("reference")
+    spec = load_spec(str(spec_file(tmp)))
+    run = run_sweep(spec, tmp / "out", workers=1)
+    assert (run.ok, run.failed) == (16, 0)
+    return spec_file(tmp), rows_by_index(tmp / "out")
+
+
+# ---------------------------------------------------------------------------- specs, designs
+
+
+def test_the_shipped_spec_has_400_steady_turns_over_four_factors() -> None:
+    spec = load_spec("steady-turns")
+    cases = spec.cases()
+    assert len(cases) == 400 and spec.design == "sobol"
+    assert {c["gear"] for c in cases} == {"1", "2", "3", "4"}
+    assert all(1300.0 <= c["engine_rpm"] <= 2200.0 for c in cases)
+    assert all(0.5 <= c["soil.mu_y_max"] <= 0.9 for c in cases)
+    assert load_spec("steady-turns").cases() == cases  # the same spec, the same cases
+
+
+@pytest.mark.parametrize("design", ["random", "sobol", "lhs"])
+def test_random_and_quasi_random_designs_fill_the_ranges(design: str, tmp_path: Path) -> None:
+    text = SMALL.replace('kind = "grid"', f'kind = "{design}"\ncases = 64\nseed = 3')
+    text = text.replace("steps = 2\n", "")
+    cases = load_spec(str(spec_file(tmp_path, text))).cases()
+    rpm = sorted(c["engine_rpm"] for c in cases)
+    assert len(cases) == 64 and 1400.0 <= rpm[0] < 1450.0 and 1950.0 < rpm[-1] <= 2000.0
+    assert {c["gear"] for c in cases} == {"1", "2"}
+    if design == "lhs":  # one point in each of the 64 strata of every factor
+        strata = sorted(int((r - 1400.0) / 600.0 * 64) for r in rpm)
+        assert strata == list(range(64))
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("[design]", "[design]\ncolour = 1"), "design.colour: unknown key"),
+        (('kind = "grid"', 'kind = "taguchi"'), "one of grid, random, sobol, lhs"),
+        (("steps = 2\n", ""), "grid design: give engine_rpm steps"),
+        (('name = "gear"', 'name = "gears"'), "gears: not a field of a steady-turn case"),
+        (('"soil.mu_y_max"', '"soil.grip"'), "soil.grip: unknown key"),
+        (('"k_rel_err"', '"lap_time_s"'), "metric 'lap_time_s'"),
+        (("low = 1400.0", "low = 2400.0"), "need low <= high"),
+        (('[case]\nkind = "steady-turn"', '[case]\nkind = "drift"'), "kind = one of"),
+    ],
+)
+def test_a_bad_spec_is_refused_before_anything_runs(
+    edit: tuple[str, str], message: str, tmp_path: Path
+) -> None:
+    text = SMALL.replace(*edit)
+    assert text != SMALL
+    with pytest.raises(ConfigError, match=message):
+        load_spec(str(spec_file(tmp_path, text)))
+
+
+def test_an_unknown_top_level_key_names_what_is_allowed() -> None:
+    with pytest.raises(ConfigError, match="allowed: description, case, design, vary, metrics"):
+        parse_spec({"case": {"kind": "lap"}, "cases": 3}, "", "x")
+
+
+# ---------------------------------------------------------------------------- the dataset
+
+
+def test_the_dataset_holds_inputs_metrics_and_the_spec(reference: tuple[Path, Any]) -> None:
+    spec_path, rows = reference
+    assert sorted(rows) == list(range(16))
+    r = rows[0]
+    assert r["status"] == "ok" and r["error"] == ""
+    assert {"in.gear", "in.engine_rpm", "in.k_req_1_m", "in.soil.mu_y_max"} <= set(r)
+    assert {"k_rel_err", "k_actual_1_m", "steady", "pressure_max_pa", "ticks_trn_default"} <= set(r)
+    # physics, not the code's numbers: without a gyro the slip map holds k_actual at k_req
+    # on the soil it was fitted on; looser grip needs more correction than it gives
+    fitted = [x for x in rows.values() if x["in.soil.mu_y_max"] == 0.8]
+    assert all(abs(x["k_actual_1_m"] / x["in.k_req_1_m"] - 1) <= 0.05 for x in fitted)
+    out = spec_path.parent / "out"
+    part = sorted((out / "results").glob("part-*.parquet"))[0]
+    meta = pq.read_schema(part).metadata
+    assert b"16 short steady turns" in meta[b"hstv_hil.spec"]
+    assert json.loads(meta[b"hstv_hil.versions"])["hstv_hil"]
+    info = json.loads((out / "sweep.json").read_text())
+    assert info["cases"] == 16 and info["digest"] == load_spec(str(spec_path)).digest
+
+
+def test_a_rerun_skips_what_is_done_and_another_spec_is_refused(
+    reference: tuple[Path, Any], tmp_path: Path
+) -> None:
+    spec_path, rows = reference
+    out = tmp_path / "out"
+    shutil.copytree(spec_path.parent / "out", out)
+    parts = sorted((out / "results").glob("part-*.parquet"))
+    # as if the sweep had stopped after its first batch: the rest is run, nothing twice
+    table = pq.read_table(parts[0]).slice(0, 5)
+    for p in parts:
+        p.unlink()
+    pq.write_table(table, out / "results" / "part-000001.parquet")
+    run = run_sweep(load_spec(str(spec_path)), out, workers=1)
+    assert (run.skipped, run.ok) == (5, 11)
+    assert rows_by_index(out) == rows
+    again = run_sweep(load_spec(str(spec_path)), out, workers=1)
+    assert (again.skipped, again.ok + again.failed) == (16, 0)
+    other = spec_file(tmp_path, SMALL.replace("duration_s = 5.0", "duration_s = 6.0"), "other")
+    with pytest.raises(ConfigError, match="holds the results of another spec"):
+        run_sweep(load_spec(str(other)), out, workers=1)
+
+
+def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path: Path) -> None:
+    text = SMALL.replace("values = [0.005, 0.012]", "values = [0.005, 0.5]")  # beyond lock
+    text = text.replace('values = ["1", "2"]', 'values = ["1"]')
+    text = text.replace("values = [0.6, 0.8]", "values = [0.7]")
+    run = run_sweep(load_spec(str(spec_file(tmp_path, text))), tmp_path / "out", workers=1)
+    assert (run.ok, run.failed) == (2, 2)
+    rows = rows_by_index(tmp_path / "out").values()
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert all("beyond this law's reach" in r["error"] for r in failed)
+    assert all(r["k_rel_err"] is None for r in failed)
+
+
+def test_one_case_alone_reproduces_its_row(reference: tuple[Path, Any]) -> None:
+    spec_path, rows = reference
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["sweep", str(spec_path), "--case", "5", "--json"]) == 0
+    alone = json.loads(buf.getvalue())
+    assert alone["metrics"]["k_rel_err"] == rows[5]["k_rel_err"]
+
+
+def test_the_report_draws_and_lists_the_worst_cases(
+    reference: tuple[Path, Any], tmp_path: Path
+) -> None:
+    spec_path, rows = reference
+    out = spec_path.parent / "out"
+    html = tmp_path / "r.html"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert (
+            main(
+                [
+                    "sweep",
+                    "report",
+                    str(out),
+                    "--out",
+                    str(html),
+                    "--metric",
+                    "k_rel_err",
+                    "--x",
+                    "engine_rpm",
+                    "--y",
+                    "gear",
+                ]
+            )
+            == 0
+        )
+    page = html.read_text()
+    assert page.count("<img") == 1 and html.with_suffix(".png").stat().st_size > 10_000
+    worst = max(rows.values(), key=lambda r: abs(r["k_rel_err"]))
+    assert f"--case {worst['index']}</code>" in page
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        argv = ["sweep", "report", str(out), "--out", str(html), "--metric", "lap_time_s"]
+        assert main(argv) == 2
+    assert "--metric lap_time_s: not in this sweep" in err.getvalue()
+
+
+# ---------------------------------------------------------------------------- executors
+
+
+def test_a_local_cluster_gives_the_serial_results(
+    reference: tuple[Path, Any], tmp_path: Path
+) -> None:
+    spec_path, rows = reference
+    run = run_sweep(load_spec(str(spec_path)), tmp_path / "out", workers=2)
+    assert run.where == "LocalCluster of 2 processes" and run.ok == 16
+    assert rows_by_index(tmp_path / "out") == rows
+    workers = {r["worker"] for r in read_results(tmp_path / "out").to_pylist()}
+    assert len(workers) == 2  # both processes ran cases
+
+
+@contextlib.contextmanager
+def dask_cluster(tmp: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
+    """`dask scheduler` and two `dask worker` processes on 127.0.0.1, as a user starts them."""
+    info = tmp / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    log = open(tmp / "dask.log", "wb")  # noqa: SIM115
+    procs = [
+        subprocess.Popen(
+            [
+                str(BIN / "dask"),
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(info),
+            ],
+            stdout=log,
+            stderr=log,
+            env=env,
+        )
+    ]
+    try:
+        deadline = time.monotonic() + 120
+        while not info.exists() or not info.read_text().strip():
+            assert procs[0].poll() is None and time.monotonic() < deadline, "no scheduler"
+            time.sleep(0.1)
+        address = json.loads(info.read_text())["address"]
+        for n in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        str(BIN / "dask"),
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--no-nanny",
+                        "--no-dashboard",
+                        "--name",
+                        f"w{n}",
+                        "--host",
+                        "127.0.0.1",
+                    ],
+                    stdout=log,
+                    stderr=log,
+                    env=env,
+                )
+            )
+        from dask.distributed import Client
+
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address, procs
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=30)
+        log.close()
+
+
+def test_a_real_scheduler_with_two_workers_gives_the_same_results(
+    reference: tuple[Path, Any], tmp_path: Path
+) -> None:
+    spec_path, rows = reference
+    with dask_cluster(tmp_path) as (address, procs):
+        done = subprocess.run(
+            [
+                str(BIN / "hstv-hil"),
+                "sweep",
+                str(spec_path),
+                "--scheduler",
+                address,
+                "--out",
+                str(tmp_path / "out"),
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert done.returncode == 0, done.stderr
+        out = json.loads(done.stdout)
+        assert out["executor"] == f"scheduler {address}" and out["workers"] == 2
+        assert (out["ok"], out["failed"]) == (16, 0)
+        assert rows_by_index(tmp_path / "out") == rows
+    assert all(p.poll() is not None for p in procs)  # stopped after
+
+
+def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(
+    reference: tuple[Path, Any], tmp_path: Path
+) -> None:
+    """SIGKILL to one worker while it runs a case: the scheduler gives that case to the other
+    worker; every case is in the dataset once, with the serial run's results."""
+    spec_path, rows = reference
+    from dask.distributed import Client
+
+    with dask_cluster(tmp_path) as (address, procs), Client(address) as watcher:
+        result: dict[str, Any] = {}
+        thread = threading.Thread(
+            target=lambda: result.update(
+                run=run_sweep(load_spec(str(spec_path)), tmp_path / "out", scheduler=address)
+            )
+        )
+        thread.start()
+        victim = procs[1]
+        victim_address = None
+        deadline = time.monotonic() + 300
+        while victim_address is None:  # wait until the victim is running a case
+            assert thread.is_alive() and time.monotonic() < deadline, "the sweep ended first"
+            for addr, keys in watcher.processing().items():
+                info = watcher.scheduler_info()["workers"].get(addr, {})
+                if keys and info.get("name") == "w0":
+                    victim_address, running = addr, keys
+            time.sleep(0.02)
+        victim.send_signal(signal.SIGKILL)
+        victim.wait(timeout=30)
+        thread.join(timeout=600)
+    run = result["run"]
+    assert run.ok + run.failed == 16
+    got = rows_by_index(tmp_path / "out")
+    assert sorted(got) == list(range(16))  # each case once
+    assert len(read_results(tmp_path / "out")) == 16
+    ok = {i: r for i, r in got.items() if r["status"] == "ok"}
+    assert all(ok[i] == rows[i] for i in ok)
+    killed_case = int(str(running[0]).split("-")[1])
+    # re-run on the survivor (or, had it died there too often, recorded as failed)
+    assert killed_case in ok or "KilledWorker" in got[killed_case]["error"]
