@@ -20,19 +20,19 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from hstv_hil.config import ConfigError
 
-CaseFunction = Callable[[Any], dict[str, Any]]
+CaseFunction = Callable[[Any], Any]
 
 
 @dataclass(frozen=True)
 class Outcome:
     index: int
     status: str  # "ok" | "failed"
-    result: dict[str, Any] = field(default_factory=dict)
+    result: Any = None  # what the case function returned; None if it failed
     error: str = ""
     wall_s: float = 0.0
     worker: str = ""

@@ -381,3 +381,40 @@ def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(
     killed_case = int(str(running[0]).split("-")[1])
     # re-run on the survivor (or, had it died there too often, recorded as failed)
     assert killed_case in ok or "KilledWorker" in got[killed_case]["error"]
+
+
+def test_ctrl_c_keeps_every_finished_case(tmp_path: Path) -> None:
+    """SIGINT once the progress line says cases are done: exit 130, and the dataset holds
+    exactly the cases the last progress line counts, each once (the rest a re-run's)."""
+    text = SMALL.replace("duration_s = 5.0", "duration_s = 20.0")
+    text = text.replace('kind = "grid"', 'kind = "random"\ncases = 80').replace("steps = 2\n", "")
+    spec = spec_file(tmp_path, text)
+    proc = subprocess.Popen(
+        [
+            str(BIN / "hstv-hil"),
+            "sweep",
+            str(spec),
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "out"),
+            "--json",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr is not None
+    for line in proc.stderr:  # the first progress line: at least one case is done
+        if line.startswith("sweep: ") and not line.startswith("sweep: 0/"):
+            break
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    result = json.loads(out)
+    assert result["interrupted"] is True and 1 <= result["ok"] < 80
+    last = [ln for ln in err.splitlines() if ln.startswith("sweep: ")][-1]
+    assert last.startswith(f"sweep: {result['ok']}/80 done")
+    rows = read_results(tmp_path / "out").to_pylist()
+    assert len(rows) == len({r["index"] for r in rows}) == result["ok"]
+    assert all(r["status"] == "ok" for r in rows)

@@ -24,6 +24,7 @@ def report(
     tmp = tmp_path_factory.mktemp(f"curvature-{request.param}")
     png = tmp / "curvature.png"
     argv = ["verify", "curvature", "--vehicle", request.param, "--json", "--plot", str(png)]
+    argv += ["--workers", "2"]
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
         if request.param == "hstv-32t":

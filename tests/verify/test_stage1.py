@@ -74,3 +74,19 @@ def test_the_stiff_cases_are_really_stiff(stage1_all: dict) -> None:  # type: ig
     for name in ("s-manoeuvre", "bang-bang-steer", "pivot-turn-steering", "step-steer-wheel"):
         assert rows[name]["yaw_rate_peak_rad_s"] > 0.1, name
         assert rows[name]["mirror_rel_diff"] <= 1e-9, name
+
+
+def test_one_worker_gives_the_figures_two_workers_gave(stage1_all: dict) -> None:  # type: ignore[type-arg]
+    """The executor changes where a case runs, not its result: the shortest scenario again,
+    serially here, gives the same row as the --workers 2 run."""
+    from hstv_hil.closedloop import controller_on
+    from hstv_hil.model.params import load_vehicle
+    from hstv_hil.verify.stage1 import run_all
+
+    vehicle = load_vehicle(stage1_all["vehicle"])
+    config, cal = controller_on(vehicle, "paper")
+    (serial,) = run_all(vehicle, ["step-steer-wheel"], config, cal, workers=1)
+    (row,) = [r for r in stage1_all["scenarios"] if r["scenario"] == "step-steer-wheel"]
+    again = json.loads(json.dumps(serial.row()))
+    assert again.pop("wall_s") and row.pop("wall_s")  # the one thing that may differ
+    assert again == row

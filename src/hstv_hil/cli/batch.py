@@ -247,11 +247,9 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
         raise ConfigError(f"--rtol {args.rtol}: must be > 0 and < 1e-3")
     config, cal = controller_for(args, vehicle, strict=True)
     names = shipped("scenarios") if args.all else [args.scenario]
-    done: list[str] = []
 
-    def say(name: str) -> None:
-        done.append(name)
-        print(f"  [{len(done)}/{len(names)}] {name} done", file=sys.stderr, flush=True)
+    def say(done: int, total: int) -> None:
+        print(f"  [{done}/{total}] scenarios done", file=sys.stderr, flush=True)
 
     if args.workers < 1:
         raise ConfigError(f"--workers {args.workers}: must be >= 1")

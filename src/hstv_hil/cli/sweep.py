@@ -79,7 +79,7 @@ def _one_case(spec: object, index: int, as_json: bool) -> int:
         )
         for k, v in cases[index].items():
             print(f"  in  {k:28s} {v}")
-        for k, v in outcome.result.items():
+        for k, v in (outcome.result or {}).items():
             print(f"  out {k:28s} {v:.6g}" if isinstance(v, float) else f"  out {k:28s} {v}")
     return 0 if outcome.ok else 1
 

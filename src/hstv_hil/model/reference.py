@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 from scipy.integrate import Radau
+from threadpoolctl import threadpool_limits
 
 from hstv_hil.model import _integrator, _kernels
 from hstv_hil.model.params import VehicleParams, pack, to_kernel
@@ -21,6 +22,22 @@ FloatArray = npt.NDArray[np.float64]
 
 
 def reference_states(
+    params: VehicleParams,
+    x0: FloatArray,
+    tick_inputs: FloatArray,
+    tick_s: float,
+    rtol: float = 1e-8,
+    progress: Callable[[int, int], None] | None = None,
+) -> FloatArray:
+    """States at every tick boundary (len(tick_inputs) + 1 rows); see ``_reference``.
+
+    BLAS runs on one thread here: its LU results change in the last bits with the thread
+    count, and a sweep worker (one thread) must give the serial run's reference exactly."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _reference(params, x0, tick_inputs, tick_s, rtol, progress)
+
+
+def _reference(
     params: VehicleParams,
     x0: FloatArray,
     tick_inputs: FloatArray,

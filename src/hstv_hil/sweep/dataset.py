@@ -106,7 +106,7 @@ class ResultWriter:
                 str(value) if self.schema.field(f"in.{f.name}").type == pa.string() else value
             )
         for m in metric_names(self.spec):
-            value = outcome.result.get(m)
+            value = (outcome.result or {}).get(m)
             row[m] = None if value is None else (bool(value) if m in BOOL_METRICS else float(value))
         self._rows.append(row)
         if len(self._rows) >= self._batch or time.monotonic() - self._last >= self._every_s:

@@ -191,10 +191,6 @@ def steady_turn(case: TurnCase) -> TurnResult:
     )
 
 
-def _turn_row(case: TurnCase) -> dict[str, Any]:
-    return dataclasses.asdict(steady_turn(case))
-
-
 def run_turns(
     cases: list[TurnCase],
     workers: int = 1,
@@ -202,11 +198,11 @@ def run_turns(
 ) -> list[TurnResult]:
     """Steady turns on the sweep executor (serial for one worker), in the cases' order; a
     verification does not go on past a failed case."""
-    outcomes = parallel.run_all(_turn_row, cases, workers, progress)
+    outcomes = parallel.run_all(steady_turn, cases, workers, progress)
     failed = [o for o in outcomes if not o.ok]
     if failed:
         raise RuntimeError(f"steady turn {failed[0].index} failed: {failed[0].error}")
-    return [TurnResult(**o.result) for o in outcomes]
+    return [o.result for o in outcomes]
 
 
 @dataclass(frozen=True)

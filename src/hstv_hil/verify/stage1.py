@@ -22,16 +22,15 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import multiprocessing
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
+from hstv_hil import parallel
 from hstv_hil.closedloop import run_any
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
@@ -324,22 +323,13 @@ def run_all(
     cal: Calibration,
     rtol: float = 1e-8,
     workers: int = 1,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[Stage1Result]:
-    """Stage 1 of several scenarios, in ``workers`` processes (results in the given order)."""
+    """Stage 1 of several scenarios on the sweep executor (serial for one worker; results in
+    the given order)."""
     jobs = [(vehicle, n, config, cal, rtol) for n in names]
-    if workers <= 1 or len(jobs) == 1:
-        out = []
-        for job in jobs:
-            out.append(_run_named(job))
-            if progress is not None:
-                progress(job[1])
-        return out
-    ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = [pool.submit(_run_named, job) for job in jobs]
-        for job, fut in zip(jobs, futures, strict=True):
-            fut.result()
-            if progress is not None:
-                progress(job[1])
-        return [f.result() for f in futures]
+    outcomes = parallel.run_all(_run_named, jobs, min(workers, len(jobs)), progress)
+    failed = [o for o in outcomes if not o.ok]
+    if failed:
+        raise RuntimeError(f"stage 1 of {names[failed[0].index]} failed: {failed[0].error}")
+    return [o.result for o in outcomes]
