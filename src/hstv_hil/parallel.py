@@ -80,9 +80,26 @@ class Executor:
         self.close()
 
 
+#: A worker's statistical profiler samples the running case's stack every 10 ms (taking the
+#: GIL), its monitors wake every 20-500 ms: with the defaults a 20 s steady turn took 24 %
+#: longer on a worker than serially, with these 4-6 % (median over 400 cases). Set for the
+#: workers we start; an external ``dask worker`` takes them as environment variables
+#: (docs/sweeps.md).
+QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 class DaskExecutor(Executor):
     def __init__(self, workers: int = 2, scheduler: str | None = None) -> None:
+        import dask
         from dask.distributed import Client, LocalCluster
+
+        dask.config.set(QUIET_WORKERS)  # the nannies hand this config to their workers
 
         if scheduler:
             try:

@@ -50,7 +50,7 @@ name = "k_req_1_m"
 values = [0.005, 0.012]
 [[vary]]
 name = "soil.mu_y_max"
-values = [0.6, 0.8]
+values = [0.5, 0.7]
 """
 
 
@@ -139,10 +139,19 @@ def test_the_dataset_holds_inputs_metrics_and_the_spec(reference: tuple[Path, An
     assert r["status"] == "ok" and r["error"] == ""
     assert {"in.gear", "in.engine_rpm", "in.k_req_1_m", "in.soil.mu_y_max"} <= set(r)
     assert {"k_rel_err", "k_actual_1_m", "steady", "pressure_max_pa", "ticks_trn_default"} <= set(r)
-    # physics, not the code's numbers: without a gyro the slip map holds k_actual at k_req
-    # on the soil it was fitted on; looser grip needs more correction than it gives
-    fitted = [x for x in rows.values() if x["in.soil.mu_y_max"] == 0.8]
-    assert all(abs(x["k_actual_1_m"] / x["in.k_req_1_m"] - 1) <= 0.05 for x in fitted)
+
+    # the plant's yaw rate / speed against the request: without a gyro the slip map holds
+    # k_actual at k_req on the soil it was fitted on (mu_y 0.7); on looser soil the tracks
+    # slip less in the turn, which the map does not know: tighter turns
+    def err(mu: float) -> list[float]:
+        return [
+            x["k_actual_1_m"] / x["in.k_req_1_m"] - 1
+            for x in rows.values()
+            if x["in.soil.mu_y_max"] == mu
+        ]
+
+    assert max(abs(e) for e in err(0.7)) <= 0.02
+    assert sum(err(0.5)) / 8 > sum(err(0.7)) / 8 + 0.005
     out = spec_path.parent / "out"
     part = sorted((out / "results").glob("part-*.parquet"))[0]
     meta = pq.read_schema(part).metadata

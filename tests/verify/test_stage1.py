@@ -86,7 +86,7 @@ def test_one_worker_gives_the_figures_two_workers_gave(stage1_all: dict) -> None
     vehicle = load_vehicle(stage1_all["vehicle"])
     config, cal = controller_on(vehicle, "paper")
     (serial,) = run_all(vehicle, ["step-steer-wheel"], config, cal, workers=1)
-    (row,) = [r for r in stage1_all["scenarios"] if r["scenario"] == "step-steer-wheel"]
+    (row,) = [dict(r) for r in stage1_all["scenarios"] if r["scenario"] == "step-steer-wheel"]
     again = json.loads(json.dumps(serial.row()))
     assert again.pop("wall_s") and row.pop("wall_s")  # the one thing that may differ
     assert again == row

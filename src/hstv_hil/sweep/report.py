@@ -1,9 +1,9 @@
 """A sweep's report (``hstv-hil sweep report DIR``): one HTML page with the figures inline,
 and the same figure as a PNG beside it.
 
-For each metric looked at: a heat map over two inputs (the cell's mean; a numeric input in
-up to HEAT_BINS bins, a listed one by its values) and a scatter of the metric over every
-input. Then the worst cases (largest |metric|) and the failed ones, each with the command that
+For each metric looked at: a heat map over two inputs (``--x``, ``--y``; default the first
+two; the cell's mean; a numeric input in up to HEAT_BINS bins, a listed one by its values)
+and a scatter of the metric over each of the first SCATTERS inputs. Then the worst cases (largest |metric|) and the failed ones, each with the command that
 runs it alone.
 """
 
@@ -25,6 +25,7 @@ from hstv_hil.sweep.cases import METRICS
 from hstv_hil.sweep.dataset import read_results
 
 HEAT_BINS = 10
+SCATTERS = 4  # inputs with a scatter plot, in the spec's order
 WORST = 12
 
 
@@ -44,12 +45,12 @@ def _axis(values: list[Any]) -> tuple[list[str], np.ndarray]:
             return [f"{v:.4g}" for v in distinct], np.searchsorted(distinct, x)
         edges = np.linspace(lo, hi, HEAT_BINS + 1)
         cells = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, HEAT_BINS - 1)
-        return [f"{0.5 * (a + b):.3g}" for a, b in itertools.pairwise(edges)], cells
+        return [f"{0.5 * (a + b):.4g}" for a, b in itertools.pairwise(edges)], cells
     labels = sorted({str(v) for v in values})
     return labels, np.asarray([labels.index(str(v)) for v in values])
 
 
-def _figure(rows: dict[str, list[Any]], inputs: list[str], metric: str) -> Any:
+def _figure(rows: dict[str, list[Any]], heat_xy: list[str], inputs: list[str], metric: str) -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -58,13 +59,13 @@ def _figure(rows: dict[str, list[Any]], inputs: list[str], metric: str) -> Any:
     ok = [i for i, s in enumerate(rows["status"]) if s == "ok" and rows[metric][i] is not None]
     y = np.asarray([float(rows[metric][i]) for i in ok])
     n_scatter = len(inputs)
-    heat = len(inputs) >= 2
+    heat = len(heat_xy) == 2
     fig, axes = plt.subplots(1, n_scatter + heat, figsize=(4.3 * (n_scatter + heat), 3.8))
     axes = np.atleast_1d(axes)
     if heat:
         ax = axes[0]
-        xl, xc = _axis([rows[f"in.{inputs[0]}"][i] for i in ok])
-        yl, yc = _axis([rows[f"in.{inputs[1]}"][i] for i in ok])
+        xl, xc = _axis([rows[f"in.{heat_xy[0]}"][i] for i in ok])
+        yl, yc = _axis([rows[f"in.{heat_xy[1]}"][i] for i in ok])
         total, count = np.zeros((len(yl), len(xl))), np.zeros((len(yl), len(xl)))
         np.add.at(total, (yc, xc), y)
         np.add.at(count, (yc, xc), 1)
@@ -73,8 +74,8 @@ def _figure(rows: dict[str, list[Any]], inputs: list[str], metric: str) -> Any:
         im = ax.imshow(mean, origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(len(xl)), xl, rotation=45, fontsize=7)
         ax.set_yticks(range(len(yl)), yl, fontsize=7)
-        ax.set_xlabel(inputs[0])
-        ax.set_ylabel(inputs[1])
+        ax.set_xlabel(heat_xy[0])
+        ax.set_ylabel(heat_xy[1])
         ax.set_title(f"{metric}: mean per cell", fontsize=9)
         fig.colorbar(im, ax=ax)
     for ax, name in zip(axes[heat:], inputs, strict=True):
@@ -113,8 +114,13 @@ def write_report(
     info = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))
     rows = read_results(out_dir).to_pydict()
     all_inputs = [c[3:] for c in rows if c.startswith("in.")]
-    inputs = inputs or all_inputs[:3]
-    for name in inputs:
+    heat_xy = (inputs or [])[:2] or all_inputs[:2]
+    if len(heat_xy) == 1:
+        heat_xy.append(
+            next(a for a in all_inputs if a != heat_xy[0]) if len(all_inputs) > 1 else ""
+        )
+        heat_xy = [a for a in heat_xy if a]
+    for name in heat_xy:
         if name not in all_inputs:
             raise ConfigError(
                 f"--x/--y {name}: not an input of this sweep ({', '.join(all_inputs)})"
@@ -148,7 +154,7 @@ def write_report(
     ]
     pngs: list[bytes] = []
     for m in metrics:
-        fig = _figure(rows, inputs, m)
+        fig = _figure(rows, heat_xy, all_inputs[:SCATTERS], m)
         pngs.append(_png(fig))
         plt.close(fig)
         parts.append(f"<h2>{html.escape(m)}</h2>")
