@@ -186,7 +186,7 @@ def test_a_rerun_skips_what_is_done_and_another_spec_is_refused(
 def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path: Path) -> None:
     text = SMALL.replace("values = [0.005, 0.012]", "values = [0.005, 0.5]")  # beyond lock
     text = text.replace('values = ["1", "2"]', 'values = ["1"]')
-    text = text.replace("values = [0.6, 0.8]", "values = [0.7]")
+    text = text.replace("values = [0.5, 0.7]", "values = [0.7]")
     run = run_sweep(load_spec(str(spec_file(tmp_path, text))), tmp_path / "out", workers=1)
     assert (run.ok, run.failed) == (2, 2)
     rows = rows_by_index(tmp_path / "out").values()
@@ -427,3 +427,48 @@ def test_ctrl_c_keeps_every_finished_case(tmp_path: Path) -> None:
     rows = read_results(tmp_path / "out").to_pylist()
     assert len(rows) == len({r["index"] for r in rows}) == result["ok"]
     assert all(r["status"] == "ok" for r in rows)
+
+
+def test_scenario_and_lap_cases_measure_what_kinematics_says(tmp_path: Path) -> None:
+    """Kinds scenario and lap, fields reached by dotted names: the S-manoeuvre's held yaw
+    rate is k_req v (20 deg of wheel on the law's k_max, the slip map at work), and a lap's
+    time is its timed distance over its mean speed."""
+    scenario = spec_file(
+        tmp_path,
+        """
+[case]
+kind = "scenario"
+scenario = "s-manoeuvre-steering"
+[[vary]]
+name = "controller.law.k_max_1_m"
+values = [0.05, 0.1]
+""",
+        "sc",
+    )
+    run = run_sweep(load_spec(str(scenario)), tmp_path / "sc", workers=1)
+    assert (run.ok, run.failed) == (2, 0)
+    for r in read_results(tmp_path / "sc").to_pylist():
+        k_req = (20.0 - 2.0) / (60.0 - 2.0) * r["in.controller.law.k_max_1_m"]
+        assert r["yaw_rate_max_rad_s"] == pytest.approx(k_req * 30.0 / 3.6, rel=0.03)
+        assert r["path_deviation_max_m"] < 5.0 and r["fault_ticks"] == 0
+    lap = spec_file(
+        tmp_path,
+        """
+[case]
+kind = "lap"
+course = "double-lane-change"
+[[vary]]
+name = "speed_kmh"
+values = [20.0, 30.0]
+""",
+        "lap",
+    )
+    run = run_sweep(load_spec(str(lap)), tmp_path / "lap", workers=1)
+    assert (run.ok, run.failed) == (2, 0)
+    from hstv_hil.scenarios.course import load_course
+
+    gates = {g.kind: g.at_m for g in load_course("double-lane-change").gates}
+    length = gates["finish"] - gates["start"]  # the timed distance, along the lane centre
+    for r in read_results(tmp_path / "lap").to_pylist():
+        assert r["finished"] and r["clean"]
+        assert r["lap_time_s"] == pytest.approx(length / (r["mean_speed_kmh"] / 3.6), rel=0.03)

@@ -3,8 +3,8 @@ and the same figure as a PNG beside it.
 
 For each metric looked at: a heat map over two inputs (``--x``, ``--y``; default the first
 two; the cell's mean; a numeric input in up to HEAT_BINS bins, a listed one by its values)
-and a scatter of the metric over each of the first SCATTERS inputs. Then the worst cases (largest |metric|) and the failed ones, each with the command that
-runs it alone.
+and a scatter of the metric over each of the first SCATTERS inputs. Then the worst cases
+(largest |metric|) and the failed ones, each with the command that runs it alone.
 """
 
 from __future__ import annotations
