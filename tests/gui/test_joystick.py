@@ -108,6 +108,8 @@ def test_the_window_takes_the_wheel_and_falls_back_to_keys(
     window.joystick = Joystick(cfg)
     wheel.axis(0, -6554)  # a fifth of the way left
     expected = cfg.steering.value(-6554) * cfg.steering_lock_deg  # ~83 deg after the dead zone
+    lock = window.law.alpha_max_deg
+    expected = max(-lock, min(lock, expected))  # the window's wheel stops at the law's lock
     qtbot.waitUntil(lambda: abs(window.wheel.angle_deg - expected) < 1.0, timeout=3000)
     assert window.session.driver.steering_angle_deg == window.wheel.angle_deg
     window.set_gear("1")
@@ -116,7 +118,7 @@ def test_the_window_takes_the_wheel_and_falls_back_to_keys(
     wheel.button(0, True)  # turn-in-place button
     qtbot.waitUntil(lambda: window.session.driver.turn_in_place, timeout=3000)
     wheel.unplug()
-    qtbot.waitUntil(lambda: window.wheel.angle_deg == 0.0, timeout=5000)  # keys: self-centring
+    qtbot.waitUntil(lambda: window.wheel.angle_deg == 0.0, timeout=5000)  # unplugged: centred
     qtbot.keyPress(window, QtCore.Qt.Key.Key_Left)
     qtbot.wait(300)
     assert window.wheel.angle_deg > 10.0  # the keyboard steers again

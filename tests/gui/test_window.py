@@ -39,7 +39,12 @@ def test_keys_turn_the_wheel_and_the_vehicle(window: MainWindow, qtbot: QtBot) -
     qtbot.waitUntil(lambda: latest(window, "yaw_rate_rad_s") > 0.05, timeout=5000)  # turns left
     heading_turning = latest(window, "heading_rad")
     qtbot.keyRelease(window, Key.Key_Left)
-    qtbot.waitUntil(lambda: window.wheel.angle_deg == 0.0, timeout=3000)  # self-centring
+    held = window.keys.angle_deg  # the angle at the release (the next frame shows it)
+    qtbot.waitUntil(lambda: window.wheel.angle_deg == held, timeout=3000)
+    qtbot.wait(100)
+    assert window.wheel.angle_deg == held  # let go, the wheel stays (tests/gui/test_driving.py)
+    qtbot.keyClick(window, Key.Key_C)
+    qtbot.waitUntil(lambda: window.wheel.angle_deg == 0.0, timeout=3000)  # centred when asked
     qtbot.keyPress(window, Key.Key_Right)
     qtbot.wait(400)
     qtbot.keyRelease(window, Key.Key_Right)
@@ -53,7 +58,7 @@ def test_a_mouse_drag_turns_the_wheel(window: MainWindow, qtbot: QtBot) -> None:
     qtbot.mousePress(wheel, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(c.x() + r, c.y()))
     qtbot.mouseMove(wheel, QtCore.QPoint(c.x(), c.y() - r))  # a quarter turn counter-clockwise
     qtbot.mouseRelease(wheel, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(c.x(), c.y() - r))
-    assert 80.0 < wheel.angle_deg <= 90.0
+    assert wheel.angle_deg == window.law.alpha_max_deg  # dragged 90 deg: stops at the lock
     assert window.session.driver.steering_angle_deg == wheel.angle_deg
 
 

@@ -235,8 +235,12 @@ def build_parser() -> argparse.ArgumentParser:
     gui.add_argument(
         "--bench",
         action="store_true",
-        help="redraw at 60 Hz for --seconds (60) and print the loop's lateness as JSON",
+        help="redraw at 60 Hz for --seconds (60), the loop alone first for a third of that; "
+        "print fps, redraw / paint ms p99, the loop's lateness with and without the window "
+        "(--json: as one JSON object)",
     )
+
+    gui.add_argument("--json", action="store_true", help="--bench: print one JSON object")
 
     race_parser(sub)
 

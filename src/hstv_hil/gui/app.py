@@ -9,6 +9,7 @@ import os
 import sys
 import time
 
+import numpy as np
 from PySide6 import QtCore, QtWidgets
 
 from hstv_hil.canbus.bus import BusConfig
@@ -20,6 +21,7 @@ from hstv_hil.model.params import load_vehicle
 from hstv_hil.race.campaign import open_or_create
 from hstv_hil.race.driver import load_driver
 from hstv_hil.race.runner import auto_timeline, course_start
+from hstv_hil.realtime.process import ProcessSession
 from hstv_hil.scenarios.course import load_course
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, load_scenario
 
@@ -100,11 +102,11 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
         kw["realtime"] = not args.screenshot  # a screenshot run goes as fast as it can
         kw["own_process"] = not args.screenshot
     window = MainWindow(vehicle, config, cal, **kw)  # type: ignore[arg-type]
-    if args.screenshot:
-        window.resize(1400, 900)  # the same picture whatever the last session's layout
+    if args.screenshot or args.bench:
+        window.resize(1400, 900)  # the same picture / figure whatever the last layout
     window.show()
     if args.bench:
-        return _bench(app, window, args.seconds or 60.0)
+        return _bench(app, window, args.seconds or 60.0, args.json)
     if args.drive:
         window.start()
     if args.screenshot:
@@ -119,32 +121,67 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
     return int(app.exec())
 
 
-def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float) -> int:
-    """The loop's lateness with the GUI redrawing at 60 Hz; the wheel swings +-30 deg."""
+def _p99(values: list[float]) -> float:
+    return round(float(np.percentile(values, 99)), 3) if values else 0.0
+
+
+def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_json: bool) -> int:
+    """Frames and the loop's lateness with the window redrawing, the wheel swinging +-30 deg;
+    first the same loop alone (another session of the same spec, no window drawing) for a
+    third of the time, to compare in the same run. paint_ms: the time each pass of the event
+    loop spends outside ``redraw()`` (Qt's painting and the events)."""
+    alone_s = seconds / 3
+    if isinstance(window.session, ProcessSession):
+        window._timer.stop()
+        _pump(app, 3.0)  # the window's own loop process finishes starting first
+        alone = ProcessSession(window.session.spec)
+        alone.set_driver(gear="3", accelerator=0.5)
+        alone.start()
+        _pump(app, alone_s)
+        alone.stop()
+        without = alone.stats().lateness
+        window._timer.start()
+    else:
+        without = None
     window.set_gear("3")
     window.accel.setValue(50)
     window.start()
     t0 = time.monotonic()
-    frames = 0
+    frames0, paint_ms = window.frames, []
     while time.monotonic() - t0 < seconds:
         window.wheel.set_angle(30.0 * math.sin(2 * math.pi * (time.monotonic() - t0) / 8.0))
+        redraws = len(window.redraw_ms)
+        start = time.perf_counter()
         app.processEvents()
-        frames += 1
+        took = 1e3 * (time.perf_counter() - start) - sum(window.redraw_ms[redraws:])
+        if len(window.redraw_ms) > redraws:  # a frame was drawn in this pass
+            paint_ms.append(took)
         time.sleep(0.001)
     window.session.stop()
     st = window.session.stats()  # the whole run's
     out = {
         "seconds": seconds,
+        "size": [window.width(), window.height()],
+        "fps": round((window.frames - frames0) / seconds, 1),
         "redraw_hz_timer": round(1000 / window._timer.interval(), 1),
-        "redraw_hz_achieved": round(window.frames / seconds, 1),
+        "redraw_ms_p50": round(float(np.median(window.redraw_ms)), 3) if window.redraw_ms else 0,
+        "redraw_ms_p99": _p99(window.redraw_ms),
+        "paint_ms_p99": _p99(paint_ms),
         "lateness_us_p50": st.lateness.lateness_us_p50,
         "lateness_us_p99": st.lateness.lateness_us_p99,
         "lateness_us_max": st.lateness.lateness_us_max,
+        "lateness_us_p99_without_gui": without.lateness_us_p99 if without else None,
         "overruns": st.lateness.overruns,
+        "overruns_without_gui": without.overruns if without else None,
         "tick_us_median": st.tick_us_median,
         "ticks": st.ticks,
         "sched_fifo": st.sched_fifo,
+        "load_1min": round(os.getloadavg()[0], 2),
     }
     window.close()
-    print(json.dumps(out))
+    if as_json:
+        print(json.dumps(out))
+    else:
+        for key, value in out.items():
+            print(f"{key:30s} {value}")
     return 0

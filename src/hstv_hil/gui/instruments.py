@@ -23,6 +23,7 @@ class Instruments(QtWidgets.QFrame):
         self.setFrameShape(QtWidgets.QFrame.Shape.StyledPanel)
         grid = QtWidgets.QGridLayout(self)
         self.values: dict[str, QtWidgets.QLabel] = {}
+        self.names: dict[str, QtWidgets.QLabel] = {}
         rows = (
             ("speed", "speed"),
             ("rpm", "engine"),
@@ -43,6 +44,15 @@ class Instruments(QtWidgets.QFrame):
             grid.addWidget(name, i, 0)
             grid.addWidget(value, i, 1)
             self.values[key] = value
+            self.names[key] = name
+
+    #: the readouts that tell one law from another (blind stints hide them)
+    LAW_READOUTS = ("h", "pressure", "curvature")
+
+    def set_blind(self, on: bool) -> None:
+        for key in self.LAW_READOUTS:
+            self.names[key].setVisible(not on)
+            self.values[key].setVisible(not on)
 
     def show_row(self, row: npt.NDArray[np.float64]) -> None:
         c, v = COLUMN, self.values

@@ -65,13 +65,22 @@ class VehicleView(pg.PlotWidget):
         self.hull = self.plot(pen=pg.mkPen("#2c3e50", width=2), fillLevel=None)
         self.track_items = [self.plot(pen=pg.mkPen("#34495e", width=3)) for _ in range(2)]
         self.nose = self.plot(pen=pg.mkPen("#c0392b", width=2))
-        legend = self.addLegend(offset=(10, 10))
-        legend.addItem(self.required, "required curvature, next 4 s")
-        legend.addItem(self.actual, "actual curvature, next 4 s")
+        self.legend = self.addLegend(offset=(10, 10))
+        self.legend.addItem(self.required, "required curvature, next 4 s")
+        self.legend.addItem(self.actual, "actual curvature, next 4 s")
         self.camera = "follow"
         self.course_range: tuple[float, float, float, float] | None = None
         self.setXRange(-30, 30)
         self.setYRange(-30, 30)
+
+    def set_blind(self, on: bool) -> None:
+        """No required-curvature preview: with the hard link it would stay straight whatever
+        the wheel does, and its length per degree tells the laws apart."""
+        self.required.setVisible(not on)
+        if on:
+            self.legend.removeItem(self.required)
+        elif self.legend.getLabel(self.required) is None:
+            self.legend.addItem(self.required, "required curvature, next 4 s")
 
     def show_course(self, course: Course) -> None:
         """Lane edges, gates (coloured by kind) and cones, under the vehicle."""

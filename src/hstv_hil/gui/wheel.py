@@ -20,12 +20,12 @@ class SteeringWheel(QtWidgets.QWidget):
         super().__init__(parent)
         self.alpha_max_deg = alpha_max_deg
         self.dead_zone_deg = dead_zone_deg
-        self.limit_deg = max(alpha_max_deg * 1.5, alpha_max_deg + 30.0)  # mechanical stop
+        self.limit_deg = alpha_max_deg  # the law's lock: beyond it nothing changes
         self._angle = 0.0
         self._drag_from: float | None = None
         self.setMinimumSize(180, 180)
         self.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
-        self.setToolTip("Drag to steer; keyboard: Left / Right (centres itself when released)")
+        self.setToolTip("Drag to steer; keyboard: Left / Right (held where let go), C centres")
 
     @property
     def angle_deg(self) -> float:
@@ -36,6 +36,12 @@ class SteeringWheel(QtWidgets.QWidget):
         if angle_deg != self._angle:
             self._angle = angle_deg
             self.update()
+
+    def set_lock(self, alpha_max_deg: float, dead_zone_deg: float) -> None:
+        """Another law's lock (a campaign's stints): the wheel stops there."""
+        self.alpha_max_deg = self.limit_deg = alpha_max_deg
+        self.dead_zone_deg = dead_zone_deg
+        self.set_angle(self._angle)
 
     def set_angle(self, angle_deg: float) -> None:
         angle = max(-self.limit_deg, min(self.limit_deg, angle_deg))

@@ -3,10 +3,12 @@
 The window drives nothing itself: it sets the driver's controls on the Session and, on a
 60 Hz timer, pulls the telemetry that arrived since the last redraw (``read_since``).
 
-Keys: Left / Right steer (the wheel centres itself when released), Up / Down accelerator
-+-5 %, B brake (held), Space turn-in-place button (held), R N 1-9 gear (as many as the
-vehicle has), E starter (held: restarts a stalled engine), F5 start, P pause / resume,
-Backspace reset.
+Keys (gui/driving.py: they act on their own timing, not the frames'): Left / Right turn the
+wheel while held and it stays where it is let go, up to the law's lock; C centres it; Up / Down
+move the accelerator while held; B brakes, more the longer it is held; Space turn-in-place
+button (held), R N 1-9 gear (as many as the vehicle has; a change the gearbox would refuse is
+refused, with the reason in the view), E starter (held: restarts a stalled engine), F5 start,
+P pause / resume, Backspace reset.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from hstv_hil.canbus.bus import BusConfig
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import LAW_NAMES, SteeringLaw
+from hstv_hil.gui.driving import KeyboardControls, gear_refusal
 from hstv_hil.gui.instruments import Instruments, ScrollingPlots
 from hstv_hil.gui.joystick import Joystick
 from hstv_hil.gui.race import RaceDirector, RaceSetup
@@ -38,8 +41,15 @@ from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.timetable import DriverTimeline
 
 REDRAW_HZ = 60
-STEER_RATE_DEG_S = 90.0  # keyboard steering
-CENTRE_RATE_DEG_S = 120.0  # self-centring when the keys are released
+NOTICE_MS = 4000  # a refused gear change stays in the view this long
+CONTROL_KEYS = {
+    QtCore.Qt.Key.Key_Left: "left",
+    QtCore.Qt.Key.Key_Right: "right",
+    QtCore.Qt.Key.Key_C: "centre",
+    QtCore.Qt.Key.Key_Up: "accelerate",
+    QtCore.Qt.Key.Key_Down: "decelerate",
+    QtCore.Qt.Key.Key_B: "brake",
+}
 TRAIL_TICKS = 60_000  # 10 min of path
 GEAR_KEYS = {  # the digits up to the vehicle's forward gears (set_gear ignores the rest)
     QtCore.Qt.Key.Key_R: "R",
@@ -98,6 +108,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self._buf = np.zeros((2 * TRAIL_TICKS, len(COLUMN)))
         self._n = 0
         self._held: set[int] = set()
+        self.clock = time.monotonic  # the keys' and frames' time base (a test sets its own)
+        self.keys = KeyboardControls(lock_deg=config.law.alpha_max_deg, t=self.clock())
+        self._keys_applied = (0.0, 0.0, 0.0)  # the controls as the keys last set them
+        self._wheel_was_connected = False
+        self.blind = False
         self._build()
         self._restore()
         self.race: RaceDirector | None = None
@@ -107,9 +122,10 @@ class MainWindow(QtWidgets.QMainWindow):
             if race.campaign is not None:  # blind: the law is shown only as its letter
                 for action in self._law_actions:
                     action.setVisible(False)
+                self.set_blind(True)
             self.race.begin()
-        self._last_redraw = time.monotonic()
         self.frames = 0
+        self.redraw_ms: list[float] = []  # each redraw's duration (gui --bench)
         self._timer = QtCore.QTimer(self)
         self._timer.timeout.connect(self.redraw)
         self._timer.start(int(1000 / REDRAW_HZ))
@@ -119,6 +135,15 @@ class MainWindow(QtWidgets.QMainWindow):
         law = self.config.law
         self.view = VehicleView(self.vehicle)
         self.wheel = SteeringWheel(law.alpha_max_deg, law.dead_zone_deg)
+        self.notice = QtWidgets.QLabel(self.view)  # a refused gear change, over the view
+        self.notice.setStyleSheet(
+            "background: #c0392b; color: white; font-size: 15px; font-weight: bold; "
+            "padding: 6px 10px; border-radius: 4px;"
+        )
+        self.notice.hide()
+        self._notice_timer = QtCore.QTimer(self)
+        self._notice_timer.setSingleShot(True)
+        self._notice_timer.timeout.connect(self.notice.hide)
         self.wheel.angleChanged.connect(lambda a: self.session.set_driver(steering_angle_deg=a))
         self.instruments = Instruments()
         self.plots = ScrollingPlots()
@@ -224,10 +249,36 @@ class MainWindow(QtWidgets.QMainWindow):
         self._n = 0
         self.wheel.set_angle(0.0)
 
-    def set_gear(self, gear: str) -> None:
+    def set_gear(self, gear: str) -> bool:
+        """Select a gear unless the gearbox would refuse it at the present speed (then the
+        reason is shown over the view and the gear stays); whether it was taken."""
+        current = self.session.driver.gear
+        speed_kmh = 3.6 * float(self._buf[self._n - 1, COLUMN["vx_m_s"]]) if self._n else 0.0
+        why = gear_refusal(self.vehicle, current, gear, speed_kmh)
+        if why:
+            self.notify(why)
+            gear = current
         self.session.set_driver(gear=gear)
         for b in self.gears.buttons():
             b.setChecked(b.text() == gear)
+        return not why
+
+    def notify(self, text: str) -> None:
+        """A message over the top of the view for NOTICE_MS, and in the status bar."""
+        self.notice.setText(text)
+        self.notice.adjustSize()
+        self.notice.move((self.view.width() - self.notice.width()) // 2, 12)
+        self.notice.show()
+        self.notice.raise_()
+        self._notice_timer.start(NOTICE_MS)
+        self.statusBar().showMessage(text, NOTICE_MS)
+
+    def set_blind(self, on: bool) -> None:
+        """Blind stints: no readout that tells the laws apart (k req, the required-curvature
+        preview, pump, pressures); the engineer's window (no campaign) shows them all."""
+        self.blind = on
+        self.instruments.set_blind(on)
+        self.view.set_blind(on)
 
     def _pedals(self) -> None:
         self.session.set_driver(
@@ -264,6 +315,8 @@ class MainWindow(QtWidgets.QMainWindow):
         """Drive with this law from now on (a campaign's laws carry their own parameters)."""
         self._relink(self.link_kind, law)
         self.law = law
+        self.keys.set_lock(law.alpha_max_deg)
+        self.wheel.set_lock(law.alpha_max_deg, law.dead_zone_deg)
 
     def _camera(self, mode: str) -> None:
         self.view.camera = mode
@@ -326,12 +379,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self._held.add(key)
         if key in GEAR_KEYS and GEAR_KEYS[key] in self.vehicle.gear_names():
             self.set_gear(GEAR_KEYS[key])
-        elif key == QtCore.Qt.Key.Key_Up:
-            self.accel.setValue(self.accel.value() + 5)
-        elif key == QtCore.Qt.Key.Key_Down:
-            self.accel.setValue(self.accel.value() - 5)
-        elif key == QtCore.Qt.Key.Key_B:
-            self.brake.setValue(100)
+        elif key in CONTROL_KEYS:
+            self._sync_keys()
+            self.keys.press(CONTROL_KEYS[key], self.clock())
         elif key == QtCore.Qt.Key.Key_Space:
             self.turn_button.setChecked(True)
         elif key == QtCore.Qt.Key.Key_E:
@@ -350,8 +400,8 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         key = QtCore.Qt.Key(event.key())
         self._held.discard(key)
-        if key == QtCore.Qt.Key.Key_B:
-            self.brake.setValue(0)
+        if key in CONTROL_KEYS:
+            self.keys.release(CONTROL_KEYS[key], self.clock())
         elif key == QtCore.Qt.Key.Key_Space:
             self.turn_button.setChecked(False)
         elif key == QtCore.Qt.Key.Key_E:
@@ -362,26 +412,48 @@ class MainWindow(QtWidgets.QMainWindow):
         """A scenario's script drives (``--drive``): the controls only show what it does."""
         return self._scripted
 
-    def steer_by_keys(self, dt: float) -> None:
+    def _sync_keys(self) -> None:
+        """The keys go on from wherever the mouse or a slider left the controls."""
+        k = self.keys
+        k.advance(self.clock())
+        if not k.held:
+            k.angle_deg = max(-k.lock_deg, min(k.lock_deg, self.wheel.angle_deg))
+            k.accelerator, k.brake = self.accel.value() / 100, self.brake.value() / 100
+
+    def drive_by_keys(self) -> None:
+        """The controls as the keys have moved them up to now."""
         if self.scripted:
             return
-        left = QtCore.Qt.Key.Key_Left in self._held
-        right = QtCore.Qt.Key.Key_Right in self._held
-        angle = self.wheel.angle_deg
-        if left != right:
-            self.wheel.set_angle(angle + (self.steer_rate if left else -self.steer_rate) * dt)
-        elif not self.wheel.dragging and angle != 0.0:
-            step = self.centre_rate * dt
-            self.wheel.set_angle(0.0 if abs(angle) <= step else angle - step * np.sign(angle))
+        k = self.keys
+        if self.wheel.dragging:
+            k.set_angle(self.wheel.angle_deg, self.clock())
+            return
+        k.advance(self.clock())
+        state = (k.angle_deg, k.accelerator, k.brake)
+        if state != self._keys_applied:  # only what the keys moved: not the mouse's settings
+            self._keys_applied = state
+            self.wheel.set_angle(k.angle_deg)
+            self.accel.setValue(round(100 * k.accelerator))
+            self.brake.setValue(round(100 * k.brake))
 
     # ---- redraw at 60 Hz from the telemetry ----
     def redraw(self) -> None:
+        start = time.perf_counter()
+        self._redraw()
+        self.redraw_ms.append(1e3 * (time.perf_counter() - start))
+        if len(self.redraw_ms) > 100_000:
+            del self.redraw_ms[:50_000]
+
+    def _redraw(self) -> None:
         self.frames += 1
-        now = time.monotonic()
         self.read_wheel()
-        if self.joystick is None or not self.joystick.connected:
-            self.steer_by_keys(min(now - self._last_redraw, 0.1))  # the real interval
-        self._last_redraw = now
+        wheel_connected = self.joystick is not None and self.joystick.connected
+        if self._wheel_was_connected and not wheel_connected:  # the keys take over, centred
+            self._sync_keys()
+            self.keys.centring = True
+        self._wheel_was_connected = wheel_connected
+        if not wheel_connected:
+            self.drive_by_keys()
         batch = self.session.read_since(self._seq)
         self._seq = batch.last_seq
         if self.race is not None:
@@ -446,8 +518,11 @@ class MainWindow(QtWidgets.QMainWindow):
     def _restore(self) -> None:
         """Layout and the driver's choices from the last session (simulation parameters come
         only from the config files)."""
-        self.steer_rate = float(str(self.settings.value("steer_rate_deg_s", STEER_RATE_DEG_S)))
-        self.centre_rate = float(str(self.settings.value("centre_rate_deg_s", CENTRE_RATE_DEG_S)))
+        k = self.keys
+        k.steer_rate_deg_s = float(str(self.settings.value("steer_rate_deg_s", k.steer_rate_deg_s)))
+        k.centre_rate_deg_s = float(
+            str(self.settings.value("centre_rate_deg_s", k.centre_rate_deg_s))
+        )
         law = str(self.settings.value("law", self.config.law.name))
         if law in LAW_NAMES and law != self.law_box.currentText():
             self.law_box.setCurrentText(law)
@@ -464,8 +539,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.settings.setValue("geometry", self.saveGeometry())
         self.settings.setValue("camera", self.view.camera)
         self.settings.setValue("law", self.law_box.currentText())
-        self.settings.setValue("steer_rate_deg_s", self.steer_rate)
-        self.settings.setValue("centre_rate_deg_s", self.centre_rate)
+        self.settings.setValue("steer_rate_deg_s", self.keys.steer_rate_deg_s)
+        self.settings.setValue("centre_rate_deg_s", self.keys.centre_rate_deg_s)
         self._timer.stop()
         self.session.stop()
         if self.link is not None:
