@@ -6,8 +6,12 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hstv_hil.config import ConfigError
+
+if TYPE_CHECKING:
+    from hstv_hil.sweep.spec import SweepSpec
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -52,12 +56,10 @@ def _note_spec_path(out: Path, spec_arg: str) -> None:
     info_path.write_text(json.dumps(info, indent=1), encoding="utf-8")
 
 
-def _one_case(spec: object, index: int, as_json: bool) -> int:
+def _one_case(spec: SweepSpec, index: int, as_json: bool) -> int:
     from hstv_hil.parallel import call
     from hstv_hil.sweep.cases import run_case
-    from hstv_hil.sweep.spec import SweepSpec
 
-    assert isinstance(spec, SweepSpec)
     cases = spec.cases()
     if not 0 <= index < len(cases):
         raise ConfigError(f"--case {index}: this sweep has cases 0 .. {len(cases) - 1}")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -90,7 +89,6 @@ def run_sweep(
     scheduler: str | None = None,
     compare_serial: int = 0,
     progress: Progress | None = None,
-    on_start: Callable[[parallel.Executor], None] | None = None,
 ) -> SweepRun:
     open_output(out, spec)
     cases = spec.cases()
@@ -118,8 +116,6 @@ def run_sweep(
         if rest:
             with parallel.executor(workers, scheduler) as ex:
                 run.where, run.workers = ex.where, ex.workers
-                if on_start is not None:
-                    on_start(ex)
                 for outcome in ex.run(run_case, rest):
                     keep(outcome)
         run.parallel_runs, run.parallel_wall_s = len(rest), time.perf_counter() - t1
