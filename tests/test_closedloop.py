@@ -113,7 +113,7 @@ def test_radius_does_not_change_with_the_gear(vehicle: VehicleParams) -> None:
         error = abs(mapped.trajectory.curvature_actual()[1:][w].mean() / k_req - 1)
         if k_req <= gear_envelope(cal, gear, 0.1):
             assert error <= 0.03
-        else:  # 4th at 0.022 1/m (0.21 g) is beyond its map (0.016): the edge is held
+        else:  # 4th at 0.022 1/m (0.37 g) is beyond its map (0.016): the edge is held
             assert error <= 0.06
     k_hard = [hard.trajectory.curvature_theoretical()[1:][w].mean() for w in ends]
     # same h, so k_t proportional to i_GB: 2.9 : 1.85 : 1.18

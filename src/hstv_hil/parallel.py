@@ -167,3 +167,19 @@ def run_all(
             if progress is not None:
                 progress(len(out), len(cases))
     return [out[i] for i in range(len(cases))]
+
+
+def results(
+    fn: CaseFunction,
+    cases: Sequence[Any],
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    name: Callable[[int], str] = str,
+) -> list[Any]:
+    """Every case's result in order, for a verification: it does not go on past a failed
+    case (``name(index)`` says which in the error)."""
+    outcomes = run_all(fn, cases, workers, progress)
+    failed = [o for o in outcomes if not o.ok]
+    if failed:
+        raise RuntimeError(f"{name(failed[0].index)} failed: {failed[0].error}")
+    return [o.result for o in outcomes]

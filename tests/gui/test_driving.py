@@ -1,10 +1,10 @@
 """Driving by keyboard on the keys' own timing, the wheel at the law's lock, pedals that ramp,
-gear changes a gearbox would refuse, and blind stints (pytest-qt where a window is needed)."""
+gear changes a gearbox would refuse (pytest-qt where a window is needed; blind stints:
+test_race.py, beside the campaign window)."""
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pytest
 from PySide6 import QtCore
@@ -158,36 +158,6 @@ def test_a_refused_gear_change_is_shown_in_the_view(window: MainWindow, qtbot: Q
     assert [b.text() for b in window.gears.buttons() if b.isChecked()] == ["2"]
     qtbot.keyClick(window, Key.Key_3)
     assert window.session.driver.gear == "3"
-
-
-def test_blind_stints_hide_what_tells_the_laws_apart(
-    qtbot: QtBot, vehicle: VehicleParams, tmp_path: Path
-) -> None:
-    from tests.gui.test_race import STRAIGHT, campaign_window_for
-
-    w, campaign, _ = campaign_window_for(
-        qtbot,
-        vehicle,
-        tmp_path,
-        course_text=STRAIGHT,
-        laps=1,
-        driver="anna",
-        realtime=False,
-        own_process=False,
-    )
-    try:
-        assert w.blind
-        for key in ("h", "pressure", "curvature"):
-            assert w.instruments.values[key].isHidden() and w.instruments.names[key].isHidden()
-        for key in ("speed", "gear", "mode", "link"):  # what a driver needs stays
-            assert not w.instruments.values[key].isHidden()
-        assert not w.view.required.isVisible() and w.view.legend.getLabel(w.view.required) is None
-        assert w.view.actual.isVisible()
-        w.set_blind(False)  # the engineer's window
-        assert not w.instruments.values["curvature"].isHidden() and w.view.required.isVisible()
-    finally:
-        w.close()
-        campaign.close()
 
 
 def test_the_engineers_window_shows_everything(window: MainWindow) -> None:

@@ -120,8 +120,7 @@ def test_the_window_takes_the_wheel_and_falls_back_to_keys(
     wheel.unplug()
     qtbot.waitUntil(lambda: window.wheel.angle_deg == 0.0, timeout=5000)  # unplugged: centred
     qtbot.keyPress(window, QtCore.Qt.Key.Key_Left)
-    qtbot.wait(300)
-    assert window.wheel.angle_deg > 10.0  # the keyboard steers again
+    qtbot.waitUntil(lambda: window.wheel.angle_deg > 10.0, timeout=5000)  # the keys steer again
     qtbot.keyRelease(window, QtCore.Qt.Key.Key_Left)
 
 

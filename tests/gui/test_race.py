@@ -132,6 +132,21 @@ def test_campaign_stints_driven_rated_and_stored(
 STOPS_SHORT = STRAIGHT.replace("at_m = 10.0 }", "at_m = 2.0 }") + "time_limit_s = 3000.0\n"
 
 
+def test_blind_stints_hide_what_tells_the_laws_apart(
+    campaign_window: tuple[MainWindow, Path],
+) -> None:
+    w, _ = campaign_window
+    assert w.blind
+    for key in ("h", "pressure", "curvature"):
+        assert w.instruments.values[key].isHidden() and w.instruments.names[key].isHidden()
+    for key in ("speed", "gear", "mode", "link"):  # what a driver needs stays
+        assert not w.instruments.values[key].isHidden()
+    assert not w.view.required.isVisible() and w.view.legend.getLabel(w.view.required) is None
+    assert w.view.actual.isVisible()
+    w.set_blind(False)  # the engineer's window
+    assert not w.instruments.values["curvature"].isHidden() and w.view.required.isVisible()
+
+
 def test_restart_in_the_middle_of_a_lap_is_a_dnf(
     qtbot: object, vehicle: VehicleParams, tmp_path: Path
 ) -> None:

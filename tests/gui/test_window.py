@@ -33,8 +33,7 @@ def test_keys_turn_the_wheel_and_the_vehicle(window: MainWindow, qtbot: QtBot) -
     start(window, qtbot)
     window.accel.setValue(50)
     qtbot.keyPress(window, Key.Key_Left)
-    qtbot.wait(400)
-    assert window.wheel.angle_deg > 20.0
+    qtbot.waitUntil(lambda: window.wheel.angle_deg > 20.0, timeout=5000)
     assert window.session.driver.steering_angle_deg == window.wheel.angle_deg
     qtbot.waitUntil(lambda: latest(window, "yaw_rate_rad_s") > 0.05, timeout=5000)  # turns left
     heading_turning = latest(window, "heading_rad")

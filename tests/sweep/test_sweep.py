@@ -181,6 +181,10 @@ def test_a_rerun_skips_what_is_done_and_another_spec_is_refused(
     other = spec_file(tmp_path, SMALL.replace("duration_s = 5.0", "duration_s = 6.0"), "other")
     with pytest.raises(ConfigError, match="holds the results of another spec"):
         run_sweep(load_spec(str(other)), out, workers=1)
+    # other metrics are other columns: refused too, not a dataset that no longer reads
+    fewer = spec_file(tmp_path, SMALL.replace('"steady", ', ""), "fewer")
+    with pytest.raises(ConfigError, match="holds the results of another spec"):
+        run_sweep(load_spec(str(fewer)), out, workers=1)
 
 
 def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path: Path) -> None:

@@ -251,8 +251,6 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
     def say(done: int, total: int) -> None:
         print(f"  [{done}/{total}] scenarios done", file=sys.stderr, flush=True)
 
-    if args.workers < 1:
-        raise ConfigError(f"--workers {args.workers}: must be >= 1")
     results = run_all(vehicle, names, config, cal, args.rtol, args.workers, say)
     for result in results:
         png = args.plot_dir / f"stage1-{result.scenario}.png" if args.all else args.plot

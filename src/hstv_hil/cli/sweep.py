@@ -29,7 +29,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError(f"--compare-serial {args.compare_serial}: must be >= 0")
     print(f"sweep {spec.name}: {spec.n_cases} cases ({spec.design}) -> {out}", file=sys.stderr)
     run = run_sweep(spec, out, args.workers, args.scheduler, args.compare_serial)
-    _note_spec_path(out, args.spec)
     result = {"spec": spec.name, "out": str(out), **run.to_json()}
     if args.json:
         print(json.dumps(result))
@@ -46,14 +45,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
         print(f"results: {out}/results (Parquet); `hstv-hil sweep report {out}` to look at them")
     return 130 if run.interrupted else 0
-
-
-def _note_spec_path(out: Path, spec_arg: str) -> None:
-    """The spec as the user named it, for the report's reproduce commands."""
-    info_path = out / "sweep.json"
-    info = json.loads(info_path.read_text(encoding="utf-8"))
-    info["spec_path"] = spec_arg
-    info_path.write_text(json.dumps(info, indent=1), encoding="utf-8")
 
 
 def _one_case(spec: SweepSpec, index: int, as_json: bool) -> int:

@@ -225,7 +225,8 @@ class Controller:
     def _curvature(
         self, m: Measurements, speed: float, k_est: float | None, dw_meas: float
     ) -> _Demand:
-        """straight / trn_default: Eqs. 12-16, the curvature feedback's correction applied."""
+        """straight / trn_default: Eqs. 12-16, the slip map's and the curvature feedback's
+        correction applied."""
         cfg, s = self.config, self._s
         k_req = cfg.law.required_curvature(m.steering_angle_deg, abs(speed))
         factor = self.cal.slip_factor(m.gear, speed, k_req) * s.correction

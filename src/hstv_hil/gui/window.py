@@ -107,7 +107,6 @@ class MainWindow(QtWidgets.QMainWindow):
         # O(1) per row; copying the whole history every frame would hold the GIL for ms)
         self._buf = np.zeros((2 * TRAIL_TICKS, len(COLUMN)))
         self._n = 0
-        self._held: set[int] = set()
         self.clock = time.monotonic  # the keys' and frames' time base (a test sets its own)
         self.keys = KeyboardControls(lock_deg=config.law.alpha_max_deg, t=self.clock())
         self._keys_applied = (0.0, 0.0, 0.0)  # the controls as the keys last set them
@@ -376,7 +375,6 @@ class MainWindow(QtWidgets.QMainWindow):
         key = QtCore.Qt.Key(event.key())
         if event.isAutoRepeat():
             return
-        self._held.add(key)
         if key in GEAR_KEYS and GEAR_KEYS[key] in self.vehicle.gear_names():
             self.set_gear(GEAR_KEYS[key])
         elif key in CONTROL_KEYS:
@@ -399,7 +397,6 @@ class MainWindow(QtWidgets.QMainWindow):
         if event.isAutoRepeat():
             return
         key = QtCore.Qt.Key(event.key())
-        self._held.discard(key)
         if key in CONTROL_KEYS:
             self.keys.release(CONTROL_KEYS[key], self.clock())
         elif key == QtCore.Qt.Key.Key_Space:

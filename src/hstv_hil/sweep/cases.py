@@ -25,19 +25,24 @@ Kinds:
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import math
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hstv_hil.closedloop import calibration_for, run_scenario
 from hstv_hil.config import ConfigError, build, read_toml, resolve
+from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.state import A, S
+from hstv_hil.race.driver import load_driver
+from hstv_hil.race.limit import at_speed, is_clean
+from hstv_hil.race.runner import run_stint
+from hstv_hil.scenarios.course import load_course
 from hstv_hil.scenarios.timetable import Scenario
 from hstv_hil.signals import Fault, Mode
 from hstv_hil.verify.curvature import TurnCase, gear_speed, steady_turn
@@ -184,9 +189,14 @@ def _run_figures(modes: np.ndarray, faults: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
+def _setup(case: dict[str, Any]) -> tuple[VehicleParams, ControllerConfig, Calibration]:
+    """The case's vehicle and controller, and the calibration the controller runs with."""
     vehicle, config = vehicle_of(case), controller_of(case)
-    cal = calibration_for(vehicle, config.calibration)
+    return vehicle, config, calibration_for(vehicle, config.calibration)
+
+
+def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
+    vehicle, config, cal = _setup(case)
     gear = str(case["gear"])
     if gear not in vehicle.forward_gears:
         raise ConfigError(f"gear {gear!r}: {vehicle.name} has {', '.join(vehicle.forward_gears)}")
@@ -238,8 +248,8 @@ def required_path_deviation(states: np.ndarray, k_req: np.ndarray, dt: float) ->
 
 
 def _scenario(case: dict[str, Any]) -> dict[str, Any]:
-    vehicle, config, scenario = vehicle_of(case), controller_of(case), _scenario_of(case)
-    cal = calibration_for(vehicle, config.calibration)
+    vehicle, config, cal = _setup(case)
+    scenario = _scenario_of(case)
     run = run_scenario(vehicle, Controller(config, cal), scenario, gyro=bool(case["gyro"]))
     traj, ch = run.trajectory, run.channels
     st, dt = traj.states, float(traj.t_s[1] - traj.t_s[0])
@@ -259,15 +269,7 @@ def _scenario(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _lap(case: dict[str, Any]) -> dict[str, Any]:
-    import dataclasses
-
-    from hstv_hil.race.driver import load_driver
-    from hstv_hil.race.limit import at_speed, is_clean
-    from hstv_hil.race.runner import run_stint
-    from hstv_hil.scenarios.course import load_course
-
-    vehicle, config = vehicle_of(case), controller_of(case)
-    cal = calibration_for(vehicle, config.calibration)
+    vehicle, config, cal = _setup(case)
     course = at_speed(load_course(case["course"]), vehicle, float(case["speed_kmh"]))
     driver = load_driver(case["driver"])
     lap = run_stint(
@@ -305,7 +307,3 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
     """One case's metrics (all of its kind's; the sweep keeps those the spec names)."""
     full = {**FIELDS[case["kind"]], **case}
     return _RUNNERS[case["kind"]](full)
-
-
-def reproduce_command(spec_path: Path | str, index: int) -> str:
-    return f"hstv-hil sweep {spec_path} --case {index}"

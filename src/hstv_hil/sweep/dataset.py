@@ -139,6 +139,7 @@ def open_output(out: Path, spec: SweepSpec) -> None:
     out.mkdir(parents=True, exist_ok=True)
     body = {
         "spec_name": spec.name,
+        "spec_path": spec.source,
         "digest": spec.digest,
         "cases": spec.n_cases,
         "spec": spec.text,
@@ -147,15 +148,17 @@ def open_output(out: Path, spec: SweepSpec) -> None:
     info.write_text(json.dumps(body, indent=1), encoding="utf-8")
 
 
+def _parts(out: Path) -> list[Path]:
+    return sorted((out / "results").glob("part-*.parquet"))
+
+
 def read_results(out: Path) -> pa.Table:
     """Every row of the dataset (one per case: a resumed sweep only adds cases not done)."""
-    parts = sorted((out / "results").glob("part-*.parquet"))
+    parts = _parts(out)
     if not parts:
         raise ConfigError(f"{out}: no results yet (results/part-*.parquet)")
     return pa.concat_tables([pq.read_table(p) for p in parts])
 
 
 def done_indices(out: Path) -> set[int]:
-    if not (out / "results").exists() or not any((out / "results").glob("part-*.parquet")):
-        return set()
-    return set(read_results(out).column("index").to_pylist())
+    return set(read_results(out).column("index").to_pylist()) if _parts(out) else set()

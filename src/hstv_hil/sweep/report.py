@@ -1,8 +1,9 @@
 """A sweep's report (``hstv-hil sweep report DIR``): one HTML page with the figures inline,
 and the same figure as a PNG beside it.
 
-For each metric looked at: a heat map over two inputs (``--x``, ``--y``; default the first
-two; the cell's mean; a numeric input in up to HEAT_BINS bins, a listed one by its values)
+For each metric looked at (``--metric``; default the kind's headline: k_rel_err,
+path_deviation_max_m or total_s): a heat map over two inputs (``--x``, ``--y``; default the
+first two; the cell's mean; a numeric input in up to HEAT_BINS bins, a listed one by its values)
 and a scatter of the metric over each of the first SCATTERS inputs. Then the worst cases
 (largest |metric|) and the failed ones, each with the command that runs it alone.
 """
@@ -21,9 +22,10 @@ from typing import Any
 import numpy as np
 
 from hstv_hil.config import ConfigError
-from hstv_hil.sweep.cases import METRICS
-from hstv_hil.sweep.dataset import read_results
+from hstv_hil.sweep.dataset import FIXED, read_results
 
+#: the metric looked at when none is named: each kind's headline figure
+DEFAULT_METRICS = ("k_rel_err", "path_deviation_max_m", "total_s")
 HEAT_BINS = 10
 SCATTERS = 4  # inputs with a scatter plot, in the spec's order
 WORST = 12
@@ -114,33 +116,16 @@ def write_report(
     info = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))
     rows = read_results(out_dir).to_pydict()
     all_inputs = [c[3:] for c in rows if c.startswith("in.")]
-    heat_xy = (inputs or [])[:2] or all_inputs[:2]
-    if len(heat_xy) == 1:
-        heat_xy.append(
-            next(a for a in all_inputs if a != heat_xy[0]) if len(all_inputs) > 1 else ""
-        )
-        heat_xy = [a for a in heat_xy if a]
+    heat_xy = list(inputs or [])
     for name in heat_xy:
         if name not in all_inputs:
             raise ConfigError(
                 f"--x/--y {name}: not an input of this sweep ({', '.join(all_inputs)})"
             )
-    known = [
-        m
-        for m in rows
-        if m not in ("index", "key", "status", "error", "wall_s", "worker")
-        and not m.startswith("in.")
-    ]
-    kind_first = [m for ms in METRICS.values() for m in ms[:1]]
-    metrics = (
-        metrics
-        or [
-            m
-            for m in known
-            if m in ("k_rel_err", "total_s", "path_deviation_max_m") or m in kind_first
-        ][:2]
-        or known[:1]
-    )
+    heat_xy += [a for a in all_inputs if a not in heat_xy][: 2 - len(heat_xy)]
+    fixed = {name for name, _ in FIXED}
+    known = [m for m in rows if m not in fixed and not m.startswith("in.")]
+    metrics = metrics or [m for m in DEFAULT_METRICS if m in known][:1] or known[:1]
     for m in metrics:
         if m not in known:
             raise ConfigError(f"--metric {m}: not in this sweep ({', '.join(known)})")

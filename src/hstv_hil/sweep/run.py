@@ -60,7 +60,8 @@ class SweepRun:
 
 
 class Progress:
-    """done / failed / rate / ETA on one line (redrawn on a terminal, else every 5 s)."""
+    """done / failed / rate / ETA on one line (redrawn on a terminal, else at the first
+    result and every 5 s)."""
 
     def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
         self.total, self.stream = total, stream
@@ -69,10 +70,10 @@ class Progress:
 
     def update(self, run: SweepRun, final: bool = False) -> None:
         now = time.monotonic()
-        if not (final or self.tty or now - self._last >= 5.0):
+        done = run.ok + run.failed
+        if not (final or self.tty or done == 1 or now - self._last >= 5.0):
             return
         self._last = now
-        done = run.ok + run.failed
         rate = done / (now - self.t0) if now > self.t0 else 0.0
         left = self.total - done
         eta = f"{left / rate:.0f} s" if rate > 0 else "?"

@@ -20,8 +20,9 @@
 
 A design draws every factor in [0, 1) (grid: evenly, random: numpy's generator seeded,
 sobol / lhs: scipy.stats.qmc, scrambled and seeded); a range maps it linearly, a list picks
-the value whose slot it falls in. The same spec always gives the same cases, in order: a case
-is known by its index and a digest of its inputs, which is what a resumed sweep skips.
+the value whose slot it falls in. The same spec always gives the same cases, in order: a
+resumed sweep (same spec digest) skips the indices its dataset holds; each row also carries
+a digest of its case's inputs (``key``), to match rows across datasets.
 """
 
 from __future__ import annotations
@@ -76,12 +77,21 @@ class SweepSpec:
     seed: int
     metrics: tuple[str, ...]
     text: str  # the TOML as read: stored with the results
+    source: str = ""  # as the user named it: the report's commands run it again
 
     @property
     def digest(self) -> str:
-        """What a resumed sweep must match: the spec's content, not its file name."""
+        """What a resumed sweep must match: the spec's content (the metrics too: they are the
+        dataset's columns), not its file name."""
         body = json.dumps(
-            [self.base, [f.__dict__ for f in self.factors], self.design, self.n_cases, self.seed],
+            [
+                self.base,
+                [f.__dict__ for f in self.factors],
+                self.design,
+                self.n_cases,
+                self.seed,
+                self.metrics,
+            ],
             sort_keys=True,
             default=list,
         )
@@ -155,7 +165,7 @@ def _factor(table: Any, where: str) -> Factor:
     return Factor(name, low=low, high=high, steps=steps)
 
 
-def parse_spec(table: dict[str, Any], text: str, name: str) -> SweepSpec:
+def parse_spec(table: dict[str, Any], text: str, name: str, source: str = "") -> SweepSpec:
     unknown = sorted(set(table) - {"description", "case", "design", "vary", "metrics"})
     if unknown:
         raise ConfigError(
@@ -190,9 +200,8 @@ def parse_spec(table: dict[str, Any], text: str, name: str) -> SweepSpec:
     if not isinstance(seed, int):
         raise ConfigError(f"{name}: design.seed = {seed!r}: must be a whole number")
     metrics = tuple(table.get("metrics", ()))
-    spec = SweepSpec(
-        name, str(table.get("description", "")), base, factors, kind, n, seed, metrics, text
-    )
+    description = str(table.get("description", ""))
+    spec = SweepSpec(name, description, base, factors, kind, n, seed, metrics, text, source or name)
     check_case({**base, **{f.name: f.at(0.0) for f in factors}}, metrics, where=name)
     return spec
 
@@ -200,4 +209,5 @@ def parse_spec(table: dict[str, Any], text: str, name: str) -> SweepSpec:
 def load_spec(name_or_path: str) -> SweepSpec:
     """A shipped spec by name (configs/sweeps) or a .toml path."""
     path = resolve("sweeps", name_or_path)
-    return parse_spec(read_toml(path), Path(path).read_text(encoding="utf-8"), Path(path).stem)
+    text = Path(path).read_text(encoding="utf-8")
+    return parse_spec(read_toml(path), text, Path(path).stem, name_or_path)

@@ -6,7 +6,7 @@ gear at the three curvatures of ``verify curvature``; each turn gives the factor
 Eq. 13's model (B/L) k_theoretical overstates the actual curvature, and the calibration takes
 their median. The spread over gears and curvatures is reported: one constant cannot follow it.
 
-``--fit-slip`` fits the slip map instead: per forward gear a table of the correction c over
+``--fit-slip`` fits the slip map as well: per forward gear a table of the correction c over
 speed x required curvature (the law commands c k_req), from steady turns of the paper's law
 at every grid point, no gyro. The envelope: the speeds each gear has at FIT_RPM engine
 speeds, the curvatures FIT_FRACTIONS x the gear's envelope (``gear_envelope``: the HSSM's
@@ -173,6 +173,12 @@ def _next_corrections(
     return out
 
 
+def _as_written(value: float) -> float:
+    """The value as the calibration file holds it (6 significant digits): the fit measures
+    the map the ECU will be given, not a more precise one."""
+    return float(f"{value:.6g}")
+
+
 def _slip_map(cal: Calibration, points: list[_Point], correction: list[float]) -> Calibration:
     maps = []
     for g in sorted({p.gear for p in points}):
@@ -180,7 +186,8 @@ def _slip_map(cal: Calibration, points: list[_Point], correction: list[float]) -
         speeds = tuple(sorted({p.speed_m_s for p, _ in rows}))
         curvatures = tuple(sorted({p.k_req for p, _ in rows}))
         by_point = {(p.speed_m_s, p.k_req): c for p, c in rows}
-        table = tuple(by_point[(v, k)] for v in speeds for k in curvatures)
+        table = tuple(_as_written(by_point[(v, k)]) for v in speeds for k in curvatures)
+        speeds, curvatures = tuple(map(_as_written, speeds)), tuple(map(_as_written, curvatures))
         maps.append(GearSlipMap(g, speeds, curvatures, table))
     return dataclasses.replace(cal, slip_map=tuple(maps))
 

@@ -196,13 +196,8 @@ def run_turns(
     workers: int = 1,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[TurnResult]:
-    """Steady turns on the sweep executor (serial for one worker), in the cases' order; a
-    verification does not go on past a failed case."""
-    outcomes = parallel.run_all(steady_turn, cases, workers, progress)
-    failed = [o for o in outcomes if not o.ok]
-    if failed:
-        raise RuntimeError(f"steady turn {failed[0].index} failed: {failed[0].error}")
-    return [o.result for o in outcomes]
+    """Steady turns on the sweep executor (serial for one worker), in the cases' order."""
+    return parallel.results(steady_turn, cases, workers, progress, lambda i: f"steady turn {i}")
 
 
 @dataclass(frozen=True)

@@ -328,8 +328,6 @@ def run_all(
     """Stage 1 of several scenarios on the sweep executor (serial for one worker; results in
     the given order)."""
     jobs = [(vehicle, n, config, cal, rtol) for n in names]
-    outcomes = parallel.run_all(_run_named, jobs, min(workers, len(jobs)), progress)
-    failed = [o for o in outcomes if not o.ok]
-    if failed:
-        raise RuntimeError(f"stage 1 of {names[failed[0].index]} failed: {failed[0].error}")
-    return [o.result for o in outcomes]
+    return parallel.results(
+        _run_named, jobs, min(workers, len(jobs)), progress, lambda i: f"stage 1 of {names[i]}"
+    )
