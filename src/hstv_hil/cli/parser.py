@@ -230,6 +230,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     gui.add_argument("--seconds", type=float, help="--drive / --bench: how long")
     gui.add_argument(
+        "--camera",
+        choices=("chase", "heading-up", "follow", "fixed"),
+        help="the view to open with (default: the last one used; chase the first time)",
+    )
+    gui.add_argument(
         "--screenshot", type=Path, help="with --drive: run headless, save the window as PNG"
     )
     gui.add_argument(

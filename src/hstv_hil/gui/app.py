@@ -102,6 +102,8 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
         kw["realtime"] = not args.screenshot  # a screenshot run goes as fast as it can
         kw["own_process"] = not args.screenshot
     window = MainWindow(vehicle, config, cal, **kw)  # type: ignore[arg-type]
+    if args.camera:
+        window.camera_box.setCurrentText(args.camera)
     if args.screenshot or args.bench:
         window.resize(1400, 900)  # the same picture / figure whatever the last layout
     window.show()

@@ -18,7 +18,9 @@ import numpy as np
 import numpy.typing as npt
 from PySide6 import QtCore, QtWidgets
 
+from hstv_hil.gui.hud import HudState, Notice, lap_clock, signed
 from hstv_hil.race.campaign import PRACTICE, Campaign, Rating
+from hstv_hil.race.deltas import LapDeltas
 from hstv_hil.race.runner import course_start
 from hstv_hil.race.timing import Footprint, LapResult, LapTimer, TimingEvent
 from hstv_hil.realtime.telemetry import COLUMN
@@ -172,7 +174,11 @@ class RaceDirector(QtCore.QObject):
         self._skip_until_reset = False
         self._marked: set[int] = set()
         self._t_s = 0.0  # simulated time of the last row
-        window.view.show_course(course)
+        self.deltas = LapDeltas()  # against this stint's best and last lap
+        self._notices: list[Notice] = []
+        self._splits: list[str] = []  # this lap's, as the HUD shows them
+        self.countdown: str | None = None  # set by the window while it counts down
+        window.show_course(course)
 
     def _new_timer(self) -> LapTimer:
         return LapTimer(self.course, self._footprint)
@@ -201,9 +207,11 @@ class RaceDirector(QtCore.QObject):
         self.window.setWindowTitle(f"hstv-hil - {self.driver} - law {self.letter}")
         self.window.set_law(self.campaign.stint_law(self.letter))
         self.panel.laps.clear()
+        self.deltas = LapDeltas()
         stints = self.campaign.stints(self.driver, practice=True)
         for lap in next(s for s in stints if s.id == self.stint).laps:
             self._list(lap)
+            self.deltas.lap_done(lap, driven_here=False)
         if self.lap_number > self.campaign.settings.laps:  # laps driven, rating missing
             self._ask_rating()
             return
@@ -216,7 +224,9 @@ class RaceDirector(QtCore.QObject):
 
     def _to_start(self) -> None:
         """The vehicle at the course's start at its speed, accelerator half down."""
-        self.window.session.reset(course_start(self.course))
+        start = course_start(self.course)
+        self.window.session.reset(start)
+        self.window.show_still(start)
         self.window.set_gear(self.course.config.gear)
         self.window.accel.setValue(50)
         self.window.wheel.set_angle(0.0)
@@ -280,6 +290,9 @@ class RaceDirector(QtCore.QObject):
                 self._event(event)
                 if self.dialog is not None or self._skip_until_reset:
                     break
+            if self.timer.lap_running:
+                t_s = float(row[_C["t_s"]])
+                self.deltas.sample(self.timer.lap_distance_m, self.timer.lap_time(t_s))
         if rows.shape[0]:
             self._t_s = float(rows[-1][_C["t_s"]])
         self._show_live()
@@ -293,17 +306,45 @@ class RaceDirector(QtCore.QObject):
         self.timer = self._new_timer()
 
     def _event(self, event: TimingEvent) -> None:
+        self._notify(event)
         if event.kind in ("lap", "dnf") and event.lap is not None:
             self._lap_done(event.lap)
             again = self.dialog is None and not self.finished and not self.window.scripted
             if again and not self.course.closed:
                 self._to_start()  # an open course: back to the start for the next lap
-        elif event.kind in ("split", "gate-missed", "cone"):
+        elif event.kind in ("split", "gate-missed", "cone", "off-course"):
             self.window.statusBar().showMessage(event.text, 3000)
+
+    def _notify(self, event: TimingEvent) -> None:
+        """The HUD's line for the event: every penalty with what it costs, splits and the
+        lap with their deltas to this stint's best."""
+        pen, d = self.course.config.penalties, self.deltas
+        text = {
+            "cone": f"cone hit +{pen.cone_s:g} s",
+            "gate-missed": f"{event.text} +{pen.gate_missed_s:g} s",
+            "off-course": f"off course +{pen.off_course_s_per_s:g} s per s",
+        }.get(event.kind)
+        if event.kind == "lap-start":
+            self._splits = []
+            d.start_lap()
+        elif event.kind == "split":
+            split_s = self.timer.lap_time(event.t_s)
+            delta = d.split_delta(d.best, len(self._splits), split_s)
+            text = f"{event.gate} {lap_clock(split_s)}" + (
+                f"  {signed(delta)}" if delta is not None else ""
+            )
+            self._splits.append(text)
+        elif event.kind == "lap" and event.lap is not None:
+            lap_s = event.lap.lap_time_s
+            best = f"  {signed(lap_s - d.best.lap_time_s)} to best" if d.best else ""
+            text = f"lap {lap_clock(lap_s)}{best}"
+        if text is not None:
+            self._notices = [*self._notices[-20:], Notice(event.t_s, event.kind, text)]
 
     def _lap_done(self, lap: LapResult) -> None:
         lap = dataclasses.replace(lap, lap=self.lap_number)
         self._list(lap)
+        self.deltas.lap_done(lap)
         self.lap_number += 1
         if self.campaign is not None and self.stint is not None:
             self.campaign.record_lap(self.stint, lap)  # committed now: nothing lost on a crash
@@ -334,9 +375,33 @@ class RaceDirector(QtCore.QObject):
             self._show("lap", f"{self.lap_number} of {total}")
         running = self.timer.lap_running
         self._show("time", f"{self.timer.lap_time(self._t_s):.2f} s" if running else "-")
-        hit = self.timer.cones_this_lap
-        cones = f"{len(hit)} cone" + ("" if len(hit) == 1 else "s")
-        self._show("penalty", cones if running else "-")
+        timer, hit = self.timer, self.timer.cones_this_lap
+        self._show(
+            "penalty",
+            f"+{timer.penalty_s_this_lap:.1f} s ({len(hit)} cones, "
+            f"{len(timer.missed_this_lap)} missed, {timer.off_course_s_this_lap:.1f} s off)"
+            if running
+            else "-",
+        )
         if hit != self._marked:
-            self.window.view.mark_cones(hit)
+            self.window.mark_cones(hit)
             self._marked = hit
+        self.window.hud.set_state(self.hud_state())
+
+    def hud_state(self) -> HudState:
+        t, timer, d = self._t_s, self.timer, self.deltas
+        lap = self.panel.values["lap"].text()
+        state = HudState(lap=f"lap {lap}", countdown=self.countdown, notices=self._notices, t_s=t)
+        if not timer.lap_running:
+            return state
+        elapsed, distance = timer.lap_time(t), timer.lap_distance_m
+        state.lap_time_s = elapsed
+        state.delta_best_s = d.delta(d.best, distance, elapsed)
+        state.delta_last_s = d.delta(d.last, distance, elapsed)
+        state.splits = list(self._splits)
+        state.cones = len(timer.cones_this_lap)
+        state.gates_missed = len(timer.missed_this_lap)
+        state.off_course_s = timer.off_course_s_this_lap
+        state.penalty_s = timer.penalty_s_this_lap
+        state.off_course_now = timer.off_course_now
+        return state

@@ -1,5 +1,7 @@
-"""Top-down view: the hull and both tracks to scale, the path trail, and the paths the
-required and the actual curvature predict for the next seconds."""
+"""The map: top-down, world axes, the hull and both tracks to scale, the path trail, and the
+paths the required and the actual curvature predict for the next seconds. Cameras: follow
+(the vehicle held a little behind the middle, every frame) and fixed (the whole course). The
+driver's cameras (chase, heading-up) are in driver_view.py."""
 
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ from hstv_hil.model.params import VehicleParams
 from hstv_hil.race.plots import GATE_COLOURS
 from hstv_hil.scenarios.course import Course
 
-CAMERAS = ("follow", "fixed", "heading-up")
+MAP_CAMERAS = ("follow", "fixed")
+LOOK_AHEAD = 0.25  # follow: the vehicle this fraction of the half-view behind the middle
 PREVIEW_S = 4.0
 FloatArray = npt.NDArray[np.float64]
 
@@ -129,35 +132,22 @@ class VehicleView(pg.PlotWidget):
         k_act: float,
     ) -> None:
         x, y = float(trail_x[-1]), float(trail_y[-1])
-        # heading-up: draw the world turned so that the vehicle points up the screen
-        rot = math.pi / 2 - heading if self.camera == "heading-up" else 0.0
-
-        def world(points: FloatArray) -> FloatArray:
-            if rot == 0.0:
-                return points
-            c, s = math.cos(rot), math.sin(rot)
-            dx, dy = points[:, 0] - x, points[:, 1] - y
-            return np.column_stack([x + c * dx - s * dy, y + s * dx + c * dy])
-
-        trail = world(np.column_stack([trail_x, trail_y]))
-        self.trail.setData(trail[:, 0], trail[:, 1])
+        self.trail.setData(trail_x, trail_y)
         for item, shape in ((self.hull, self._hull), (self.nose, self._nose)):
-            pts = world(self._place(shape, x, y, heading))
+            pts = self._place(shape, x, y, heading)
             item.setData(pts[:, 0], pts[:, 1])
         for item, shape in zip(self.track_items, self._tracks, strict=True):
-            pts = world(self._place(shape, x, y, heading))
+            pts = self._place(shape, x, y, heading)
             item.setData(pts[:, 0], pts[:, 1])
         ahead = max(abs(speed) * PREVIEW_S, 2.0) * (1 if speed >= 0 else -1)
         for item, k in ((self.required, k_req), (self.actual, k_act)):
-            pts = world(arc(x, y, heading, k, ahead))
+            pts = arc(x, y, heading, k, ahead)
             item.setData(pts[:, 0], pts[:, 1])
-        if self.camera in ("follow", "heading-up"):
+        if self.camera == "follow":  # every frame, the room in front: no re-centring jumps
             (x0, x1), (y0, y1) = self.getViewBox().viewRange()
-            # follow: re-centre only when the vehicle leaves the middle half of the view (a
-            # moving range redraws every axis and grid line, the costliest part of a frame)
-            margin = 0.0 if self.camera == "heading-up" else 0.25
-            if not (x0 + margin * (x1 - x0) < x < x1 - margin * (x1 - x0)) or not (
-                y0 + margin * (y1 - y0) < y < y1 - margin * (y1 - y0)
-            ):
-                self.setXRange(x - (x1 - x0) / 2, x + (x1 - x0) / 2, padding=0)
-                self.setYRange(y - (y1 - y0) / 2, y + (y1 - y0) / 2, padding=0)
+            half_x, half_y = (x1 - x0) / 2, (y1 - y0) / 2
+            cx = x + LOOK_AHEAD * half_x * math.cos(heading)
+            cy = y + LOOK_AHEAD * half_y * math.sin(heading)
+            self.getViewBox().setRange(
+                xRange=(cx - half_x, cx + half_x), yRange=(cy - half_y, cy + half_y), padding=0
+            )

@@ -14,6 +14,7 @@ P pause / resume, Backspace reset.
 from __future__ import annotations
 
 import datetime
+import math
 import time
 from pathlib import Path
 
@@ -24,11 +25,13 @@ from hstv_hil.canbus.bus import BusConfig
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import LAW_NAMES, SteeringLaw
+from hstv_hil.gui.driver_view import DRIVER_CAMERAS, DriverView
 from hstv_hil.gui.driving import KeyboardControls, gear_refusal
+from hstv_hil.gui.hud import Stage
 from hstv_hil.gui.instruments import Instruments, ScrollingPlots
 from hstv_hil.gui.joystick import Joystick
 from hstv_hil.gui.race import RaceDirector, RaceSetup
-from hstv_hil.gui.view import CAMERAS, VehicleView
+from hstv_hil.gui.view import MAP_CAMERAS, VehicleView
 from hstv_hil.gui.wheel import SteeringWheel
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
@@ -38,9 +41,11 @@ from hstv_hil.realtime.metadata import run_metadata
 from hstv_hil.realtime.process import ProcessSession, SessionSpec
 from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import COLUMN
+from hstv_hil.scenarios.course import Course
 from hstv_hil.scenarios.timetable import DriverTimeline
 
 REDRAW_HZ = 60
+CAMERAS = DRIVER_CAMERAS + MAP_CAMERAS  # the first: a driver's window opens with it
 NOTICE_MS = 4000  # a refused gear change stays in the view this long
 CONTROL_KEYS = {
     QtCore.Qt.Key.Key_Left: "left",
@@ -112,8 +117,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self._keys_applied = (0.0, 0.0, 0.0)  # the controls as the keys last set them
         self._wheel_was_connected = False
         self.blind = False
+        self.countdown_s = float(str(self.settings.value("countdown_s", 3.0)))
+        self._countdown_end: float | None = None
         self._build()
         self._restore()
+        self.show_still(initial)
         self.race: RaceDirector | None = None
         if race is not None:
             self.race = RaceDirector(self, race.course, race.campaign, race.driver)
@@ -133,8 +141,12 @@ class MainWindow(QtWidgets.QMainWindow):
     def _build(self) -> None:
         law = self.config.law
         self.view = VehicleView(self.vehicle)
+        self.driver_view = DriverView(self.vehicle)
+        self.stage = Stage(self.driver_view, self.view)
+        self.hud = self.stage.hud
+        self.camera = CAMERAS[0]
         self.wheel = SteeringWheel(law.alpha_max_deg, law.dead_zone_deg)
-        self.notice = QtWidgets.QLabel(self.view)  # a refused gear change, over the view
+        self.notice = QtWidgets.QLabel(self.stage)  # a refused gear change, over the view
         self.notice.setStyleSheet(
             "background: #c0392b; color: white; font-size: 15px; font-weight: bold; "
             "padding: 6px 10px; border-radius: 4px;"
@@ -180,7 +192,7 @@ class MainWindow(QtWidgets.QMainWindow):
         side.addLayout(gear_box)
         side.addWidget(self.turn_button)
         left = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
-        left.addWidget(self.view)
+        left.addWidget(self.stage)
         left.addWidget(self.plots)
         left.setSizes([620, 280])
         central = QtWidgets.QWidget()
@@ -207,7 +219,7 @@ class MainWindow(QtWidgets.QMainWindow):
         before = len(bar.actions())
         self.law_box = self._combo(bar, "law", LAW_NAMES, self.config.law.name, self.switch_law)
         self._law_actions = bar.actions()[before:]
-        self.camera_box = self._combo(bar, "camera", CAMERAS, self.view.camera, self._camera)
+        self.camera_box = self._combo(bar, "camera", CAMERAS, self.camera, self.set_camera)
         self.record_box = QtWidgets.QCheckBox("record")
         self.record_box.setFocusPolicy(QtCore.Qt.FocusPolicy.NoFocus)
         self.record_box.toggled.connect(self.set_recording)
@@ -234,8 +246,28 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # ---- actions ----
     def start(self) -> None:
+        """Run; a timed lap driven by hand first counts down (``countdown_s``, QSettings)."""
+        if self.session.running or self._countdown_end is not None:
+            return
+        if self.race is not None and not self.scripted and self.countdown_s > 0:
+            self._countdown_end = self.clock() + self.countdown_s
+            self._count_down()
+        else:
+            self.session.start()
+
+    def _count_down(self) -> None:
+        """3, 2, 1 in the HUD on the keys' clock, then GO for a second as the loop starts."""
+        if self._countdown_end is None or self.race is None:
+            return
+        left = self._countdown_end - self.clock()
+        if left > 0:
+            self.race.countdown = str(math.ceil(left))
+            return
         if not self.session.running:
             self.session.start()
+        self.race.countdown = "GO" if left > -1.0 else None
+        if left <= -1.0:
+            self._countdown_end = None
 
     def toggle_pause(self) -> None:
         if self.session.paused:
@@ -266,7 +298,7 @@ class MainWindow(QtWidgets.QMainWindow):
         """A message over the top of the view for NOTICE_MS, and in the status bar."""
         self.notice.setText(text)
         self.notice.adjustSize()
-        self.notice.move((self.view.width() - self.notice.width()) // 2, 12)
+        self.notice.move((self.stage.width() - self.notice.width()) // 2, 12)
         self.notice.show()
         self.notice.raise_()
         self._notice_timer.start(NOTICE_MS)
@@ -278,6 +310,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.blind = on
         self.instruments.set_blind(on)
         self.view.set_blind(on)
+        self.driver_view.blind = on
 
     def _pedals(self) -> None:
         self.session.set_driver(
@@ -317,10 +350,29 @@ class MainWindow(QtWidgets.QMainWindow):
         self.keys.set_lock(law.alpha_max_deg)
         self.wheel.set_lock(law.alpha_max_deg, law.dead_zone_deg)
 
-    def _camera(self, mode: str) -> None:
-        self.view.camera = mode
-        if mode == "fixed":
-            self.view.frame_course()
+    def set_camera(self, mode: str) -> None:
+        """chase / heading-up: the driver's view; follow / fixed: the map. The minimap is
+        shown wherever the whole course is not already in view."""
+        self.camera = mode
+        if mode in DRIVER_CAMERAS:
+            self.driver_view.camera = mode
+            self.stage.show_view(self.driver_view)
+        else:
+            self.view.camera = mode
+            self.stage.show_view(self.view)
+            if mode == "fixed":
+                self.view.frame_course()
+        self.hud.minimap = mode != "fixed"
+        if self._n:
+            self._draw(self._buf[: self._n])
+
+    def show_course(self, course: Course) -> None:
+        for view in (self.view, self.driver_view, self.hud):
+            view.show_course(course)
+
+    def mark_cones(self, hit: set[int]) -> None:
+        self.view.mark_cones(hit)
+        self.driver_view.mark_cones(hit)
 
     def set_recording(self, on: bool) -> None:
         if not on:
@@ -453,6 +505,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self.drive_by_keys()
         batch = self.session.read_since(self._seq)
         self._seq = batch.last_seq
+        self._count_down()
         if self.race is not None:
             self.race.feed(batch.rows)
         self._append(batch.rows[-TRAIL_TICKS:])
@@ -469,18 +522,17 @@ class MainWindow(QtWidgets.QMainWindow):
         self._buf[self._n : self._n + n] = rows
         self._n += n
 
+    def show_still(self, at: InitialState) -> None:
+        """The vehicle where it stands before any telemetry (before F5, after a reset)."""
+        row = np.zeros((1, len(COLUMN)))
+        for name, value in (("x_m", at.x_m), ("y_m", at.y_m), ("heading_rad", at.heading_rad)):
+            row[0, COLUMN[name]] = value
+        row[0, COLUMN["vx_m_s"]] = at.speed_m_s
+        self._draw_views(row)
+
     def _draw(self, h: np.ndarray) -> None:
+        self._draw_views(h)
         c, last = COLUMN, h[-1]
-        step = max(1, h.shape[0] // 4000)  # the trail drawn with at most ~4000 points
-        trail = np.concatenate([h[:-1:step], h[-1:]])
-        self.view.update_pose(
-            trail[:, c["x_m"]],
-            trail[:, c["y_m"]],
-            float(last[c["heading_rad"]]),
-            float(last[c["vx_m_s"]]),
-            float(last[c["curvature_req_1_m"]]),
-            float(last[c["curvature_actual_1_m"]]),
-        )
         self.instruments.show_row(last)
         if self.scripted:
             self.wheel.display(float(last[c["steering_angle_deg"]]))
@@ -492,6 +544,35 @@ class MainWindow(QtWidgets.QMainWindow):
         self.plots.plot_window(
             recent[:, c["t_s"]], {n: recent[:, c[n]] for n, _ in ScrollingPlots.SIGNALS}
         )
+
+    def _draw_views(self, h: np.ndarray) -> None:
+        c, last = COLUMN, h[-1]
+        step = max(1, h.shape[0] // 4000)  # the trail drawn with at most ~4000 points
+        trail = np.concatenate([h[:-1:step], h[-1:]])
+        x, y, heading = (float(last[c[n]]) for n in ("x_m", "y_m", "heading_rad"))
+        vx, k_req, k_act = (
+            float(last[c[n]]) for n in ("vx_m_s", "curvature_req_1_m", "curvature_actual_1_m")
+        )
+        if self.camera in DRIVER_CAMERAS:
+            r = self.vehicle.running_gear.drive_wheel_radius_m
+            self.driver_view.set_pose(
+                x,
+                y,
+                heading,
+                float(last[c["t_s"]]),
+                vx=vx,
+                k_req=k_req,
+                k_act=k_act,
+                track_speed_m_s=(
+                    r * float(last[c["drive_wheel_left_rad_s"]]),
+                    r * float(last[c["drive_wheel_right_rad_s"]]),
+                ),
+                trail=trail[:, [c["x_m"], c["y_m"]]],
+            )
+        else:
+            self.view.update_pose(trail[:, c["x_m"]], trail[:, c["y_m"]], heading, vx, k_req, k_act)
+        self.hud.pose = (x, y, heading)
+        self.hud.update()
 
     def _status(self) -> None:
         s = self.session
@@ -528,13 +609,14 @@ class MainWindow(QtWidgets.QMainWindow):
             self.restoreGeometry(geometry)
         else:
             self.resize(1400, 900)
-        camera = str(self.settings.value("camera", self.view.camera))
+        camera = str(self.settings.value("camera", self.camera))
         if camera in CAMERAS:
             self.camera_box.setCurrentText(camera)
+        self.set_camera(self.camera_box.currentText())
 
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
         self.settings.setValue("geometry", self.saveGeometry())
-        self.settings.setValue("camera", self.view.camera)
+        self.settings.setValue("camera", self.camera)
         self.settings.setValue("law", self.law_box.currentText())
         self.settings.setValue("steer_rate_deg_s", self.keys.steer_rate_deg_s)
         self.settings.setValue("centre_rate_deg_s", self.keys.centre_rate_deg_s)

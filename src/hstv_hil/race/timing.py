@@ -10,7 +10,8 @@ Rules (docs/races.md):
   DNF (did not finish).
 - A cone is hit when it touches the vehicle's outline (length x width over the tracks,
   inflated by the cone's radius); each cone counts once a lap.
-- Off the course: any corner of the outline beyond a lane edge; the time is summed.
+- Off the course: any corner of the outline beyond a lane edge; the time is summed, and an
+  ``off-course`` event marks each time the hull leaves the lane during a lap.
 - penalty = cones x cone_s + gates missed x gate_missed_s + time off x off_course_s_per_s.
 """
 
@@ -63,16 +64,18 @@ class LapResult:
 
 @dataclass(frozen=True)
 class TimingEvent:
-    kind: str  # lap-start, split, gate-missed, cone, lap, dnf
+    kind: str  # lap-start, split, gate-missed, cone, off-course, lap, dnf
     t_s: float
     text: str
     lap: LapResult | None = None
+    gate: str = ""  # the gate's name (split, gate-missed)
 
 
 @dataclass
 class _Lap:
     number: int
     start_s: float
+    start_m: float = 0.0  # where along the lane (unwrapped) it started
     splits: list[float] = field(default_factory=list)
     missed: list[str] = field(default_factory=list)
     cones: set[int] = field(default_factory=set)
@@ -92,6 +95,7 @@ class LapTimer:
         self._prev: tuple[float, float] | None = None  # t, lateral offset
         self._lap: _Lap | None = None
         self._laps_started = 0
+        self.off_course_now = False  # the hull beyond a lane edge at the last tick
         # where each gate is next reached (unwrapped distance)
         self._next_at = [g.at_m for g in course.gates]
 
@@ -101,6 +105,31 @@ class LapTimer:
 
     def lap_time(self, t_s: float) -> float:
         return t_s - self._lap.start_s if self._lap is not None else 0.0
+
+    @property
+    def lap_distance_m(self) -> float:
+        """How far along the lane the running lap has come (0 with none running)."""
+        return self._progress - self._lap.start_m if self._lap is not None else 0.0
+
+    @property
+    def missed_this_lap(self) -> tuple[str, ...]:
+        return tuple(self._lap.missed) if self._lap is not None else ()
+
+    @property
+    def off_course_s_this_lap(self) -> float:
+        return self._lap.off_s if self._lap is not None else 0.0
+
+    @property
+    def penalty_s_this_lap(self) -> float:
+        return self._penalty(self._lap) if self._lap is not None else 0.0
+
+    def _penalty(self, lap: _Lap) -> float:
+        pen = self.course.config.penalties
+        return (
+            len(lap.cones) * pen.cone_s
+            + len(lap.missed) * pen.gate_missed_s
+            + lap.off_s * pen.off_course_s_per_s
+        )
 
     @property
     def cones_this_lap(self) -> set[int]:
@@ -124,10 +153,16 @@ class LapTimer:
         if self._prev is not None and progress > self._progress:
             events += self._gates(self._progress, progress, self._prev, (t_s, lateral))
         lap = self._lap
-        if lap is not None:
+        if lap is None:
+            self.off_course_now = False
+        else:
             dt = t_s - self._prev[0] if self._prev is not None else 0.0
-            if self._off_course(index, lateral, heading_rad):
+            off = self._off_course(index, lateral, heading_rad)
+            if off:
                 lap.off_s += dt
+                if not self.off_course_now:
+                    events.append(TimingEvent("off-course", t_s, "off the course"))
+            self.off_course_now = off
             events += self._cones(lap, t_s, x_m, y_m, heading_rad)
             lap.rows.append((t_s, x_m, y_m, lateral, steering_deg, lateral_accel_m_s2, speed_m_s))
             if t_s - lap.start_s > course.config.time_limit_s:
@@ -175,15 +210,16 @@ class LapTimer:
                 ended = True
             if gate.kind in ("start", "start-finish") and self._lap is None:
                 self._laps_started += 1
-                self._lap = _Lap(self._laps_started, t)
+                self._lap = _Lap(self._laps_started, t, at)
                 if not passed and not ended:
                     self._lap.missed.append(gate.name)
                 events.append(TimingEvent("lap-start", t, f"lap {self._laps_started}"))
             elif gate.kind == "split" and lap is not None:
                 lap.splits.append(t - lap.start_s)
-                events.append(TimingEvent("split", t, f"{gate.name}: {t - lap.start_s:.2f} s"))
+                text = f"{gate.name}: {t - lap.start_s:.2f} s"
+                events.append(TimingEvent("split", t, text, gate=gate.name))
             if not passed and (lap is not None or self._lap is not None):
-                events.append(TimingEvent("gate-missed", t, f"missed {gate.name}"))
+                events.append(TimingEvent("gate-missed", t, f"missed {gate.name}", gate=gate.name))
         return events
 
     def _off_course(self, index: int, lateral: float, heading_rad: float) -> bool:
@@ -210,13 +246,8 @@ class LapTimer:
         ]
 
     def _close(self, lap: _Lap, t_end: float, finished: bool) -> LapResult:
-        pen = self.course.config.penalties
         rows = np.array(lap.rows, dtype=float).reshape(-1, 7)
-        penalty = (
-            len(lap.cones) * pen.cone_s
-            + len(lap.missed) * pen.gate_missed_s
-            + lap.off_s * pen.off_course_s_per_s
-        )
+        penalty = self._penalty(lap)
         result = LapResult(
             lap=lap.number,
             finished=finished,

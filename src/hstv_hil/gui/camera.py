@@ -1,0 +1,126 @@
+"""The driver's cameras, as numbers (no Qt): world points (x, y, z; z up) to pixels.
+
+``ChaseCamera`` looks from behind and above the vehicle in perspective; ``HeadingUpCamera``
+looks straight down with the vehicle pointing up the screen, placed low so that the room is
+in front. Both follow the vehicle every frame (no re-centring jumps); the chase camera's
+heading lags the vehicle's by a first-order time constant so that a turn swings the view
+instead of snapping it, and a pivot does not spin the picture.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+def _lagged(yaw: float | None, heading: float, dt_s: float, lag_s: float) -> float:
+    if yaw is None or lag_s <= 0:
+        return heading
+    step = math.remainder(heading - yaw, 2 * math.pi)
+    return yaw + step * (1.0 - math.exp(-max(dt_s, 0.0) / lag_s))
+
+
+@dataclass
+class ChaseCamera:
+    back_m: float = 16.0  # behind the vehicle's centre
+    height_m: float = 6.0  # above the ground
+    pitch_deg: float = 13.0  # down from the horizontal
+    fov_deg: float = 62.0  # horizontal field of view
+    lag_s: float = 0.35
+    near_m: float = 1.0
+    x: float = 0.0  # the camera's position and heading, as last followed
+    y: float = 0.0
+    yaw: float | None = None
+    perspective = True
+
+    def follow(self, x: float, y: float, heading: float, dt_s: float) -> None:
+        self.yaw = _lagged(self.yaw, heading, dt_s, self.lag_s)
+        self.x = x - self.back_m * math.cos(self.yaw)
+        self.y = y - self.back_m * math.sin(self.yaw)
+
+    def _axes(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        yaw = self.yaw or 0.0
+        th = math.radians(self.pitch_deg)
+        c, s = math.cos(yaw), math.sin(yaw)
+        forward = np.array([c * math.cos(th), s * math.cos(th), -math.sin(th)])
+        right = np.array([s, -c, 0.0])
+        up = np.array([c * math.sin(th), s * math.sin(th), math.cos(th)])
+        return forward, right, up
+
+    def position(self) -> FloatArray:
+        return np.array([self.x, self.y, self.height_m])
+
+    def focal_px(self, width_px: float) -> float:
+        return 0.5 * width_px / math.tan(math.radians(self.fov_deg) / 2)
+
+    def project(
+        self, points: FloatArray, width_px: float, height_px: float
+    ) -> tuple[FloatArray, BoolArray]:
+        """Pixels (n, 2) of (n, 3) world points, and which lie in front of the near plane."""
+        forward, right, up = self._axes()
+        rel = points - self.position()
+        depth = rel @ forward
+        ok = depth > self.near_m
+        d = np.where(ok, depth, 1.0)
+        f = self.focal_px(width_px)
+        px = np.column_stack(
+            [0.5 * width_px + f * (rel @ right) / d, 0.5 * height_px - f * (rel @ up) / d]
+        )
+        return px, ok
+
+    def horizon_px(self, width_px: float, height_px: float) -> float:
+        """Where the ground meets the sky on the screen."""
+        return 0.5 * height_px - self.focal_px(width_px) * math.tan(math.radians(self.pitch_deg))
+
+    def faces_camera(self, normal: FloatArray, centre: FloatArray) -> bool:
+        return float(normal @ (self.position() - centre)) > 0.0
+
+    def distance_m(self, points: FloatArray) -> FloatArray:
+        """How far each point is from the camera (drawing order: the farthest first)."""
+        return np.hypot(points[:, 0] - self.x, points[:, 1] - self.y)
+
+
+@dataclass
+class HeadingUpCamera:
+    """Straight down, the vehicle pointing up, at ``ahead_fraction`` of the height from the
+    bottom: the look-ahead room is in front of it."""
+
+    metres_per_height: float = 60.0  # the screen's height in metres
+    ahead_fraction: float = 0.3
+    lag_s: float = 0.08  # just enough to take the tick-to-tick jitter out
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float | None = None
+    perspective = False
+
+    def follow(self, x: float, y: float, heading: float, dt_s: float) -> None:
+        self.yaw = _lagged(self.yaw, heading, dt_s, self.lag_s)
+        self.x, self.y = x, y
+
+    def project(
+        self, points: FloatArray, width_px: float, height_px: float
+    ) -> tuple[FloatArray, BoolArray]:
+        yaw = self.yaw or 0.0
+        scale = height_px / self.metres_per_height
+        dx, dy = points[:, 0] - self.x, points[:, 1] - self.y
+        along = dx * math.cos(yaw) + dy * math.sin(yaw)
+        left = -dx * math.sin(yaw) + dy * math.cos(yaw)
+        px = np.column_stack(
+            [0.5 * width_px - scale * left, (1.0 - self.ahead_fraction) * height_px - scale * along]
+        )
+        return px, np.ones(points.shape[0], dtype=bool)
+
+    def faces_camera(self, normal: FloatArray, centre: FloatArray) -> bool:
+        return float(normal[2]) > 0.5  # from straight above only the tops show
+
+    def distance_m(self, points: FloatArray) -> FloatArray:
+        return -points[:, 2]  # the lowest first, so the tops are drawn over the rest
+
+
+Camera = ChaseCamera | HeadingUpCamera

@@ -1,0 +1,249 @@
+"""The heads-up display over the view: lap, lap time, deltas to the best and the last lap,
+split deltas, every penalty as it happens and the lap's totals, a track-limits warning while
+the hull is outside the lane, the start countdown, and a minimap of the course.
+
+``HudState`` is what is shown (set by the race director, no Qt); ``Hud`` paints it over
+whichever view is in front, without taking the mouse.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from hstv_hil.gui.driver_view import qpath
+from hstv_hil.scenarios.course import Course
+
+NOTICE_S = 4.0  # a penalty stays in the HUD this long (simulated time)
+MINIMAP_PX = 170
+_GOOD, _BAD, _INK = QtGui.QColor("#27ae60"), QtGui.QColor("#e74c3c"), QtGui.QColor("white")
+
+
+def signed(value: float, digits: int = 2) -> str:
+    """+1.23 / -0.40 / 0.00: never "-0.00"."""
+    rounded = round(value, digits)
+    return f"{rounded:+.{digits}f}" if rounded != 0 else f"{0:.{digits}f}"
+
+
+def lap_clock(seconds: float) -> str:
+    """1:02.34 (minutes only from one minute on)."""
+    minutes, rest = divmod(max(seconds, 0.0), 60.0)
+    return f"{int(minutes)}:{rest:05.2f}" if minutes else f"{rest:.2f}"
+
+
+@dataclass(frozen=True)
+class Notice:
+    t_s: float  # simulated time it happened
+    kind: str  # cone, gate-missed, off-course, split, lap
+    text: str
+
+
+@dataclass
+class HudState:
+    lap: str = ""
+    lap_time_s: float | None = None  # None: no lap running
+    delta_best_s: float | None = None  # the running lap against the best / last lap here
+    delta_last_s: float | None = None
+    splits: list[str] = field(default_factory=list)
+    cones: int = 0
+    gates_missed: int = 0
+    off_course_s: float = 0.0
+    penalty_s: float = 0.0
+    off_course_now: bool = False
+    countdown: str | None = None
+    notices: list[Notice] = field(default_factory=list)
+    t_s: float = 0.0
+
+    def recent(self) -> list[Notice]:
+        return [n for n in self.notices if self.t_s - n.t_s < NOTICE_S][-5:]
+
+    def texts(self) -> list[str]:
+        """Every line the HUD paints, in order (what a test reads)."""
+        out = [self.lap] if self.lap else []
+        if self.lap_time_s is not None:
+            out.append(lap_clock(self.lap_time_s))
+        for name, delta in (("best", self.delta_best_s), ("last", self.delta_last_s)):
+            if delta is not None:
+                out.append(f"{signed(delta)} to {name}")
+        out += self.splits
+        if self.lap_time_s is not None:
+            out += [
+                f"cones {self.cones}",
+                f"gates missed {self.gates_missed}",
+                f"off course {self.off_course_s:.1f} s",
+                f"penalty +{self.penalty_s:.1f} s",
+            ]
+        out += [n.text for n in self.recent()]
+        if self.off_course_now:
+            out.append("TRACK LIMITS")
+        if self.countdown:
+            out.append(self.countdown)
+        return out
+
+
+class Hud(QtWidgets.QWidget):
+    def __init__(self, parent: QtWidgets.QWidget) -> None:
+        super().__init__(parent)
+        self.setAttribute(QtCore.Qt.WidgetAttribute.WA_TransparentForMouseEvents)
+        self.setAttribute(QtCore.Qt.WidgetAttribute.WA_NoSystemBackground)
+        self.state = HudState()
+        self.minimap = True
+        self._course: Course | None = None
+        self._map_path: QtGui.QPainterPath | None = None
+        self._map_fit: tuple[float, float, float] = (0.0, 0.0, 1.0)  # x0, y0, px per m
+        self.pose = (0.0, 0.0, 0.0)
+
+    def show_course(self, course: Course) -> None:
+        self._course = course
+        xy = course.xy
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        scale = (MINIMAP_PX - 16) / max(float((hi - lo).max()), 1.0)
+        self._map_fit = (float(lo[0]), float(lo[1]), scale)
+        px = self._to_map(xy)
+        self._map_path = qpath(px)
+        self.update()
+
+    def _to_map(self, xy: np.ndarray) -> np.ndarray:
+        x0, y0, scale = self._map_fit
+        return np.column_stack(
+            [8 + (xy[:, 0] - x0) * scale, MINIMAP_PX - 8 - (xy[:, 1] - y0) * scale]
+        )
+
+    def set_state(self, state: HudState) -> None:
+        self.state = state
+        self.update()
+
+    def paintEvent(self, event: QtGui.QPaintEvent) -> None:
+        p = QtGui.QPainter(self)
+        p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing)
+        s = self.state
+        self._timing(p, s)
+        self._penalties(p, s)
+        if self.minimap and self._map_path is not None:
+            self._paint_minimap(p)
+        if s.off_course_now:
+            self._banner(p, "TRACK LIMITS", _BAD, self.height() - 90, 20)
+        if s.countdown:
+            self._banner(p, s.countdown, QtGui.QColor(20, 20, 20, 170), self.height() // 2 - 60, 64)
+        p.end()
+
+    def _box(self, p: QtGui.QPainter, rect: QtCore.QRectF) -> None:
+        p.setPen(QtCore.Qt.PenStyle.NoPen)
+        p.setBrush(QtGui.QColor(20, 24, 28, 165))
+        p.drawRoundedRect(rect, 6, 6)
+
+    def _text(
+        self,
+        p: QtGui.QPainter,
+        x: float,
+        y: float,
+        text: str,
+        size: int,
+        colour: QtGui.QColor = _INK,
+    ) -> None:
+        font = p.font()
+        font.setPixelSize(size)
+        font.setBold(True)
+        p.setFont(font)
+        p.setPen(colour)
+        p.drawText(QtCore.QPointF(x, y), text)
+
+    def _timing(self, p: QtGui.QPainter, s: HudState) -> None:
+        if not s.lap and s.lap_time_s is None:
+            return
+        lines = 2 + (s.delta_best_s is not None) + (s.delta_last_s is not None) + len(s.splits[-3:])
+        self._box(p, QtCore.QRectF(10, 10, 250, 18 + 24 * lines))
+        y = 34.0
+        self._text(p, 22, y, s.lap, 15)
+        y += 30
+        self._text(p, 22, y, lap_clock(s.lap_time_s) if s.lap_time_s is not None else "-", 28)
+        for name, delta in (("best", s.delta_best_s), ("last", s.delta_last_s)):
+            if delta is not None:
+                y += 24
+                colour = _GOOD if round(delta, 2) <= 0 else _BAD
+                self._text(p, 22, y, f"{signed(delta)} to {name}", 16, colour)
+        for line in s.splits[-3:]:
+            y += 22
+            self._text(p, 22, y, line, 13)
+
+    def _penalties(self, p: QtGui.QPainter, s: HudState) -> None:
+        right = self.width() - (MINIMAP_PX + 20 if self.minimap and self._map_path else 10)
+        if s.lap_time_s is not None:
+            self._box(p, QtCore.QRectF(right - 210, 10, 210, 108))
+            rows = (
+                (f"cones {s.cones}", s.cones),
+                (f"gates missed {s.gates_missed}", s.gates_missed),
+                (f"off course {s.off_course_s:.1f} s", s.off_course_s > 0),
+                (f"penalty +{s.penalty_s:.1f} s", s.penalty_s > 0),
+            )
+            for i, (text, bad) in enumerate(rows):
+                self._text(p, right - 198, 32 + 24 * i, text, 14, _BAD if bad else _INK)
+        y = 150.0
+        for notice in reversed(s.recent()):  # the newest on top, under the totals
+            width = 14 + 9 * len(notice.text)
+            colour = (
+                QtGui.QColor(192, 57, 43, 215)
+                if notice.kind in ("cone", "gate-missed", "off-course")
+                else QtGui.QColor(39, 120, 70, 215)
+            )
+            p.setPen(QtCore.Qt.PenStyle.NoPen)
+            p.setBrush(colour)
+            p.drawRoundedRect(QtCore.QRectF(right - width, y - 20, width, 28), 5, 5)
+            self._text(p, right - width + 8, y, notice.text, 15)
+            y += 34
+
+    def _banner(
+        self, p: QtGui.QPainter, text: str, colour: QtGui.QColor, y: int, size: int
+    ) -> None:
+        font = p.font()
+        font.setPixelSize(size)
+        font.setBold(True)
+        width = QtGui.QFontMetrics(font).horizontalAdvance(text) + 40
+        rect = QtCore.QRectF((self.width() - width) / 2, y, width, size * 1.6)
+        p.setPen(QtCore.Qt.PenStyle.NoPen)
+        p.setBrush(colour)
+        p.drawRoundedRect(rect, 8, 8)
+        p.setFont(font)
+        p.setPen(_INK)
+        p.drawText(rect, QtCore.Qt.AlignmentFlag.AlignCenter, text)
+
+    def _paint_minimap(self, p: QtGui.QPainter) -> None:
+        assert self._map_path is not None
+        p.save()
+        p.translate(self.width() - MINIMAP_PX - 10, 10)
+        self._box(p, QtCore.QRectF(0, 0, MINIMAP_PX, MINIMAP_PX))
+        p.setBrush(QtCore.Qt.BrushStyle.NoBrush)
+        p.setPen(QtGui.QPen(QtGui.QColor("#d9d2c0"), 4))
+        p.drawPath(self._map_path)
+        x, y, heading = self.pose
+        ((mx, my),) = self._to_map(np.array([[x, y]]))
+        p.setPen(QtGui.QPen(QtGui.QColor("#e74c3c"), 2))
+        p.setBrush(QtGui.QColor("#e74c3c"))
+        p.drawEllipse(QtCore.QPointF(mx, my), 4.5, 4.5)
+        p.drawLine(
+            QtCore.QPointF(mx, my),
+            QtCore.QPointF(mx + 11 * np.cos(heading), my - 11 * np.sin(heading)),
+        )
+        p.restore()
+
+
+class Stage(QtWidgets.QWidget):
+    """The views one above the other (one in front), the HUD over whichever it is."""
+
+    def __init__(self, *views: QtWidgets.QWidget) -> None:
+        super().__init__()
+        self.layers = QtWidgets.QStackedLayout(self)
+        for view in views:
+            self.layers.addWidget(view)
+        self.hud = Hud(self)
+
+    def show_view(self, view: QtWidgets.QWidget) -> None:
+        self.layers.setCurrentWidget(view)
+        self.hud.raise_()
+
+    def resizeEvent(self, event: QtGui.QResizeEvent) -> None:
+        super().resizeEvent(event)
+        self.hud.setGeometry(self.rect())
+        self.hud.raise_()
