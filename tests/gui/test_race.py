@@ -52,6 +52,7 @@ def campaign_window_for(
     course = load_course(str(course_file))
     config, cal = load_controller("paper")
     settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
+    settings.setValue("countdown_s", 0)  # F5 starts at once (the countdown: test_hud.py)
     w = MainWindow(
         vehicle,
         config,

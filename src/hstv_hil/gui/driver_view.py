@@ -13,6 +13,7 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hstv_hil.gui.camera import Camera, ChaseCamera, FloatArray, HeadingUpCamera
+from hstv_hil.gui.text import plain
 from hstv_hil.gui.view import PREVIEW_S, arc
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.race.plots import GATE_COLOURS
@@ -20,6 +21,7 @@ from hstv_hil.scenarios.course import Course
 
 DRIVER_CAMERAS = ("chase", "heading-up")
 GRID_M = 5.0  # ground grid spacing
+GRID_REACH_M = 100.0  # the chase view's grid fades out into the haze by this distance
 CONE_HEIGHT_M, CONE_BASE_M = 0.75, 0.2  # a cone's height and base half-width
 CONE_FALL_S = 0.35  # a hit cone takes this long to fall
 TREAD_PITCH_M = 0.7  # spacing of the marks on a track's top run
@@ -39,6 +41,18 @@ _FACES = (
     ((0, 2, 3, 1), (0, 0, -1)),
 )
 _LIGHT = np.array([0.35, 0.25, 0.9]) / np.linalg.norm([0.35, 0.25, 0.9])
+
+
+def cone_tip(base: FloatArray, since_hit_s: float | None, away_rad: float) -> FloatArray:
+    """A cone's tip: straight up while it stands; once hit, falling over in the direction
+    away from the vehicle, flat on the ground after CONE_FALL_S."""
+    a = (
+        0.0
+        if since_hit_s is None
+        else 0.5 * math.pi * min(1.0, max(0.0, since_hit_s / CONE_FALL_S))
+    )
+    c, s = math.cos(away_rad), math.sin(away_rad)
+    return base + CONE_HEIGHT_M * np.array([math.sin(a) * c, math.sin(a) * s, math.cos(a)])
 
 
 def _box(length: float, width: float, z0: float, z1: float, dy: float = 0.0) -> FloatArray:
@@ -161,8 +175,11 @@ class DriverView(QtWidgets.QWidget):
 
     # ---- painting ----
     def _project(self, pts: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """Pixels, and which to draw: in front of the camera and not far off the screen (a
+        point just past the near plane lands at 1e6 px; clipped, it would bend its lines)."""
         px, ok = self.cam.project(pts, self.width(), self.height())
-        return np.clip(px, -1e5, 1e5), ok
+        ok &= (np.abs(px) < 2e4).all(axis=1)
+        return np.where(ok[:, None], px, 0.0), ok
 
     def _ground(self, xy: FloatArray, z: float = 0.0) -> tuple[FloatArray, np.ndarray]:
         return self._project(np.column_stack([xy, np.full(xy.shape[0], z)]))
@@ -184,7 +201,7 @@ class DriverView(QtWidgets.QWidget):
         w, h = self.width(), self.height()
         cam = self.cam
         if isinstance(cam, ChaseCamera):
-            horizon = cam.horizon_px(w, h)
+            horizon = round(cam.horizon_px(w, h))  # a whole pixel: no seam
             sky = QtGui.QLinearGradient(0, 0, 0, horizon)
             sky.setColorAt(0, _SKY)
             sky.setColorAt(1, _HAZE)
@@ -196,6 +213,8 @@ class DriverView(QtWidgets.QWidget):
         else:
             p.fillRect(self.rect(), _GROUND)
         self._paint_grid(p)
+        if isinstance(cam, ChaseCamera):
+            self._paint_haze(p, cam)
         self._paint_lane(p)
         self._paint_paths(p)
         self._paint_gates(p)
@@ -207,7 +226,7 @@ class DriverView(QtWidgets.QWidget):
     def _paint_grid(self, p: QtGui.QPainter) -> None:
         """Lines every GRID_M metres fixed to the ground: they stream past at the speed."""
         x, y, _ = self.pose
-        r = self._radius_m if isinstance(self.cam, HeadingUpCamera) else 120.0
+        r = self._radius_m if isinstance(self.cam, HeadingUpCamera) else GRID_REACH_M + 20.0
         lo_x, lo_y = GRID_M * math.floor((x - r) / GRID_M), GRID_M * math.floor((y - r) / GRID_M)
         ticks_x = np.arange(lo_x, x + r + GRID_M, GRID_M)
         ticks_y = np.arange(lo_y, y + r + GRID_M, GRID_M)
@@ -226,6 +245,24 @@ class DriverView(QtWidgets.QWidget):
         path = qpath(px, connect)
         p.setPen(QtGui.QPen(_GRID, 1))
         p.drawPath(path)
+
+    def _paint_haze(self, p: QtGui.QPainter, cam: ChaseCamera) -> None:
+        """The ground fading into haze with distance: the grid's end (GRID_REACH_M) unseen."""
+        w, h = self.width(), self.height()
+        horizon = cam.horizon_px(w, h)
+        yaw = cam.yaw or 0.0
+        ahead = [
+            [cam.x + d * math.cos(yaw), cam.y + d * math.sin(yaw), 0.0]
+            for d in (GRID_REACH_M, 0.5 * GRID_REACH_M)
+        ]
+        (_, far_y), (_, mid_y) = self._project(np.array(ahead))[0]
+        haze = QtGui.QLinearGradient(0, horizon, 0, mid_y)
+        clear = QtGui.QColor(_HAZE)
+        clear.setAlpha(0)
+        haze.setColorAt(0, _HAZE)
+        haze.setColorAt(max(0.05, (far_y - horizon) / max(mid_y - horizon, 1.0)), _HAZE)
+        haze.setColorAt(1, clear)
+        p.fillRect(QtCore.QRectF(0, horizon, w, mid_y - horizon), haze)
 
     def _paint_lane(self, p: QtGui.QPainter) -> None:
         if self._lane is None:
@@ -302,11 +339,9 @@ class DriverView(QtWidgets.QWidget):
         up = np.tile([0.0, 0.0, CONE_HEIGHT_M], (near.size, 1))
         fallen = np.array([i in self.fallen for i in near], dtype=bool)
         for k in np.flatnonzero(fallen):
-            t_hit, direction = self.fallen[int(near[k])]
-            a = 0.5 * math.pi * min(1.0, max(0.0, (t - t_hit) / CONE_FALL_S))
-            d = np.array([math.cos(direction), math.sin(direction)])
-            up[k] = CONE_HEIGHT_M * np.array([math.sin(a) * d[0], math.sin(a) * d[1], math.cos(a)])
-            side[k] = [-d[1], d[0], 0.0]
+            t_hit, away = self.fallen[int(near[k])]
+            up[k] = cone_tip(base[k], t - t_hit, away) - base[k]
+            side[k] = [-math.sin(away), math.cos(away), 0.0]
         outline = np.stack(
             [
                 base - CONE_BASE_M * side,
@@ -387,7 +422,7 @@ class DriverView(QtWidgets.QWidget):
 
     def _paint_track_speeds(self, p: QtGui.QPainter) -> None:
         left, right = (3.6 * v for v in self.track_speed_m_s)
-        text = f"track L {left:5.1f} km/h     R {right:5.1f} km/h"
+        text = f"track L {plain(left, 1, 5)} km/h     R {plain(right, 1, 5)} km/h"
         p.setPen(QtGui.QColor("#1d2024"))
         font = p.font()
         font.setPointSize(10)

@@ -14,23 +14,12 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hstv_hil.gui.driver_view import qpath
+from hstv_hil.gui.text import lap_clock, signed
 from hstv_hil.scenarios.course import Course
 
 NOTICE_S = 4.0  # a penalty stays in the HUD this long (simulated time)
 MINIMAP_PX = 170
 _GOOD, _BAD, _INK = QtGui.QColor("#27ae60"), QtGui.QColor("#e74c3c"), QtGui.QColor("white")
-
-
-def signed(value: float, digits: int = 2) -> str:
-    """+1.23 / -0.40 / 0.00: never "-0.00"."""
-    rounded = round(value, digits)
-    return f"{rounded:+.{digits}f}" if rounded != 0 else f"{0:.{digits}f}"
-
-
-def lap_clock(seconds: float) -> str:
-    """1:02.34 (minutes only from one minute on)."""
-    minutes, rest = divmod(max(seconds, 0.0), 60.0)
-    return f"{int(minutes)}:{rest:05.2f}" if minutes else f"{rest:.2f}"
 
 
 @dataclass(frozen=True)
@@ -59,23 +48,32 @@ class HudState:
     def recent(self) -> list[Notice]:
         return [n for n in self.notices if self.t_s - n.t_s < NOTICE_S][-5:]
 
+    def deltas(self) -> list[tuple[str, bool]]:
+        """The running lap against the best and the last: (text, ahead or level)."""
+        return [
+            (f"{signed(delta)} to {name}", round(delta, 2) <= 0)
+            for name, delta in (("best", self.delta_best_s), ("last", self.delta_last_s))
+            if delta is not None
+        ]
+
+    def penalty_rows(self) -> list[tuple[str, bool]]:
+        """This lap's penalties by kind and in all: (text, any incurred)."""
+        if self.lap_time_s is None:
+            return []
+        return [
+            (f"cones {self.cones}", self.cones > 0),
+            (f"gates missed {self.gates_missed}", self.gates_missed > 0),
+            (f"off course {self.off_course_s:.1f} s", self.off_course_s > 0),
+            (f"penalty +{self.penalty_s:.1f} s", self.penalty_s > 0),
+        ]
+
     def texts(self) -> list[str]:
         """Every line the HUD paints, in order (what a test reads)."""
         out = [self.lap] if self.lap else []
         if self.lap_time_s is not None:
             out.append(lap_clock(self.lap_time_s))
-        for name, delta in (("best", self.delta_best_s), ("last", self.delta_last_s)):
-            if delta is not None:
-                out.append(f"{signed(delta)} to {name}")
-        out += self.splits
-        if self.lap_time_s is not None:
-            out += [
-                f"cones {self.cones}",
-                f"gates missed {self.gates_missed}",
-                f"off course {self.off_course_s:.1f} s",
-                f"penalty +{self.penalty_s:.1f} s",
-            ]
-        out += [n.text for n in self.recent()]
+        out += [text for text, _ in self.deltas()] + self.splits[-3:]
+        out += [text for text, _ in self.penalty_rows()] + [n.text for n in self.recent()]
         if self.off_course_now:
             out.append("TRACK LIMITS")
         if self.countdown:
@@ -153,43 +151,33 @@ class Hud(QtWidgets.QWidget):
     def _timing(self, p: QtGui.QPainter, s: HudState) -> None:
         if not s.lap and s.lap_time_s is None:
             return
-        lines = 2 + (s.delta_best_s is not None) + (s.delta_last_s is not None) + len(s.splits[-3:])
-        self._box(p, QtCore.QRectF(10, 10, 250, 18 + 24 * lines))
-        y = 34.0
-        self._text(p, 22, y, s.lap, 15)
-        y += 30
+        deltas, splits = s.deltas(), s.splits[-3:]
+        self._box(p, QtCore.QRectF(10, 10, 250, 66 + 24 * len(deltas) + 22 * len(splits)))
+        self._text(p, 22, 34, s.lap, 15)
+        y = 64.0
         self._text(p, 22, y, lap_clock(s.lap_time_s) if s.lap_time_s is not None else "-", 28)
-        for name, delta in (("best", s.delta_best_s), ("last", s.delta_last_s)):
-            if delta is not None:
-                y += 24
-                colour = _GOOD if round(delta, 2) <= 0 else _BAD
-                self._text(p, 22, y, f"{signed(delta)} to {name}", 16, colour)
-        for line in s.splits[-3:]:
+        for text, ahead in deltas:
+            y += 24
+            self._text(p, 22, y, text, 16, _GOOD if ahead else _BAD)
+        for line in splits:
             y += 22
             self._text(p, 22, y, line, 13)
 
     def _penalties(self, p: QtGui.QPainter, s: HudState) -> None:
         right = self.width() - (MINIMAP_PX + 20 if self.minimap and self._map_path else 10)
-        if s.lap_time_s is not None:
-            self._box(p, QtCore.QRectF(right - 210, 10, 210, 108))
-            rows = (
-                (f"cones {s.cones}", s.cones),
-                (f"gates missed {s.gates_missed}", s.gates_missed),
-                (f"off course {s.off_course_s:.1f} s", s.off_course_s > 0),
-                (f"penalty +{s.penalty_s:.1f} s", s.penalty_s > 0),
-            )
-            for i, (text, bad) in enumerate(rows):
-                self._text(p, right - 198, 32 + 24 * i, text, 14, _BAD if bad else _INK)
+        rows = s.penalty_rows()
+        if rows:
+            self._box(p, QtCore.QRectF(right - 210, 10, 210, 12 + 24 * len(rows)))
+        for i, (text, incurred) in enumerate(rows):
+            self._text(p, right - 198, 32 + 24 * i, text, 14, _BAD if incurred else _INK)
         y = 150.0
         for notice in reversed(s.recent()):  # the newest on top, under the totals
             width = 14 + 9 * len(notice.text)
-            colour = (
-                QtGui.QColor(192, 57, 43, 215)
-                if notice.kind in ("cone", "gate-missed", "off-course")
-                else QtGui.QColor(39, 120, 70, 215)
-            )
+            penalty = notice.kind in ("cone", "gate-missed", "off-course")
             p.setPen(QtCore.Qt.PenStyle.NoPen)
-            p.setBrush(colour)
+            p.setBrush(
+                QtGui.QColor(192, 57, 43, 215) if penalty else QtGui.QColor(39, 120, 70, 215)
+            )
             p.drawRoundedRect(QtCore.QRectF(right - width, y - 20, width, 28), 5, 5)
             self._text(p, right - width + 8, y, notice.text, 15)
             y += 34

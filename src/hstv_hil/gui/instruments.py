@@ -9,6 +9,7 @@ import numpy.typing as npt
 import pyqtgraph as pg
 from PySide6 import QtWidgets
 
+from hstv_hil.gui.text import plain, signed
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.signals import CommandOrigin, Fault, Mode
 from hstv_hil.verify.plots import MODE_COLOURS  # one colour per mode, in plots and window
@@ -56,10 +57,9 @@ class Instruments(QtWidgets.QFrame):
 
     def show_row(self, row: npt.NDArray[np.float64]) -> None:
         c, v = COLUMN, self.values
-        v["speed"].setText(
-            f"{row[c['speed_m_s']] * 3.6 * np.sign(row[c['vx_m_s']] or 1):5.1f} km/h"
-        )
-        v["rpm"].setText(f"{row[c['engine_rad_s']] * 60 / (2 * np.pi):5.0f} rpm")
+        speed_kmh = row[c["speed_m_s"]] * 3.6 * np.sign(row[c["vx_m_s"]] or 1)
+        v["speed"].setText(f"{plain(speed_kmh, 1, 5)} km/h")
+        v["rpm"].setText(f"{plain(row[c['engine_rad_s']] * 60 / (2 * np.pi), 0, 5)} rpm")
         gear = int(row[c["gear"]])
         v["gear"].setText(GEARS.get(gear, str(gear)))
         mode = Mode(int(row[c["mode"]]))
@@ -74,12 +74,16 @@ class Instruments(QtWidgets.QFrame):
         v["fault"].setStyleSheet(
             "font-size: 13px; font-weight: bold;" + (" color: #c0392b;" if fault else "")
         )
-        v["h"].setText(f"{row[c['pump_h_cmd']]:+.3f}  (e_p {row[c['swashplate']]:+.3f})")
+        v["h"].setText(
+            f"{signed(row[c['pump_h_cmd']], 3)}  (e_p {signed(row[c['swashplate']], 3)})"
+        )
         v["pressure"].setText(
-            f"{row[c['pressure_pr_pa']] / 1e6:4.1f} / {row[c['pressure_ret_pa']] / 1e6:4.1f} MPa"
+            f"{plain(row[c['pressure_pr_pa']] / 1e6, 1, 4)} / "
+            f"{plain(row[c['pressure_ret_pa']] / 1e6, 1, 4)} MPa"
         )
         v["curvature"].setText(
-            f"{row[c['curvature_req_1_m']]:+.4f} / {row[c['curvature_actual_1_m']]:+.4f} 1/m"
+            f"{signed(row[c['curvature_req_1_m']], 4)} / "
+            f"{signed(row[c['curvature_actual_1_m']], 4)} 1/m"
         )
         v["link"].setText(link_text(row))
         v["link"].setStyleSheet(
@@ -99,12 +103,13 @@ def link_text(row: npt.NDArray[np.float64]) -> str:
 
 
 class ScrollingPlots(pg.GraphicsLayoutWidget):
-    """v_x, v_y and yaw rate over the last 30 s."""
+    """v_x, v_y and yaw rate over the last 30 s, each over at least its minimum span (so that
+    1e-9 m/s of noise stays a flat line, and an empty plot has sensible ticks)."""
 
-    SIGNALS = (
-        ("vx_m_s", "vx m/s"),
-        ("vy_m_s", "vy m/s"),
-        ("yaw_rate_rad_s", "yaw rad/s"),
+    SIGNALS = (  # channel, label, minimum span shown
+        ("vx_m_s", "vx m/s", 2.0),
+        ("vy_m_s", "vy m/s", 0.5),
+        ("yaw_rate_rad_s", "yaw rad/s", 0.2),
     )
 
     def __init__(self) -> None:
@@ -112,10 +117,14 @@ class ScrollingPlots(pg.GraphicsLayoutWidget):
         self.setBackground("#fbfbf8")
         self.curves = {}
         first = None
-        for i, (name, title) in enumerate(self.SIGNALS):
+        self.plots: dict[str, pg.PlotItem] = {}
+        for i, (name, title, span) in enumerate(self.SIGNALS):
             plot = self.addPlot(row=i, col=0)
             plot.setLabel("left", title)
             plot.getAxis("left").enableAutoSIPrefix(False)
+            plot.setYRange(-span / 2, span / 2, padding=0.1)
+            plot.setXRange(0.0, PLOT_WINDOW_S, padding=0)
+            self.plots[name] = plot
             plot.getAxis("left").setWidth(60)
             plot.setMouseEnabled(x=False, y=False)
             if i < len(self.SIGNALS) - 1:
@@ -131,5 +140,10 @@ class ScrollingPlots(pg.GraphicsLayoutWidget):
         self, t: npt.NDArray[np.float64], columns: dict[str, npt.NDArray[np.float64]]
     ) -> None:
         keep = t >= t[-1] - PLOT_WINDOW_S if t.size else t
-        for name, curve in self.curves.items():
-            curve.setData(t[keep], columns[name][keep])
+        for name, _, span in self.SIGNALS:
+            values = columns[name][keep]
+            self.curves[name].setData(t[keep], values)
+            if values.size:
+                lo, hi = float(values.min()), float(values.max())
+                mid, half = (lo + hi) / 2, max(hi - lo, span) / 2
+                self.plots[name].setYRange(mid - half, mid + half, padding=0.1)

@@ -18,7 +18,8 @@ import numpy as np
 import numpy.typing as npt
 from PySide6 import QtCore, QtWidgets
 
-from hstv_hil.gui.hud import HudState, Notice, lap_clock, signed
+from hstv_hil.gui.hud import HudState, Notice
+from hstv_hil.gui.text import lap_clock, signed
 from hstv_hil.race.campaign import PRACTICE, Campaign, Rating
 from hstv_hil.race.deltas import LapDeltas
 from hstv_hil.race.runner import course_start

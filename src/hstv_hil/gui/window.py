@@ -542,7 +542,7 @@ class MainWindow(QtWidgets.QMainWindow):
                 slider.blockSignals(False)
         recent = h[-3000:]
         self.plots.plot_window(
-            recent[:, c["t_s"]], {n: recent[:, c[n]] for n, _ in ScrollingPlots.SIGNALS}
+            recent[:, c["t_s"]], {n: recent[:, c[n]] for n, _, _ in ScrollingPlots.SIGNALS}
         )
 
     def _draw_views(self, h: np.ndarray) -> None:
