@@ -147,3 +147,46 @@ def test_the_calibration_dialog_sets_centre_range_and_saves(
     wheel.axis(0, 800 - 20000)  # full left
     state = js.poll()
     assert state is not None and state.steering_deg == pytest.approx(90.0)
+
+
+def test_the_dialog_maps_pedals_buttons_and_lock_with_live_bars(
+    qtbot: QtBot, wheel: VirtualWheel, tmp_path: Path
+) -> None:
+    from hstv_hil.gui.calibration import CalibrationDialog
+
+    js = Joystick(load_joystick_config("default"))  # pedals and buttons unmapped
+    dialog = CalibrationDialog(js, tmp_path / "wheel.toml", law_lock_deg=30.0)
+    qtbot.addWidget(dialog)
+    dialog.lock.setValue(450.0)
+    accel, brake = dialog.pedals["accelerator"], dialog.pedals["brake"]
+    accel.axis.setCurrentIndex(2)  # axis 1
+    brake.axis.setCurrentIndex(3)  # axis 2
+    wheel.axis(1, 30000)  # this pedal reads 30000 released and -31000 floored
+    dialog.set_pedal("accelerator", "released")
+    wheel.axis(1, -31000)
+    dialog.set_pedal("accelerator", "pressed")
+    wheel.axis(2, -20000)  # and this one the other way round
+    dialog.set_pedal("brake", "released")
+    wheel.axis(2, 20000)
+    dialog.set_pedal("brake", "pressed")
+    dialog.listen("gear_up_button")
+    wheel.button(3, True)
+    dialog.refresh()
+    wheel.button(3, False)
+    assert dialog.buttons["gear_up_button"] == 3 and dialog.listening is None
+    wheel.axis(1, -500)  # accelerator half-way: (30000 - -500) / 61000
+    wheel.axis(2, 10000)  # brake three quarters
+    wheel.axis(0, -3277)  # a tenth left: ~37 deg of a 450 deg wheel, past a 30 deg law lock
+    dialog.refresh()
+    assert accel.bar.value() == round(100 * 30500 / 61000) and brake.bar.value() == 75
+    angle = js.config.steering.value(-3277) * 450.0  # (0.1 - dead zone) / (1 - dead zone)
+    assert dialog.steering_bar.format() == f"{angle:+.1f} deg" and angle > 30.0
+    assert "law's lock: +30.0" in dialog.steering_now.text()
+    dialog.save()
+    saved = load_joystick_config(str(tmp_path / "wheel.toml"))
+    assert saved.steering_lock_deg == 450.0 and saved.gear_up_button == 3
+    assert saved.accelerator is not None and saved.brake is not None
+    assert saved.accelerator.axis == 1 and saved.brake.axis == 2
+    assert saved.accelerator.pedal(30000) == 0.0 and saved.accelerator.pedal(-31000) == 1.0
+    assert saved.brake.pedal(-20000) == 0.0 and saved.brake.pedal(20000) == 1.0
+    assert saved.brake.pedal(0.0) == pytest.approx(0.5)  # no dead spot half-way down

@@ -34,8 +34,10 @@ class AxisMap:
         return max(-1.0, min(1.0, u))
 
     def pedal(self, raw: float) -> float:
-        """0..1 (a pedal) from a raw axis value: released at centre - half_range."""
-        return max(0.0, min(1.0, (self.value(raw) + 1.0) / 2.0))
+        """0..1 (a pedal) from a raw axis value: released at centre - half_range (no dead
+        zone: the centre is half-way down a pedal, not a rest position)."""
+        u = (raw - self.centre) / self.half_range
+        return max(0.0, min(1.0, ((-u if self.invert else u) + 1.0) / 2.0))
 
 
 @dataclass(frozen=True)

@@ -397,7 +397,7 @@ class MainWindow(QtWidgets.QMainWindow):
         from hstv_hil.gui.calibration import CalibrationDialog
 
         path = Path(str(self.settings.value("joystick_file", "hstv-joystick.toml")))
-        CalibrationDialog(self.joystick, path, self).exec()
+        CalibrationDialog(self.joystick, path, self, law_lock_deg=self.law.alpha_max_deg).exec()
 
     def read_wheel(self) -> None:
         """The wheel and its pedals drive while a device is connected; otherwise nothing
