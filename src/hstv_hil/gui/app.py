@@ -147,6 +147,7 @@ def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_j
         without = None
     window.set_gear("3")
     window.accel.setValue(50)
+    window.countdown_s = 0.0  # measured from the first tick
     window.start()
     t0 = time.monotonic()
     frames0, paint_ms = window.frames, []

@@ -244,7 +244,9 @@ class DriverView(QtWidgets.QWidget):
         connect[n - 1 :: n] = 0
         path = qpath(px, connect)
         p.setPen(QtGui.QPen(_GRID, 1))
+        p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing, False)  # 1 px: half the cost
         p.drawPath(path)
+        p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing, True)
 
     def _paint_haze(self, p: QtGui.QPainter, cam: ChaseCamera) -> None:
         """The ground fading into haze with distance: the grid's end (GRID_REACH_M) unseen."""

@@ -25,6 +25,7 @@ class Instruments(QtWidgets.QFrame):
         grid = QtWidgets.QGridLayout(self)
         self.values: dict[str, QtWidgets.QLabel] = {}
         self.names: dict[str, QtWidgets.QLabel] = {}
+        self._sheets: dict[str, str] = {}
         rows = (
             ("speed", "speed"),
             ("rpm", "engine"),
@@ -55,6 +56,12 @@ class Instruments(QtWidgets.QFrame):
             self.names[key].setVisible(not on)
             self.values[key].setVisible(not on)
 
+    def _style(self, key: str, sheet: str) -> None:
+        """Restyling a label is costly (a style-sheet parse and a relayout): only on change."""
+        if self._sheets.get(key) != sheet:
+            self._sheets[key] = sheet
+            self.values[key].setStyleSheet(sheet)
+
     def show_row(self, row: npt.NDArray[np.float64]) -> None:
         c, v = COLUMN, self.values
         speed_kmh = row[c["speed_m_s"]] * 3.6 * np.sign(row[c["vx_m_s"]] or 1)
@@ -64,15 +71,16 @@ class Instruments(QtWidgets.QFrame):
         v["gear"].setText(GEARS.get(gear, str(gear)))
         mode = Mode(int(row[c["mode"]]))
         v["mode"].setText(mode.label)
-        v["mode"].setStyleSheet(
+        self._style(
+            "mode",
             f"font-size: 18px; font-weight: bold; color: white; padding: 2px 6px; "
-            f"background: {MODE_COLOURS[mode]}; border-radius: 4px;"
+            f"background: {MODE_COLOURS[mode]}; border-radius: 4px;",
         )
         fault = int(row[c["fault"]])
         known = Fault.from_code(fault)
         v["fault"].setText(known.label if known is not None else str(fault))
-        v["fault"].setStyleSheet(
-            "font-size: 13px; font-weight: bold;" + (" color: #c0392b;" if fault else "")
+        self._style(
+            "fault", "font-size: 13px; font-weight: bold;" + (" color: #c0392b;" if fault else "")
         )
         v["h"].setText(
             f"{signed(row[c['pump_h_cmd']], 3)}  (e_p {signed(row[c['swashplate']], 3)})"
@@ -86,9 +94,10 @@ class Instruments(QtWidgets.QFrame):
             f"{signed(row[c['curvature_actual_1_m']], 4)} 1/m"
         )
         v["link"].setText(link_text(row))
-        v["link"].setStyleSheet(
+        self._style(
+            "link",
             "font-size: 13px; font-weight: bold;"
-            + ("" if row[c["link_ok"]] else " color: #c0392b;")
+            + ("" if row[c["link_ok"]] else " color: #c0392b;"),
         )
 
 

@@ -45,6 +45,7 @@ from hstv_hil.scenarios.course import Course
 from hstv_hil.scenarios.timetable import DriverTimeline
 
 REDRAW_HZ = 60
+PLOT_EVERY = 3  # frames: the scrolling plots at 20 Hz
 CAMERAS = DRIVER_CAMERAS + MAP_CAMERAS  # the first: a driver's window opens with it
 NOTICE_MS = 4000  # a refused gear change stays in the view this long
 CONTROL_KEYS = {
@@ -134,6 +135,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.frames = 0
         self.redraw_ms: list[float] = []  # each redraw's duration (gui --bench)
         self._timer = QtCore.QTimer(self)
+        self._timer.setTimerType(QtCore.Qt.TimerType.PreciseTimer)
         self._timer.timeout.connect(self.redraw)
         self._timer.start(int(1000 / REDRAW_HZ))
 
@@ -540,6 +542,8 @@ class MainWindow(QtWidgets.QMainWindow):
                 slider.blockSignals(True)
                 slider.setValue(round(100 * float(last[c[name]])))
                 slider.blockSignals(False)
+        if self.frames % PLOT_EVERY and self.session.running:  # 30 s plots: not every frame
+            return
         recent = h[-3000:]
         self.plots.plot_window(
             recent[:, c["t_s"]], {n: recent[:, c[n]] for n, _, _ in ScrollingPlots.SIGNALS}
