@@ -149,3 +149,23 @@ def test_cameras_switch_views_and_the_minimap(window: MainWindow) -> None:
     ):
         window.camera_box.setCurrentText(camera)
         assert window.stage.layers.currentWidget() is view and window.hud.minimap is minimap
+
+
+def test_blind_view_paints_no_required_curvature(qtbot: object, vehicle: VehicleParams) -> None:
+    view = DriverView(vehicle)
+    qtbot.addWidget(view)  # type: ignore[attr-defined]
+    view.resize(800, 500)
+
+    def orange_pixels() -> int:
+        view.set_pose(0.0, 0.0, 0.0, 0.0, vx=8.0, k_req=0.05, k_act=-0.02)
+        image = view.grab().toImage()
+        hits = 0
+        for x in range(0, image.width(), 2):
+            for y in range(0, image.height(), 2):
+                c = QtGui.QColor(image.pixel(x, y))
+                hits += abs(c.red() - 0xE6) < 12 and abs(c.green() - 0x7E) < 12 and c.blue() < 60
+        return hits
+
+    assert orange_pixels() > 50  # the required path, curving left, is drawn
+    view.blind = True
+    assert orange_pixels() == 0  # blind: not a pixel of it (the actual path stays)

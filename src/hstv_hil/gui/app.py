@@ -22,8 +22,12 @@ from hstv_hil.race.campaign import open_or_create
 from hstv_hil.race.driver import load_driver
 from hstv_hil.race.runner import auto_timeline, course_start
 from hstv_hil.realtime.process import ProcessSession
+from hstv_hil.realtime.session import Session
+from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.course import load_course
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, load_scenario
+
+SETTLE_TICKS = 100  # the first second of a phase
 
 
 def _pump(app: QtWidgets.QApplication, seconds: float) -> None:
@@ -127,11 +131,19 @@ def _p99(values: list[float]) -> float:
     return round(float(np.percentile(values, 99)), 3) if values else 0.0
 
 
+def _settled_p99(session: ProcessSession | Session) -> float | None:
+    """Lateness p99 over the ticks after the first second (the start-up's late ticks, the
+    child's first calls, weigh more in a short phase than in a long one)."""
+    lateness = session.read_since(0).rows[SETTLE_TICKS:, COLUMN["lateness_us"]]
+    return _p99(list(lateness)) if lateness.size else None
+
+
 def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_json: bool) -> int:
     """Frames and the loop's lateness with the window redrawing, the wheel swinging +-30 deg;
     first the same loop alone (another session of the same spec, no window drawing) for a
     third of the time, to compare in the same run. paint_ms: the time each pass of the event
     loop spends outside ``redraw()`` (Qt's painting and the events)."""
+    settled_without = None
     alone_s = seconds / 3
     if isinstance(window.session, ProcessSession):
         window._timer.stop()
@@ -142,6 +154,7 @@ def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_j
         _pump(app, alone_s)
         alone.stop()
         without = alone.stats().lateness
+        settled_without = _settled_p99(alone)
         window._timer.start()
     else:
         without = None
@@ -174,6 +187,8 @@ def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_j
         "lateness_us_p99": st.lateness.lateness_us_p99,
         "lateness_us_max": st.lateness.lateness_us_max,
         "lateness_us_p99_without_gui": without.lateness_us_p99 if without else None,
+        "lateness_us_p99_settled": _settled_p99(window.session),
+        "lateness_us_p99_settled_without_gui": settled_without,
         "overruns": st.lateness.overruns,
         "overruns_without_gui": without.overruns if without else None,
         "tick_us_median": st.tick_us_median,

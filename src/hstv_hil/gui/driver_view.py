@@ -226,11 +226,14 @@ class DriverView(QtWidgets.QWidget):
     def _paint_grid(self, p: QtGui.QPainter) -> None:
         """Lines every GRID_M metres fixed to the ground: they stream past at the speed."""
         x, y, _ = self.pose
-        r = self._radius_m if isinstance(self.cam, HeadingUpCamera) else GRID_REACH_M + 20.0
+        top_down = isinstance(self.cam, HeadingUpCamera)
+        r = self._radius_m if top_down else GRID_REACH_M + 20.0
         lo_x, lo_y = GRID_M * math.floor((x - r) / GRID_M), GRID_M * math.floor((y - r) / GRID_M)
         ticks_x = np.arange(lo_x, x + r + GRID_M, GRID_M)
         ticks_y = np.arange(lo_y, y + r + GRID_M, GRID_M)
-        along = np.arange(-r, r + GRID_M, GRID_M)  # each line in 5 m pieces (clipped by piece)
+        # in perspective each line in 5 m pieces (clipped piece by piece at the near plane);
+        # from above a line stays straight: its two ends are enough
+        along = np.array([-r, r]) if top_down else np.arange(-r, r + GRID_M, GRID_M)
         n = along.size
         pts = np.vstack(
             [

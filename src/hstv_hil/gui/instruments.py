@@ -143,7 +143,7 @@ class ScrollingPlots(pg.GraphicsLayoutWidget):
             else:
                 plot.setXLink(first)
             self.curves[name] = plot.plot(pen=pg.mkPen("#2c3e50", width=2))
-        self.ci.layout.setSpacing(2)
+        self.ci.layout.setSpacing(10)  # room between the stacked plots' tick labels
 
     def plot_window(
         self, t: npt.NDArray[np.float64], columns: dict[str, npt.NDArray[np.float64]]

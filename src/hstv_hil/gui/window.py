@@ -300,7 +300,8 @@ class MainWindow(QtWidgets.QMainWindow):
         """A message over the top of the view for NOTICE_MS, and in the status bar."""
         self.notice.setText(text)
         self.notice.adjustSize()
-        self.notice.move((self.stage.width() - self.notice.width()) // 2, 12)
+        # low in the view, above the track-limits warning: clear of the HUD's boxes
+        self.notice.move((self.stage.width() - self.notice.width()) // 2, self.stage.height() - 150)
         self.notice.show()
         self.notice.raise_()
         self._notice_timer.start(NOTICE_MS)
