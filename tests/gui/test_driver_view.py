@@ -113,6 +113,9 @@ def test_cold_window_shows_the_vehicle_and_no_negative_zero(
 ) -> None:
     assert window.camera == "chase" and window.stage.layers.currentWidget() is window.driver_view
     assert window.driver_view.pose == (0.0, 0.0, 0.0)  # drawn where it stands, before F5
+    qtbot.waitUntil(lambda: window.session.ready, timeout=60_000)  # type: ignore[attr-defined]
+    window.redraw()
+    assert window.status.text() == "stopped - F5 starts"  # (before: "starting the loop...")
     row = np.zeros(len(COLUMN))
     for name in ("vx_m_s", "speed_m_s", "pump_h_cmd", "swashplate", "curvature_req_1_m"):
         row[COLUMN[name]] = -1e-9

@@ -58,11 +58,14 @@ def lap_rows(speed: float, swerve: bool) -> np.ndarray:
     return rows(xs, ys, speed)
 
 
-@pytest.fixture
-def race_window(qtbot: object, vehicle: VehicleParams, tmp_path: Path) -> Iterator[MainWindow]:
+def open_race_window(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path, **settings_values: object
+) -> MainWindow:
     course = course_from_text(COURSE, "hud-test")
     config, cal = load_controller("paper")
     settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
+    for key, value in settings_values.items():
+        settings.setValue(key, value)
     w = MainWindow(
         vehicle,
         config,
@@ -75,6 +78,12 @@ def race_window(qtbot: object, vehicle: VehicleParams, tmp_path: Path) -> Iterat
     )
     qtbot.addWidget(w)  # type: ignore[attr-defined]
     w.show()
+    return w
+
+
+@pytest.fixture
+def race_window(qtbot: object, vehicle: VehicleParams, tmp_path: Path) -> Iterator[MainWindow]:
+    w = open_race_window(qtbot, vehicle, tmp_path)
     yield w
     w.close()
 
@@ -162,3 +171,14 @@ def test_countdown_then_go_on_the_windows_clock(race_window: MainWindow) -> None
     now[0] += 1.0
     w.redraw()
     assert w.hud.state.countdown is None
+
+
+def test_standing_start_from_rest(qtbot: object, vehicle: VehicleParams, tmp_path: Path) -> None:
+    w = open_race_window(qtbot, vehicle, tmp_path, standing_start=True, countdown_s=0)
+    w.start()
+    qtbot.waitUntil(lambda: w.session.seq > 5, timeout=30_000)  # type: ignore[attr-defined]
+    rows = w.session.read_since(0).rows
+    # the reset to the start is taken at the loop's first tick: the lap from there
+    first = rows[np.flatnonzero(rows[:, COLUMN["tick"]] == 0)[-1]]
+    assert abs(first[COLUMN["vx_m_s"]]) < 0.05 and first[COLUMN["x_m"]] == pytest.approx(0.0)
+    w.close()

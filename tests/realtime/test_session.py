@@ -238,8 +238,9 @@ def test_the_session_in_its_own_process_gives_the_same_telemetry(vehicle: Vehicl
         script=scenario.driver_timeline(vehicle),
     )
     remote = ProcessSession(spec)
-    remote.start()
+    remote.start()  # sent before the child is up: it waits in the pipe
     assert remote.wait_finished(60.0)
+    assert remote.ready  # it has reported
     deadline = time.monotonic() + 10
     while remote.seq < here.shape[0] and time.monotonic() < deadline:
         time.sleep(0.05)

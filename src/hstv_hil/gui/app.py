@@ -143,14 +143,24 @@ def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_j
     first the same loop alone (another session of the same spec, no window drawing) for a
     third of the time, to compare in the same run. paint_ms: the time each pass of the event
     loop spends outside ``redraw()`` (Qt's painting and the events)."""
-    settled_without = None
+    settled_without, startup = None, {}
     alone_s = seconds / 3
     if isinstance(window.session, ProcessSession):
         window._timer.stop()
         _pump(app, 3.0)  # the window's own loop process finishes starting first
+        created = time.monotonic()
         alone = ProcessSession(window.session.spec)
         alone.set_driver(gear="3", accelerator=0.5)
+        while not alone.ready:  # how long a window's loop takes to come up
+            _pump(app, 0.002)
+        ready = time.monotonic()
         alone.start()
+        while alone.seq == 0:  # F5 with the loop up: the first telemetry
+            _pump(app, 0.002)
+        startup = {
+            "loop_ready_s": round(ready - created, 3),
+            "start_to_first_telemetry_s": round(time.monotonic() - ready, 3),
+        }
         _pump(app, alone_s)
         alone.stop()
         without = alone.stats().lateness
@@ -195,6 +205,7 @@ def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_j
         "ticks": st.ticks,
         "sched_fifo": st.sched_fifo,
         "load_1min": round(os.getloadavg()[0], 2),
+        **startup,
     }
     window.close()
     if as_json:

@@ -224,8 +224,11 @@ class RaceDirector(QtCore.QObject):
         )
 
     def _to_start(self) -> None:
-        """The vehicle at the course's start at its speed, accelerator half down."""
+        """The vehicle at the course's start at its speed (at rest with ``standing_start``
+        outside a campaign), accelerator half down."""
         start = course_start(self.course)
+        if self.window.standing_start and self.campaign is None:  # a campaign's laps compare
+            start = dataclasses.replace(start, speed_m_s=0.0)  # only from the course's start
         self.window.session.reset(start)
         self.window.show_still(start)
         self.window.set_gear(self.course.config.gear)

@@ -119,6 +119,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._wheel_was_connected = False
         self.blind = False
         self.countdown_s = float(str(self.settings.value("countdown_s", 3.0)))
+        # practice laps from rest at the start line instead of the course's rolling start
+        self.standing_start = str(self.settings.value("standing_start", False)).lower() == "true"
         self._countdown_end: float | None = None
         self._build()
         self._restore()
@@ -582,7 +584,7 @@ class MainWindow(QtWidgets.QMainWindow):
     def _status(self) -> None:
         s = self.session
         if not s.running:
-            self.status.setText("stopped - F5 starts")
+            self.status.setText("stopped - F5 starts" if s.ready else "starting the loop...")
             return
         lat = s.stats(last=100).lateness
         state = "paused" if s.paused else ("real time" if s.realtime else "lock-step")

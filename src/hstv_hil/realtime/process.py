@@ -122,10 +122,11 @@ class ProcessSession:
         self._proc = ctx.Process(target=_child, args=(spec, child_conn), daemon=True)
         self._proc.start()
         self._lock = threading.Lock()
+        self._finished = threading.Event()
+        self._ready = threading.Event()  # the child has built its Session and reports
+        self.final_stats: LoopStats | None = None  # the whole run's, once stopped
         self._receiver = threading.Thread(target=self._receive, name="hstv-rx", daemon=True)
         self._receiver.start()
-        self._finished = threading.Event()
-        self.final_stats: LoopStats | None = None  # the whole run's, once stopped
 
     def _send(self, op: str, *payload: Any) -> None:
         # a child that has gone says why in its last events
@@ -142,6 +143,7 @@ class ProcessSession:
             if kind == "closed":
                 self.final_stats = payload
                 return
+            self._ready.set()
             rows, _last, (stats, running, paused, recording), link_stats, events = payload
             for row in rows:
                 self._ring.write(row)
@@ -214,6 +216,12 @@ class ProcessSession:
     @property
     def running(self) -> bool:
         return self._flags[0]
+
+    @property
+    def ready(self) -> bool:
+        """The child is up (imports, the Session built): start() runs at once. A start()
+        sent before waits in the pipe and runs as soon as it is."""
+        return self._ready.is_set()
 
     @property
     def paused(self) -> bool:

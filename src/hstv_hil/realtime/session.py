@@ -183,6 +183,11 @@ class Session:
         return self._thread is not None and self._thread.is_alive()
 
     @property
+    def ready(self) -> bool:
+        """Whether start() would run at once (in this process: always)."""
+        return True
+
+    @property
     def paused(self) -> bool:
         return self._paused.is_set()
 
