@@ -150,11 +150,11 @@ def test_a_refused_gear_change_is_shown_in_the_view(window: MainWindow, qtbot: Q
         lambda: window._n > 0 and window._buf[window._n - 1, COLUMN["vx_m_s"]] > 4.0, timeout=10000
     )
     qtbot.keyClick(window, Key.Key_R)
-    assert window.session.driver.gear == "2" and not window.notice.isHidden()
-    assert window.notice.text().startswith("R refused at")
-    assert window.statusBar().currentMessage() == window.notice.text()
+    assert window.session.driver.gear == "2" and window.hud.flash != ""
+    assert window.hud.flash.startswith("R refused at")
+    assert window.statusBar().currentMessage() == window.hud.flash
     qtbot.keyClick(window, Key.Key_1)
-    assert window.session.driver.gear == "2" and "over-rev" in window.notice.text()
+    assert window.session.driver.gear == "2" and "over-rev" in window.hud.flash
     assert [b.text() for b in window.gears.buttons() if b.isChecked()] == ["2"]
     qtbot.keyClick(window, Key.Key_3)
     assert window.session.driver.gear == "3"

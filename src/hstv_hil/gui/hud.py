@@ -19,7 +19,10 @@ from hstv_hil.scenarios.course import Course
 
 NOTICE_S = 4.0  # a penalty stays in the HUD this long (simulated time)
 MINIMAP_PX = 170
+BOX_W, PENALTY_W = 250, 210  # the lap box's and the penalty box's widths
 _GOOD, _BAD, _INK = QtGui.QColor("#27ae60"), QtGui.QColor("#e74c3c"), QtGui.QColor("white")
+_PENALTY, _PROGRESS = QtGui.QColor(192, 57, 43, 215), QtGui.QColor(39, 120, 70, 215)
+_FLASH = QtGui.QColor(211, 84, 0, 235)  # a refused gear change and the like
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,7 @@ class Hud(QtWidgets.QWidget):
         self.setAttribute(QtCore.Qt.WidgetAttribute.WA_TransparentForMouseEvents)
         self.setAttribute(QtCore.Qt.WidgetAttribute.WA_NoSystemBackground)
         self.state = HudState()
+        self.flash = ""  # the window's message of the moment (a refused gear change)
         self.minimap = True
         self._course: Course | None = None
         self._map_path: QtGui.QPainterPath | None = None
@@ -117,8 +121,7 @@ class Hud(QtWidgets.QWidget):
         p = QtGui.QPainter(self)
         p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing)
         s = self.state
-        self._timing(p, s)
-        self._penalties(p, s)
+        self._penalties(p, s, self._timing(p, s))
         if self.minimap and self._map_path is not None:
             self._paint_minimap(p)
         if s.off_course_now:
@@ -148,11 +151,13 @@ class Hud(QtWidgets.QWidget):
         p.setPen(colour)
         p.drawText(QtCore.QPointF(x, y), text)
 
-    def _timing(self, p: QtGui.QPainter, s: HudState) -> None:
+    def _timing(self, p: QtGui.QPainter, s: HudState) -> float:
+        """The lap box at the top left; where it ends."""
         if not s.lap and s.lap_time_s is None:
-            return
+            return 0.0
         deltas, splits = s.deltas(), s.splits[-3:]
-        self._box(p, QtCore.QRectF(10, 10, 250, 66 + 24 * len(deltas) + 22 * len(splits)))
+        height = 66 + 24 * len(deltas) + 22 * len(splits)
+        self._box(p, QtCore.QRectF(10, 10, BOX_W, height))
         self._text(p, 22, 34, s.lap, 15)
         y = 64.0
         self._text(p, 22, y, lap_clock(s.lap_time_s) if s.lap_time_s is not None else "-", 28)
@@ -162,24 +167,33 @@ class Hud(QtWidgets.QWidget):
         for line in splits:
             y += 22
             self._text(p, 22, y, line, 13)
+        return 10.0 + height
 
-    def _penalties(self, p: QtGui.QPainter, s: HudState) -> None:
-        right = self.width() - (MINIMAP_PX + 20 if self.minimap and self._map_path else 10)
+    def _penalties(self, p: QtGui.QPainter, s: HudState, below_y: float) -> None:
+        """This lap's totals at the top right, left of the minimap (under it where the view
+        is too narrow for the three side by side); the fresh notices under the lap box."""
         rows = s.penalty_rows()
+        mini = self.minimap and self._map_path is not None
+        right, top = self.width() - (MINIMAP_PX + 20 if mini else 10), 10.0
+        if right - PENALTY_W < BOX_W + 20:
+            right, top = self.width() - 10, (MINIMAP_PX + 20 if mini else 10)
         if rows:
-            self._box(p, QtCore.QRectF(right - 210, 10, 210, 12 + 24 * len(rows)))
+            self._box(p, QtCore.QRectF(right - PENALTY_W, top, PENALTY_W, 12 + 24 * len(rows)))
         for i, (text, incurred) in enumerate(rows):
-            self._text(p, right - 198, 32 + 24 * i, text, 14, _BAD if incurred else _INK)
-        y = 150.0
-        for notice in reversed(s.recent()):  # the newest on top, under the totals
-            width = 14 + 9 * len(notice.text)
-            penalty = notice.kind in ("cone", "gate-missed", "off-course")
-            p.setPen(QtCore.Qt.PenStyle.NoPen)
-            p.setBrush(
-                QtGui.QColor(192, 57, 43, 215) if penalty else QtGui.QColor(39, 120, 70, 215)
+            self._text(
+                p, right - PENALTY_W + 12, top + 22 + 24 * i, text, 14, _BAD if incurred else _INK
             )
-            p.drawRoundedRect(QtCore.QRectF(right - width, y - 20, width, 28), 5, 5)
-            self._text(p, right - width + 8, y, notice.text, 15)
+        y = below_y + 30
+        lines = [(self.flash, _FLASH)] if self.flash else []  # the window's message first
+        for notice in reversed(s.recent()):  # then the newest first
+            penalty = notice.kind in ("cone", "gate-missed", "off-course")
+            lines.append((notice.text, _PENALTY if penalty else _PROGRESS))
+        for text, colour in lines:
+            width = 14 + 9 * len(text)
+            p.setPen(QtCore.Qt.PenStyle.NoPen)
+            p.setBrush(colour)
+            p.drawRoundedRect(QtCore.QRectF(10, y - 20, width, 28), 5, 5)
+            self._text(p, 18, y, text, 15)
             y += 34
 
     def _banner(

@@ -150,15 +150,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.hud = self.stage.hud
         self.camera = CAMERAS[0]
         self.wheel = SteeringWheel(law.alpha_max_deg, law.dead_zone_deg)
-        self.notice = QtWidgets.QLabel(self.stage)  # a refused gear change, over the view
-        self.notice.setStyleSheet(
-            "background: #c0392b; color: white; font-size: 15px; font-weight: bold; "
-            "padding: 6px 10px; border-radius: 4px;"
-        )
-        self.notice.hide()
         self._notice_timer = QtCore.QTimer(self)
         self._notice_timer.setSingleShot(True)
-        self._notice_timer.timeout.connect(self.notice.hide)
+        self._notice_timer.timeout.connect(lambda: self.notify(""))
         self.wheel.angleChanged.connect(lambda a: self.session.set_driver(steering_angle_deg=a))
         self.instruments = Instruments()
         self.plots = ScrollingPlots()
@@ -253,6 +247,9 @@ class MainWindow(QtWidgets.QMainWindow):
         """Run; a timed lap driven by hand first counts down (``countdown_s``, QSettings)."""
         if self.session.running or self._countdown_end is not None:
             return
+        if self.session.wait_finished(0):  # a loop runs once: its script ended, or an error
+            self.notify("this run has ended: close the window and start another")
+            return
         if self.race is not None and not self.scripted and self.countdown_s > 0:
             self._countdown_end = self.clock() + self.countdown_s
             self._count_down()
@@ -299,15 +296,14 @@ class MainWindow(QtWidgets.QMainWindow):
         return not why
 
     def notify(self, text: str) -> None:
-        """A message over the top of the view for NOTICE_MS, and in the status bar."""
-        self.notice.setText(text)
-        self.notice.adjustSize()
-        # low in the view, above the track-limits warning: clear of the HUD's boxes
-        self.notice.move((self.stage.width() - self.notice.width()) // 2, self.stage.height() - 150)
-        self.notice.show()
-        self.notice.raise_()
-        self._notice_timer.start(NOTICE_MS)
-        self.statusBar().showMessage(text, NOTICE_MS)
+        """A message in the HUD (first in its column of notices) for NOTICE_MS of the wall
+        clock (it is about the window, not the lap: it fades while paused too), and in the
+        status bar; "" clears it."""
+        self.hud.flash = text
+        self.hud.update()
+        if text:
+            self._notice_timer.start(NOTICE_MS)
+            self.statusBar().showMessage(text, NOTICE_MS)
 
     def set_blind(self, on: bool) -> None:
         """Blind stints: no readout that tells the laws apart (k req, the required-curvature
@@ -584,7 +580,9 @@ class MainWindow(QtWidgets.QMainWindow):
     def _status(self) -> None:
         s = self.session
         if not s.running:
-            self.status.setText("stopped - F5 starts" if s.ready else "starting the loop...")
+            ended = "ended (the script is done)" if self.scripted else "ended"
+            ready = "stopped - F5 starts" if s.ready else "starting the loop..."
+            self.status.setText(ended if s.wait_finished(0) else ready)
             return
         lat = s.stats(last=100).lateness
         state = "paused" if s.paused else ("real time" if s.realtime else "lock-step")
