@@ -5,13 +5,11 @@ with a minimum span)."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
-from PySide6 import QtCore, QtGui
+from PySide6 import QtGui
 
-from hstv_hil.control.controller import load_controller
 from hstv_hil.gui.camera import ChaseCamera, HeadingUpCamera
 from hstv_hil.gui.driver_view import CONE_FALL_S, CONE_HEIGHT_M, DriverView, cone_tip
 from hstv_hil.gui.instruments import Instruments, ScrollingPlots
@@ -20,6 +18,7 @@ from hstv_hil.gui.window import MainWindow
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.timetable import load_scenario
+from tests.gui.conftest import WindowFactory
 
 W, H = 1000.0, 600.0
 
@@ -177,22 +176,12 @@ def test_blind_view_paints_no_required_curvature(qtbot: object, vehicle: Vehicle
     assert orange_pixels() == 0  # blind: not a pixel of it (the actual path stays)
 
 
-def test_a_finished_run_says_so(qtbot: object, vehicle: VehicleParams, tmp_path: Path) -> None:
+def test_a_finished_run_says_so(vehicle: VehicleParams, lockstep_window: WindowFactory) -> None:
     scenario = load_scenario("s-manoeuvre-steering")
-    config, cal = load_controller("paper")
-    settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
-    w = MainWindow(
-        vehicle,
-        config,
-        cal,
+    w = lockstep_window(
         initial=scenario.initial_state(vehicle),
         script=scenario.driver_timeline(vehicle).truncated(50),
-        settings=settings,
-        realtime=False,
-        own_process=False,
     )
-    qtbot.addWidget(w)  # type: ignore[attr-defined]
-    w.show()
     w.start()
     assert w.session.wait_finished(30.0)
     w.redraw()

@@ -7,19 +7,16 @@ the director are the real ones; only the plant is left out, so each event's time
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
-from PySide6 import QtCore
 
-from hstv_hil.control.controller import load_controller
 from hstv_hil.gui.race import RaceSetup
 from hstv_hil.gui.window import MainWindow
-from hstv_hil.model.params import VehicleParams
 from hstv_hil.race.runner import course_start
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.course import course_from_text
+from tests.gui.conftest import WindowFactory
 
 # a 6 m lane, 200 m straight along +x: start at 10 m, gate g1 at 60 m, a split at 100 m, a
 # cone on the centre line at 130 m, finish at 190 m
@@ -58,32 +55,14 @@ def lap_rows(speed: float, swerve: bool) -> np.ndarray:
     return rows(xs, ys, speed)
 
 
-def open_race_window(
-    qtbot: object, vehicle: VehicleParams, tmp_path: Path, **settings_values: object
-) -> MainWindow:
+def open_race_window(make: WindowFactory, **settings_values: object) -> MainWindow:
     course = course_from_text(COURSE, "hud-test")
-    config, cal = load_controller("paper")
-    settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
-    for key, value in settings_values.items():
-        settings.setValue(key, value)
-    w = MainWindow(
-        vehicle,
-        config,
-        cal,
-        race=RaceSetup(course),
-        initial=course_start(course),
-        settings=settings,
-        realtime=False,
-        own_process=False,
-    )
-    qtbot.addWidget(w)  # type: ignore[attr-defined]
-    w.show()
-    return w
+    return make(settings_values, race=RaceSetup(course), initial=course_start(course))
 
 
 @pytest.fixture
-def race_window(qtbot: object, vehicle: VehicleParams, tmp_path: Path) -> Iterator[MainWindow]:
-    w = open_race_window(qtbot, vehicle, tmp_path)
+def race_window(lockstep_window: WindowFactory) -> Iterator[MainWindow]:
+    w = open_race_window(lockstep_window)
     yield w
     w.close()
 
@@ -173,8 +152,8 @@ def test_countdown_then_go_on_the_windows_clock(race_window: MainWindow) -> None
     assert w.hud.state.countdown is None
 
 
-def test_standing_start_from_rest(qtbot: object, vehicle: VehicleParams, tmp_path: Path) -> None:
-    w = open_race_window(qtbot, vehicle, tmp_path, standing_start=True, countdown_s=0)
+def test_standing_start_from_rest(qtbot: object, lockstep_window: WindowFactory) -> None:
+    w = open_race_window(lockstep_window, standing_start=True, countdown_s=0)
     w.start()
     qtbot.waitUntil(lambda: w.session.seq > 5, timeout=30_000)  # type: ignore[attr-defined]
     rows = w.session.read_since(0).rows

@@ -20,6 +20,7 @@ from hstv_hil.race.campaign import Campaign, Rating
 from hstv_hil.race.driver import AutoDriverConfig
 from hstv_hil.race.runner import auto_timeline, course_start, run_stint
 from hstv_hil.scenarios.course import load_course
+from tests.gui.conftest import WindowFactory
 
 STRAIGHT = """
 name = "straight"
@@ -178,27 +179,14 @@ def test_restart_in_the_middle_of_a_lap_is_a_dnf(
 
 
 def test_window_times_a_replayed_lap_as_the_headless_runner(
-    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+    qtbot: object, vehicle: VehicleParams, lockstep_window: WindowFactory
 ) -> None:
     course = load_course("slalom")
     config, cal = load_controller("paper")
     quiet = AutoDriverConfig(steering_noise_deg=0.0)
     (headless,) = run_stint(vehicle, config, cal, config.law, course, 1, quiet)
     script = auto_timeline(vehicle, config, cal, course, quiet, 36.0)
-    settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
-    w = MainWindow(
-        vehicle,
-        config,
-        cal,
-        race=RaceSetup(course),
-        initial=course_start(course),
-        script=script,
-        settings=settings,
-        realtime=False,
-        own_process=False,
-    )
-    qtbot.addWidget(w)  # type: ignore[attr-defined]
-    w.show()
+    w = lockstep_window(race=RaceSetup(course), initial=course_start(course), script=script)
     w.start()
     assert w.race is not None
     qtbot.waitUntil(lambda: len(w.race.timer.laps) == 1, timeout=60_000)  # type: ignore[attr-defined, union-attr]
