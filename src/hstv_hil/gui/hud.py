@@ -28,7 +28,7 @@ _FLASH = QtGui.QColor(211, 84, 0, 235)  # a refused gear change and the like
 @dataclass(frozen=True)
 class Notice:
     t_s: float  # simulated time it happened
-    kind: str  # cone, gate-missed, off-course, split, lap
+    kind: str  # cone, gate-missed, off-course, dnf (in red); split, lap (in green)
     text: str
 
 
@@ -186,7 +186,7 @@ class Hud(QtWidgets.QWidget):
         y = below_y + 30
         lines = [(self.flash, _FLASH)] if self.flash else []  # the window's message first
         for notice in reversed(s.recent()):  # then the newest first
-            penalty = notice.kind in ("cone", "gate-missed", "off-course")
+            penalty = notice.kind in ("cone", "gate-missed", "off-course", "dnf")
             lines.append((notice.text, _PENALTY if penalty else _PROGRESS))
         for text, colour in lines:
             width = 14 + 9 * len(text)

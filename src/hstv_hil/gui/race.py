@@ -327,6 +327,7 @@ class RaceDirector(QtCore.QObject):
             "cone": f"cone hit +{pen.cone_s:g} s",
             "gate-missed": f"{event.text} +{pen.gate_missed_s:g} s",
             "off-course": f"off course +{pen.off_course_s_per_s:g} s per s",
+            "dnf": f"DNF ({event.text})",
         }.get(event.kind)
         if event.kind == "lap-start":
             self._splits = []
@@ -369,14 +370,17 @@ class RaceDirector(QtCore.QObject):
     def _show(self, key: str, text: str) -> None:
         self.panel.values[key].setText(text)
 
-    def _show_live(self) -> None:
+    def _lap_text(self) -> str:
+        """3 (no campaign), 2 of 4, all 4 laps driven."""
         total = self.campaign.settings.laps if self.campaign else None
         if total is None:
-            self._show("lap", f"{self.lap_number}")
-        elif self.lap_number > total:
-            self._show("lap", f"all {total} driven")
-        else:
-            self._show("lap", f"{self.lap_number} of {total}")
+            return f"{self.lap_number}"
+        if self.lap_number > total:
+            return f"all {total} laps driven"
+        return f"{self.lap_number} of {total}"
+
+    def _show_live(self) -> None:
+        self._show("lap", self._lap_text())
         running = self.timer.lap_running
         self._show("time", f"{self.timer.lap_time(self._t_s):.2f} s" if running else "-")
         timer, hit = self.timer, self.timer.cones_this_lap
@@ -394,8 +398,13 @@ class RaceDirector(QtCore.QObject):
 
     def hud_state(self) -> HudState:
         t, timer, d = self._t_s, self.timer, self.deltas
-        lap = self.panel.values["lap"].text()
-        state = HudState(lap=f"lap {lap}", countdown=self.countdown, notices=self._notices, t_s=t)
+        lap = self._lap_text()
+        state = HudState(
+            lap=lap if lap.startswith("all") else f"lap {lap}",
+            countdown=self.countdown,
+            notices=self._notices,
+            t_s=t,
+        )
         if not timer.lap_running:
             return state
         elapsed, distance = timer.lap_time(t), timer.lap_distance_m
