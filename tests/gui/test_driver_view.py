@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PySide6 import QtGui
 
-from hstv_hil.gui.camera import ChaseCamera, HeadingUpCamera
+from hstv_hil.gui.camera import ChaseCamera, TopDownCamera
 from hstv_hil.gui.driver_view import CONE_FALL_S, CONE_HEIGHT_M, DriverView, cone_tip
 from hstv_hil.gui.instruments import Instruments, ScrollingPlots
 from hstv_hil.gui.text import lap_clock, plain, signed
@@ -69,7 +69,7 @@ def test_chase_camera_swings_with_a_first_order_lag() -> None:
 
 @pytest.mark.parametrize("heading", [0.0, 1.0, 3.0])
 def test_heading_up_turns_the_whole_scene(heading: float) -> None:
-    cam = HeadingUpCamera(lag_s=0.0)
+    cam = TopDownCamera(lag_s=0.0)
     cam.follow(3.0, 4.0, heading, 0.0)
     c, s = math.cos(heading), math.sin(heading)
     world = np.array([[3.0, 4.0, 0], [3 + 10 * c, 4 + 10 * s, 0], [3 - 10 * s, 4 + 10 * c, 0]])
@@ -78,6 +78,21 @@ def test_heading_up_turns_the_whole_scene(heading: float) -> None:
     assert px[0] == pytest.approx((W / 2, (1 - cam.ahead_fraction) * H))  # room in front
     assert px[1] == pytest.approx(px[0] - (0.0, 10 * scale))  # ahead: straight up
     assert px[2] == pytest.approx(px[0] - (10 * scale, 0.0))  # left: straight left
+
+
+@pytest.mark.parametrize("heading", [0.0, 1.0, 3.0])
+def test_follow_is_north_up_with_room_ahead(heading: float) -> None:
+    cam = TopDownCamera(north_up=True, lag_s=0.0)
+    cam.follow(3.0, 4.0, heading, 0.0)
+    px, _ = cam.project(np.array([[3.0, 4.0, 0], [13.0, 4.0, 0], [3.0, 14.0, 0]]), W, H)
+    scale = H / cam.metres_per_height
+    assert px[1] - px[0] == pytest.approx((10 * scale, 0.0))  # +x: right
+    assert px[2] - px[0] == pytest.approx((0.0, -10 * scale))  # +y: up, whatever the heading
+    lead = cam.lead_fraction * H  # the vehicle that far behind the middle, along its heading
+    expected = (W / 2 - lead * math.cos(heading), H / 2 + lead * math.sin(heading))
+    assert px[0] == pytest.approx(expected)
+    cam.zoom(1.0)
+    assert cam.metres_per_height == pytest.approx(60.0 / 1.15)
 
 
 def test_cone_falls_away_from_the_vehicle() -> None:
@@ -148,7 +163,7 @@ def test_plots_keep_a_minimum_span(qtbot: object) -> None:
 def test_cameras_switch_views_and_the_minimap(window: MainWindow) -> None:
     for camera, view, minimap in (
         ("heading-up", window.driver_view, True),
-        ("follow", window.view, True),
+        ("follow", window.driver_view, True),
         ("fixed", window.view, False),
         ("chase", window.driver_view, True),
     ):

@@ -1,10 +1,10 @@
 """The driver's cameras, as numbers (no Qt): world points (x, y, z; z up) to pixels.
 
-``ChaseCamera`` looks from behind and above the vehicle in perspective; ``HeadingUpCamera``
-looks straight down with the vehicle pointing up the screen, placed low so that the room is
-in front. Both follow the vehicle every frame (no re-centring jumps); the chase camera's
-heading lags the vehicle's by a first-order time constant so that a turn swings the view
-instead of snapping it, and a pivot does not spin the picture.
+``ChaseCamera`` looks from behind and above the vehicle in perspective; ``TopDownCamera``
+looks straight down, either with the vehicle pointing up the screen (heading-up) or north-up
+with room ahead of the vehicle (follow). All follow the vehicle every frame (no re-centring
+jumps); the cameras' heading lags the vehicle's by a first-order time constant so that a
+turn swings the view instead of snapping it, and a pivot does not spin the picture.
 """
 
 from __future__ import annotations
@@ -87,13 +87,17 @@ class ChaseCamera:
 
 
 @dataclass
-class HeadingUpCamera:
-    """Straight down, the vehicle pointing up, at ``ahead_fraction`` of the height from the
-    bottom: the look-ahead room is in front of it."""
+class TopDownCamera:
+    """Straight down. Heading-up: the whole scene turned so that the vehicle points up, at
+    ``ahead_fraction`` of the height from the bottom (the look-ahead room is in front).
+    North-up (``north_up``, the follow camera): +y up, +x right, the view's centre
+    ``lead_fraction`` of the height ahead of the vehicle along its (lagged) heading."""
 
     metres_per_height: float = 60.0  # the screen's height in metres
+    north_up: bool = False
     ahead_fraction: float = 0.3
-    lag_s: float = 0.08  # just enough to take the tick-to-tick jitter out
+    lead_fraction: float = 0.2
+    lag_s: float = 0.08  # heading-up: just enough to take the tick-to-tick jitter out
     x: float = 0.0
     y: float = 0.0
     yaw: float | None = None
@@ -108,13 +112,21 @@ class HeadingUpCamera:
     ) -> tuple[FloatArray, BoolArray]:
         yaw = self.yaw or 0.0
         scale = height_px / self.metres_per_height
-        dx, dy = points[:, 0] - self.x, points[:, 1] - self.y
-        along = dx * math.cos(yaw) + dy * math.sin(yaw)
-        left = -dx * math.sin(yaw) + dy * math.cos(yaw)
-        px = np.column_stack(
-            [0.5 * width_px - scale * left, (1.0 - self.ahead_fraction) * height_px - scale * along]
-        )
+        if self.north_up:
+            lead = self.lead_fraction * self.metres_per_height
+            cx, cy = self.x + lead * math.cos(yaw), self.y + lead * math.sin(yaw)
+            up, anchor = 0.5 * math.pi, 0.5 * height_px
+        else:
+            cx, cy, up, anchor = self.x, self.y, yaw, (1.0 - self.ahead_fraction) * height_px
+        dx, dy = points[:, 0] - cx, points[:, 1] - cy
+        along = dx * math.cos(up) + dy * math.sin(up)
+        left = -dx * math.sin(up) + dy * math.cos(up)
+        px = np.column_stack([0.5 * width_px - scale * left, anchor - scale * along])
         return px, np.ones(points.shape[0], dtype=bool)
+
+    def zoom(self, steps: float) -> None:
+        """Mouse wheel: each step in 15 % closer (out for negative steps), 15-600 m high."""
+        self.metres_per_height = min(600.0, max(15.0, self.metres_per_height / 1.15**steps))
 
     def faces_camera(self, normal: FloatArray, centre: FloatArray) -> bool:
         return float(normal[2]) > 0.5  # from straight above only the tops show
@@ -123,4 +135,4 @@ class HeadingUpCamera:
         return -points[:, 2]  # the lowest first, so the tops are drawn over the rest
 
 
-Camera = ChaseCamera | HeadingUpCamera
+Camera = ChaseCamera | TopDownCamera

@@ -2,7 +2,8 @@
 streaming past, the lane, cones that fall over when hit, gates on posts, the hull and both
 tracks with their treads moving at each track's speed, the path behind and the curvature
 preview ahead. The chase camera looks in perspective from behind and above; the heading-up
-camera from straight above with the whole scene turned so that the vehicle points up."""
+camera from straight above with the whole scene turned so that the vehicle points up; the
+follow camera from straight above, north up, with room ahead (the mouse wheel zooms both)."""
 
 from __future__ import annotations
 
@@ -12,14 +13,14 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from hstv_hil.gui.camera import Camera, ChaseCamera, FloatArray, HeadingUpCamera
+from hstv_hil.gui.camera import Camera, ChaseCamera, FloatArray, TopDownCamera
 from hstv_hil.gui.text import plain
 from hstv_hil.gui.view import PREVIEW_S, arc
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.race.plots import GATE_COLOURS
 from hstv_hil.scenarios.course import Course
 
-DRIVER_CAMERAS = ("chase", "heading-up")
+DRIVER_CAMERAS = ("chase", "heading-up", "follow")
 GRID_M = 5.0  # ground grid spacing
 GRID_REACH_M = 100.0  # the chase view's grid fades out into the haze by this distance
 CONE_HEIGHT_M, CONE_BASE_M = 0.75, 0.2  # a cone's height and base half-width
@@ -108,7 +109,11 @@ class DriverView(QtWidgets.QWidget):
             (_box(self._track_len, body.track_width_m, 0.0, 1.0, -half), _TRACK),
         )
         self._half_gauge, self._hull_len = half, body.hull_length_m
-        self.cameras: dict[str, Camera] = {"chase": ChaseCamera(), "heading-up": HeadingUpCamera()}
+        self.cameras: dict[str, Camera] = {
+            "chase": ChaseCamera(),
+            "heading-up": TopDownCamera(),
+            "follow": TopDownCamera(north_up=True, lag_s=0.5),
+        }
         self.camera = "chase"
         self.course: Course | None = None
         self._lane: tuple[FloatArray, FloatArray, FloatArray] | None = None
@@ -173,6 +178,12 @@ class DriverView(QtWidgets.QWidget):
             del self.fallen[i]
         self.update()
 
+    def wheelEvent(self, event: QtGui.QWheelEvent) -> None:
+        cam = self.cam
+        if isinstance(cam, TopDownCamera):
+            cam.zoom(event.angleDelta().y() / 120)
+            self.update()
+
     # ---- painting ----
     def _project(self, pts: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """Pixels, and which to draw: in front of the camera and not far off the screen (a
@@ -191,7 +202,7 @@ class DriverView(QtWidgets.QWidget):
     @property
     def _radius_m(self) -> float:
         cam = self.cam
-        if isinstance(cam, HeadingUpCamera):
+        if isinstance(cam, TopDownCamera):
             return cam.metres_per_height * (0.5 + self.width() / max(self.height(), 1))
         return 180.0
 
@@ -226,7 +237,7 @@ class DriverView(QtWidgets.QWidget):
     def _paint_grid(self, p: QtGui.QPainter) -> None:
         """Lines every GRID_M metres fixed to the ground: they stream past at the speed."""
         x, y, _ = self.pose
-        top_down = isinstance(self.cam, HeadingUpCamera)
+        top_down = isinstance(self.cam, TopDownCamera)
         r = self._radius_m if top_down else GRID_REACH_M + 20.0
         lo_x, lo_y = GRID_M * math.floor((x - r) / GRID_M), GRID_M * math.floor((y - r) / GRID_M)
         ticks_x = np.arange(lo_x, x + r + GRID_M, GRID_M)
@@ -359,7 +370,7 @@ class DriverView(QtWidgets.QWidget):
         px, ok = self._project(outline.reshape(-1, 3))
         px, seen = px.reshape(-1, 4, 2), ok.reshape(-1, 4).all(axis=1)
         p.setPen(QtGui.QPen(QtGui.QColor("#7a3b0c"), 1))
-        if isinstance(cam, HeadingUpCamera):  # standing cones from above: discs
+        if isinstance(cam, TopDownCamera):  # standing cones from above: discs
             radius = max(2.5, 1.6 * CONE_BASE_M * self.height() / cam.metres_per_height)
             p.setBrush(_CONE)
             for k in np.flatnonzero(~fallen):

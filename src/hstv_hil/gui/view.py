@@ -1,7 +1,7 @@
-"""The map: top-down, world axes, the hull and both tracks to scale, the path trail, and the
-paths the required and the actual curvature predict for the next seconds. Cameras: follow
-(the vehicle held a little behind the middle, every frame) and fixed (the whole course). The
-driver's cameras (chase, heading-up) are in driver_view.py."""
+"""The map (camera ``fixed``): top-down in world axes (metres), the whole course in view, the
+hull and both tracks to scale, the path trail, and the paths the required and the actual
+curvature predict for the next seconds; the mouse zooms and pans. The cameras that follow
+the vehicle (chase, heading-up, follow) are in driver_view.py."""
 
 from __future__ import annotations
 
@@ -16,8 +16,7 @@ from hstv_hil.model.params import VehicleParams
 from hstv_hil.race.plots import GATE_COLOURS
 from hstv_hil.scenarios.course import Course
 
-MAP_CAMERAS = ("follow", "fixed")
-LOOK_AHEAD = 0.25  # follow: the vehicle this fraction of the half-view behind the middle
+MAP_CAMERAS = ("fixed",)
 PREVIEW_S = 4.0
 FloatArray = npt.NDArray[np.float64]
 
@@ -71,7 +70,6 @@ class VehicleView(pg.PlotWidget):
         self.legend = self.addLegend(offset=(10, 10))
         self.legend.addItem(self.required, "required curvature, next 4 s")
         self.legend.addItem(self.actual, "actual curvature, next 4 s")
-        self.camera = "follow"
         self.course_range: tuple[float, float, float, float] | None = None
         self.setXRange(-30, 30)
         self.setYRange(-30, 30)
@@ -143,11 +141,3 @@ class VehicleView(pg.PlotWidget):
         for item, k in ((self.required, k_req), (self.actual, k_act)):
             pts = arc(x, y, heading, k, ahead)
             item.setData(pts[:, 0], pts[:, 1])
-        if self.camera == "follow":  # every frame, the room in front: no re-centring jumps
-            (x0, x1), (y0, y1) = self.getViewBox().viewRange()
-            half_x, half_y = (x1 - x0) / 2, (y1 - y0) / 2
-            cx = x + LOOK_AHEAD * half_x * math.cos(heading)
-            cy = y + LOOK_AHEAD * half_y * math.sin(heading)
-            self.getViewBox().setRange(
-                xRange=(cx - half_x, cx + half_x), yRange=(cy - half_y, cy + half_y), padding=0
-            )
