@@ -21,7 +21,7 @@ from hstv_hil.model.params import load_vehicle
 from hstv_hil.race.campaign import open_or_create
 from hstv_hil.race.driver import load_driver
 from hstv_hil.race.runner import auto_timeline, course_start
-from hstv_hil.realtime.process import ProcessSession
+from hstv_hil.realtime.process import ProcessSession, prestart
 from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.course import load_course
@@ -69,6 +69,7 @@ def _race(args: argparse.Namespace) -> RaceSetup | None:
 
 
 def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
+    prestart()  # the loop's fork server imports while Qt starts and the window is built
     no_screen = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if (args.screenshot or args.bench) and "QT_QPA_PLATFORM" not in os.environ and no_screen:
         os.environ["QT_QPA_PLATFORM"] = "offscreen"

@@ -6,6 +6,12 @@ cannot wake until they end. In its own process the loop has its own GIL. The par
 local telemetry ring (``read_since`` works the same) that a receiver thread fills from the
 child's batches; control calls go down a pipe. A link is named (``switch_link``), not passed,
 since links hold buses and threads that live in the child.
+
+Children come from a fork server (``multiprocessing``'s ``forkserver``: a clean process of
+its own, started from nothing, no Qt, no threads) that has imported this module once: a
+child forked from it has the imports done and is up in ~0.4 s instead of ~1.5 s for a fresh
+interpreter. ``prestart()`` starts the server early (the GUI does, before Qt), so that it
+has finished importing by the time the window asks for its loop.
 """
 
 from __future__ import annotations
@@ -101,6 +107,21 @@ def _child(spec: SessionSpec, conn: Connection) -> None:
         conn.send(("closed", session.stats()))  # the whole run's statistics
 
 
+def _context() -> mp.context.ForkServerContext:
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload([__name__])
+    return ctx
+
+
+def prestart() -> None:
+    """Start the fork server now (it imports this module's world: ~1 s, in the
+    background of whatever the caller does next)."""
+    from multiprocessing import forkserver
+
+    _context()
+    forkserver.ensure_running()
+
+
 class ProcessSession:
     """The Session's API, with the loop in a child process (see the module docstring)."""
 
@@ -117,7 +138,7 @@ class ProcessSession:
         self._flags = (False, False, False)  # running, paused, recording
         self.link_kind = spec.link_kind
         self.link_stats: dict[str, dict[str, float | int]] = {}
-        ctx = mp.get_context("spawn")  # a clean interpreter: no Qt, no threads inherited
+        ctx = _context()
         self._conn, child_conn = ctx.Pipe()
         self._proc = ctx.Process(target=_child, args=(spec, child_conn), daemon=True)
         self._proc.start()
