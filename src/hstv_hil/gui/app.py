@@ -69,7 +69,8 @@ def _race(args: argparse.Namespace) -> RaceSetup | None:
 
 
 def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
-    prestart()  # the loop's fork server imports while Qt starts and the window is built
+    if not args.screenshot:  # (a screenshot run keeps its loop in this process)
+        prestart()  # the loop's fork server imports while Qt starts and the window is built
     no_screen = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if (args.screenshot or args.bench) and "QT_QPA_PLATFORM" not in os.environ and no_screen:
         os.environ["QT_QPA_PLATFORM"] = "offscreen"
