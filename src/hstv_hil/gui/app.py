@@ -8,6 +8,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 from PySide6 import QtCore, QtWidgets
@@ -35,6 +36,16 @@ def _pump(app: QtWidgets.QApplication, seconds: float) -> None:
     while time.monotonic() < end:
         app.processEvents()
         time.sleep(0.002)
+
+
+def _pump_until(
+    app: QtWidgets.QApplication, condition: Callable[[], bool], what: str, timeout_s: float = 60.0
+) -> None:
+    end = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > end:
+            raise RuntimeError(f"the loop's process did not {what} in {timeout_s:.0f} s")
+        _pump(app, 0.002)
 
 
 def _race(args: argparse.Namespace) -> RaceSetup | None:
@@ -153,12 +164,10 @@ def _bench(app: QtWidgets.QApplication, window: MainWindow, seconds: float, as_j
         created = time.monotonic()
         alone = ProcessSession(window.session.spec)
         alone.set_driver(gear="3", accelerator=0.5)
-        while not alone.ready:  # how long a window's loop takes to come up
-            _pump(app, 0.002)
+        _pump_until(app, lambda: alone.ready, "come up")  # how long a window's loop takes
         ready = time.monotonic()
         alone.start()
-        while alone.seq == 0:  # F5 with the loop up: the first telemetry
-            _pump(app, 0.002)
+        _pump_until(app, lambda: alone.seq > 0, "send telemetry")  # F5 with the loop up
         startup = {
             "loop_ready_s": round(ready - created, 3),
             "start_to_first_telemetry_s": round(time.monotonic() - ready, 3),
