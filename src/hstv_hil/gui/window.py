@@ -283,7 +283,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def set_gear(self, gear: str) -> bool:
         """Select a gear unless the gearbox would refuse it at the present speed (then the
-        reason is shown over the view and the gear stays); whether it was taken."""
+        reason is shown in the HUD and the gear stays); whether it was taken."""
         current = self.session.driver.gear
         speed_kmh = 3.6 * float(self._buf[self._n - 1, COLUMN["vx_m_s"]]) if self._n else 0.0
         why = gear_refusal(self.vehicle, current, gear, speed_kmh)
