@@ -104,10 +104,11 @@ def test_cone_falls_away_from_the_vehicle() -> None:
     assert down == pytest.approx(base + np.array([0, CONE_HEIGHT_M, 0]), abs=1e-12)
 
 
+@pytest.mark.parametrize("which", ["vehicle", "vehicle32"])
 def test_treads_run_at_each_tracks_speed_and_the_view_paints(
-    qtbot: object, vehicle: VehicleParams
+    qtbot: object, request: pytest.FixtureRequest, which: str
 ) -> None:
-    view = DriverView(vehicle)
+    view = DriverView(request.getfixturevalue(which))  # both shipped vehicles' geometry
     qtbot.addWidget(view)  # type: ignore[attr-defined]
     view.resize(800, 500)
     view.set_pose(0.0, 0.0, 0.0, 1.0, track_speed_m_s=(4.0, 1.0))

@@ -101,6 +101,22 @@ def test_the_wheel_steers_and_survives_hot_plug(wheel: VirtualWheel) -> None:
     assert state is not None and state.steering_deg == pytest.approx(-225.0, rel=0.03)
 
 
+def test_wheel_buttons_do_not_drive_while_the_dialog_maps_them(
+    qtbot: QtBot, window: MainWindow, wheel: VirtualWheel
+) -> None:
+    window.joystick = Joystick(load_joystick_config("racing-wheel"))  # button 4: gear up
+    window.set_gear("1")
+    window._calibrating = True  # as while calibrate_wheel's dialog is open
+    wheel.button(4, True)
+    for _ in range(5):
+        window.redraw()
+    assert window.session.driver.gear == "1"
+    wheel.button(4, False)
+    window._calibrating = False
+    wheel.button(4, True)
+    qtbot.waitUntil(lambda: window.session.driver.gear == "2", timeout=3000)
+
+
 def test_the_window_takes_the_wheel_and_falls_back_to_keys(
     qtbot: QtBot, window: MainWindow, wheel: VirtualWheel
 ) -> None:
@@ -171,6 +187,7 @@ def test_the_dialog_maps_pedals_buttons_and_lock_with_live_bars(
     dialog.set_pedal("brake", "pressed")
     dialog.listen("gear_up_button")
     wheel.button(3, True)
+    js.poll()  # another reader (the window's frame) takes the press edge first
     dialog.refresh()
     wheel.button(3, False)
     assert dialog.buttons["gear_up_button"] == 3 and dialog.listening is None

@@ -116,6 +116,8 @@ class CalibrationDialog(QtWidgets.QDialog):
         self.buttons = {key: int(getattr(cfg, key)) for key, _ in BUTTONS}
         self.button_labels: dict[str, QtWidgets.QPushButton] = {}
         self.listening: str | None = None  # the button mapping waiting for a press
+        self._held: frozenset[int] = frozenset()  # buttons held at the last poll
+        self._held_at_listen: frozenset[int] = frozenset()
         save = QtWidgets.QPushButton(f"save to {save_to}")
         save.clicked.connect(self.save)
         form = QtWidgets.QFormLayout(self)
@@ -165,6 +167,7 @@ class CalibrationDialog(QtWidgets.QDialog):
 
     def listen(self, key: str) -> None:
         self.listening = key
+        self._held_at_listen = self._held
         self._show_buttons()
 
     def _show_buttons(self) -> None:
@@ -182,6 +185,9 @@ class CalibrationDialog(QtWidgets.QDialog):
             self.extreme = self.centre
 
     def refresh(self) -> None:
+        """One poll: the dialog's settings as they stand applied first, so that the live bars
+        show what the window would get with them."""
+        self.joystick.set_config(self.config())
         state = self.joystick.poll()
         if state is None:
             self.device.setText("no device: plug one in")
@@ -191,12 +197,15 @@ class CalibrationDialog(QtWidgets.QDialog):
         raw = state.raw_axes[self.joystick.config.steering.axis]
         if self.sweep.isChecked() and abs(raw - self.centre) > abs(self.extreme - self.centre):
             self.extreme = raw
-        if self.listening is not None and state.pressed:
-            self.buttons[self.listening] = min(state.pressed)
+        # a button held now that was not when the mapping was clicked (held, not "pressed":
+        # a press edge goes to whichever poll sees it first)
+        new = state.held - self._held_at_listen
+        if self.listening is not None and new:
+            self.buttons[self.listening] = min(new)
             self.listening = None
             self._show_buttons()
-        self.joystick.set_config(self.config())
-        self._show_live(self.joystick.poll() or state)
+        self._held = state.held
+        self._show_live(state)
 
     def _show_live(self, state: WheelState) -> None:
         """What the window gets: the angle (stopped at the law's lock, as the window's wheel

@@ -37,7 +37,6 @@ class ChaseCamera:
     x: float = 0.0  # the camera's position and heading, as last followed
     y: float = 0.0
     yaw: float | None = None
-    perspective = True
 
     def follow(self, x: float, y: float, heading: float, dt_s: float) -> None:
         self.yaw = _lagged(self.yaw, heading, dt_s, self.lag_s)
@@ -101,7 +100,6 @@ class TopDownCamera:
     x: float = 0.0
     y: float = 0.0
     yaw: float | None = None
-    perspective = False
 
     def follow(self, x: float, y: float, heading: float, dt_s: float) -> None:
         self.yaw = _lagged(self.yaw, heading, dt_s, self.lag_s)

@@ -152,8 +152,9 @@ class DriverView(QtWidgets.QWidget):
     ) -> None:
         """Where the vehicle is at simulated time t_s; the cameras follow from where they
         were (a reset, t_s going back, puts them straight behind it)."""
-        dt = 0.0 if self._t_s is None or t_s < self._t_s else min(t_s - self._t_s, 0.5)
-        if self._t_s is not None and t_s < self._t_s:
+        went_back = self._t_s is not None and t_s < self._t_s
+        dt = 0.0 if self._t_s is None or went_back else min(t_s - self._t_s, 0.5)
+        if went_back:
             for cam in self.cameras.values():
                 cam.yaw = None
         self._t_s = t_s
@@ -332,7 +333,7 @@ class DriverView(QtWidgets.QWidget):
                 continue
             p.setPen(QtGui.QPen(colour, 3))
             p.drawLine(QtCore.QPointF(*base[0]), QtCore.QPointF(*base[1]))
-            p.setPen(QtGui.QPen(colour, 5 if self.cam.perspective else 3))
+            p.setPen(QtGui.QPen(colour, 5 if isinstance(self.cam, ChaseCamera) else 3))
             for i in (0, 1):
                 p.drawLine(QtCore.QPointF(*base[i]), QtCore.QPointF(*top[i]))
             if gate.kind in ("start", "finish", "start-finish"):  # a banner between the posts
@@ -370,14 +371,15 @@ class DriverView(QtWidgets.QWidget):
         px, ok = self._project(outline.reshape(-1, 3))
         px, seen = px.reshape(-1, 4, 2), ok.reshape(-1, 4).all(axis=1)
         p.setPen(QtGui.QPen(QtGui.QColor("#7a3b0c"), 1))
+        groups = [(fallen, _CONE_DOWN)]
         if isinstance(cam, TopDownCamera):  # standing cones from above: discs
             radius = max(2.5, 1.6 * CONE_BASE_M * self.height() / cam.metres_per_height)
             p.setBrush(_CONE)
             for k in np.flatnonzero(~fallen):
                 p.drawEllipse(QtCore.QPointF(*px[k, 0:2].mean(axis=0)), radius, radius)
-        for which, colour in ((fallen, _CONE_DOWN), (~fallen if cam.perspective else None, _CONE)):
-            if which is None:
-                continue
+        else:
+            groups.append((~fallen, _CONE))
+        for which, colour in groups:
             sel = px[which & seen]
             if sel.shape[0]:
                 p.setBrush(colour)

@@ -92,13 +92,11 @@ class Hud(QtWidgets.QWidget):
         self.state = HudState()
         self.flash = ""  # the window's message of the moment (a refused gear change)
         self.minimap = True
-        self._course: Course | None = None
         self._map_path: QtGui.QPainterPath | None = None
         self._map_fit: tuple[float, float, float] = (0.0, 0.0, 1.0)  # x0, y0, px per m
         self.pose = (0.0, 0.0, 0.0)
 
     def show_course(self, course: Course) -> None:
-        self._course = course
         xy = course.xy
         lo, hi = xy.min(axis=0), xy.max(axis=0)
         scale = (MINIMAP_PX - 16) / max(float((hi - lo).max()), 1.0)

@@ -24,10 +24,14 @@ class AxisMap:
     dead_zone: float = spec("", ge=0, lt=1, default=0.02, doc="fraction of the range")
     invert: bool = spec(default=False)
 
+    def _unit(self, raw: float) -> float:
+        """The raw value as a fraction of the half range from the centre, inverted if so."""
+        u = (raw - self.centre) / self.half_range
+        return -u if self.invert else u
+
     def value(self, raw: float) -> float:
         """-1..1 (steering) from a raw axis value."""
-        u = (raw - self.centre) / self.half_range
-        u = -u if self.invert else u
+        u = self._unit(raw)
         if abs(u) <= self.dead_zone:
             return 0.0
         u = (abs(u) - self.dead_zone) / (1.0 - self.dead_zone) * (1 if u > 0 else -1)
@@ -36,8 +40,7 @@ class AxisMap:
     def pedal(self, raw: float) -> float:
         """0..1 (a pedal) from a raw axis value: released at centre - half_range (no dead
         zone: the centre is half-way down a pedal, not a rest position)."""
-        u = (raw - self.centre) / self.half_range
-        return max(0.0, min(1.0, ((-u if self.invert else u) + 1.0) / 2.0))
+        return max(0.0, min(1.0, (self._unit(raw) + 1.0) / 2.0))
 
 
 @dataclass(frozen=True)

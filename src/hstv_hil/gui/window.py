@@ -117,6 +117,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.keys = KeyboardControls(lock_deg=config.law.alpha_max_deg, t=self.clock())
         self._keys_applied = (0.0, 0.0, 0.0)  # the controls as the keys last set them
         self._wheel_was_connected = False
+        self._calibrating = False  # the wheel dialog is open
         self.blind = False
         self.countdown_s = float(str(self.settings.value("countdown_s", 3.0)))
         # practice laps from rest at the start line instead of the course's rolling start
@@ -398,11 +399,17 @@ class MainWindow(QtWidgets.QMainWindow):
         from hstv_hil.gui.calibration import CalibrationDialog
 
         path = Path(str(self.settings.value("joystick_file", "hstv-joystick.toml")))
-        CalibrationDialog(self.joystick, path, self, law_lock_deg=self.law.alpha_max_deg).exec()
+        self._calibrating = True  # the dialog reads the wheel: its buttons map, not drive
+        try:
+            CalibrationDialog(self.joystick, path, self, law_lock_deg=self.law.alpha_max_deg).exec()
+        finally:
+            self._calibrating = False
 
     def read_wheel(self) -> None:
         """The wheel and its pedals drive while a device is connected; otherwise nothing
         changes and the keyboard and mouse drive."""
+        if self._calibrating:
+            return
         state = self.joystick.poll() if self.joystick is not None else None
         if state is None or self.scripted:
             return
