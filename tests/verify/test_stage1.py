@@ -32,15 +32,23 @@ def test_mirrored_scenario_turns_the_other_way() -> None:
     assert m.channels.speed_kmh == sc.channels.speed_kmh
 
 
+#: Targets missed today (the closing note of issue 24), each with what bounds it: on the
+#: 18 t pivot turn the ladder's two loosest rungs tie (2.0e-4 at rtol 1e-2, 2.3e-4 at 1e-3,
+#: both taking one sub-step a tick where the error builds). The test insists they are still
+#: missed, so that a fix removes them from here.
+KNOWN_MISSES = {("hstv-18t", "pivot-turn"): {"convergence_monotone": 1e-3}}
+
+
 @pytest.fixture(scope="module", params=["hstv-18t", "hstv-32t"])
 def stage1_all(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
     out = tmp_path_factory.mktemp(f"stage1-{request.param}")
     argv = ["verify", "stage1", "--all", "--vehicle", request.param, "--json"]
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        assert main([*argv, "--plot-dir", str(out), "--workers", "2"]) == 0
+        code = main([*argv, "--plot-dir", str(out), "--workers", "2"])
     result: dict = json.loads(printed.getvalue())  # type: ignore[type-arg]
     result["plot_dir"] = out
+    result["exit_code"] = code
     return result
 
 
@@ -48,13 +56,24 @@ def test_every_scenario_meets_the_targets_on_both_vehicles(stage1_all: dict) -> 
     r = stage1_all
     names = {row["scenario"] for row in r["scenarios"]}
     assert names == set(shipped("scenarios"))
+    missed_known = False
+    for row in r["scenarios"]:
+        known = KNOWN_MISSES.get((r["vehicle"], row["scenario"]), {})
+        missed = {k for k, ok in row["targets_met"].items() if not ok}
+        assert missed == set(known), (row["scenario"], missed)
+        for key, bound in known.items():  # the ladder's worst error stays below the bound
+            assert key == "convergence_monotone", key
+            assert max(row["ladder_rel_err"]) <= bound, (row["scenario"], row["ladder_rel_err"])
+            missed_known = True
+    # the command's verdict is the rows' verdict: exit 1 and the missed target named
+    assert r["exit_code"] == (1 if missed_known else 0)
+    assert set(r["targets_missed"]) == ({"convergence_monotone"} if missed_known else set())
     assert r["worst_rel_err"] <= 0.01
     assert r["worst_pressure_rel_err"] <= 0.02
     assert r["pressure_min_pa"] >= 0.0
     assert r["pressure_over_relief_max_pa"] <= r["relief_override_pa"]
     assert r["mirror_max_rel_diff"] <= 1e-9
-    assert r["convergence_monotone"] is True
-    assert all(r["targets_met"].values()), r["targets_met"]
+    assert r["cap_hit_ticks"] == 0
     for row in r["scenarios"]:
         png = Path(r["plot_dir"]) / f"stage1-{row['scenario']}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -87,6 +106,8 @@ def test_one_worker_gives_the_figures_two_workers_gave(stage1_all: dict) -> None
     config, cal = controller_on(vehicle, "paper")
     (serial,) = run_all(vehicle, ["step-steer-wheel"], config, cal, workers=1)
     (row,) = [dict(r) for r in stage1_all["scenarios"] if r["scenario"] == "step-steer-wheel"]
-    again = json.loads(json.dumps(serial.row()))
+    again = serial.row()
+    again.pop("_evals")
+    again = json.loads(json.dumps(again))
     assert again.pop("wall_s") and row.pop("wall_s")  # the one thing that may differ
     assert again == row

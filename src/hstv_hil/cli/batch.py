@@ -242,9 +242,13 @@ def cmd_fsm(args: argparse.Namespace) -> int:
 def cmd_verify_stage1(args: argparse.Namespace) -> int:
     from hstv_hil.verify.stage1 import plot_stage1, run_all, summarise, targets
 
-    vehicle = load_vehicle(args.vehicle)
     if not (0.0 < args.rtol < 1e-3):
         raise ConfigError(f"--rtol {args.rtol}: must be > 0 and < 1e-3")
+    if args.random is not None:
+        return _verify_stage1_random(args)
+    if args.random_vehicles:
+        raise ConfigError("--random-vehicles goes with --random N")
+    vehicle = load_vehicle(args.vehicle)
     config, cal = controller_for(args, vehicle, strict=True)
     names = shipped("scenarios") if args.all else [args.scenario]
 
@@ -255,35 +259,105 @@ def cmd_verify_stage1(args: argparse.Namespace) -> int:
     for result in results:
         png = args.plot_dir / f"stage1-{result.scenario}.png" if args.all else args.plot
         plot_stage1(result, png)
-    out = summarise(vehicle, results)
+    out = {"vehicle": vehicle.name, **summarise([r.row() for r in results])}
+    out["relief_pressure_pa"] = vehicle.hydrostatics.relief_pressure_pa
     out["plots"] = str(args.plot_dir if args.all else args.plot)
-    out["targets_met"] = {name: ok for name, (_, ok, _) in targets(out).items()}
-    if args.json:
+    return _stage1_verdict(out, targets(out), args.json, f"Stage 1 on {vehicle.name}", args.rtol)
+
+
+def _stage1_verdict(
+    out: dict[str, object],
+    checks: dict[str, tuple[object, bool, str]],
+    as_json: bool,
+    title: str,
+    rtol: float,
+) -> int:
+    """Print the stage-1 figures (JSON or a table) and return the exit code: 1 when any
+    target is missed, naming which."""
+    out["targets_met"] = {name: ok for name, (_, ok, _) in checks.items()}
+    missed = [name for name, (_, ok, _) in checks.items() if not ok]
+    out["targets_missed"] = missed
+    if as_json:
         print(json.dumps(out))
-        return 0
-    print(f"Stage 1 on {vehicle.name}: {out['integrator']} vs Radau rtol {args.rtol:g}")
-    print(
-        "  error = max |a - ref| / max(range(ref), floor); ladder: rtol "
-        + ", ".join(f"{r:g}" for r in results[0].ladder)
-    )
-    print(
-        f"  {'scenario':24s} {'vx':>8s} {'vy':>8s} {'wz':>8s} {'p':>8s} {'mirror':>8s} "
-        f"{'p min':>6s} {'p max':>6s} {'sub max':>7s}  ladder (worst of vx, vy, wz)"
-    )
-    for row in out["scenarios"]:  # type: ignore[attr-defined]
-        p = max(row["p_pr_rel_err"], row["p_ret_rel_err"])
+    else:
+        print(f"{title}: {out['integrator']} vs Radau rtol {rtol:g}")
+        print("  error = max |a - ref| / max(range(ref), floor); ladder: rtol 1e-2 .. 1e-5")
         print(
-            f"  {row['scenario']:24s} {row['vx_rel_err']:8.2e} {row['vy_rel_err']:8.2e} "
-            f"{row['wz_rel_err']:8.2e} {p:8.2e} {row['mirror_rel_diff']:8.1e} "
-            f"{row['pressure_min_pa'] / 1e6:6.2f} {row['pressure_max_pa'] / 1e6:6.2f} "
-            f"{row['substeps_max_per_tick']:7d}  "
-            + " ".join(f"{e:.1e}" for e in row["ladder_rel_err"])
-            + ("" if row["convergence_monotone"] else "  NOT MONOTONE")
+            f"  {'scenario':24s} {'vx':>8s} {'vy':>8s} {'wz':>8s} {'p':>8s} {'mirror':>8s} "
+            f"{'p min':>6s} {'p max':>6s} {'sub max':>7s}  ladder (worst of vx, vy, wz)"
         )
-    for name, (value, ok, target) in targets(out).items():
-        print(f"  {name:30s} {value!s:>12s}  {'met' if ok else 'MISSED'} ({target})")
-    print(f"  plots: {out['plots']}")
+        for row in out["scenarios"]:  # type: ignore[attr-defined]
+            p = max(row["p_pr_rel_err"], row["p_ret_rel_err"])
+            print(
+                f"  {row['scenario']:24s} {row['vx_rel_err']:8.2e} {row['vy_rel_err']:8.2e} "
+                f"{row['wz_rel_err']:8.2e} {p:8.2e} {row['mirror_rel_diff']:8.1e} "
+                f"{row['pressure_min_pa'] / 1e6:6.2f} {row['pressure_max_pa'] / 1e6:6.2f} "
+                f"{row['substeps_max_per_tick']:7d}  "
+                + " ".join(f"{e:.1e}" for e in row["ladder_rel_err"])
+                + ("" if all(row["targets_met"].values()) else "  FAILED")
+            )
+        for name, (value, ok, target) in checks.items():
+            print(f"  {name:30s} {value!s:>12s}  {'met' if ok else 'MISSED'} ({target})")
+        print(
+            f"  derivative evaluations per tick: median {out['rhs_evals_median_per_tick']:g}, "
+            f"p99 {out['rhs_evals_p99_per_tick']:g}, max {out['rhs_evals_max_per_tick']}"
+        )
+        if "plots" in out:
+            print(f"  plots: {out['plots']}")
+    if missed:
+        print(f"hstv-hil: stage 1: targets missed: {', '.join(missed)}", file=sys.stderr)
+        return 1
     return 0
+
+
+def _verify_stage1_random(args: argparse.Namespace) -> int:
+    from hstv_hil.verify.stage1 import (
+        plot_stage1,
+        random_cases,
+        run_case,
+        run_random,
+        summarise,
+        targets,
+        write_failures,
+    )
+
+    if args.random < 1 or args.random_vehicles < 0 or args.all:
+        raise ConfigError("--random N needs N >= 1, --random-vehicles M >= 0, and no --all")
+    if not 1.0 <= args.drive_seconds <= 120.0:
+        raise ConfigError(f"--drive-seconds {args.drive_seconds}: must be in [1, 120]")
+    vehicle = None if args.random_vehicles else load_vehicle(args.vehicle)
+    cases = random_cases(
+        args.random,
+        args.seed,
+        vehicle,
+        args.random_vehicles,
+        args.controller_config,
+        args.drive_seconds,
+    )
+    rows = run_random(cases, args.workers, percent_printer(f"{len(cases)} random drives"))
+    worst = max(range(len(rows)), key=lambda i: _badness(rows[i]))
+    out = summarise(rows)
+    out["seed"] = args.seed
+    out["random_vehicles"] = args.random_vehicles
+    out["failures"] = write_failures(rows, cases, args.out)
+    png = args.out / "stage1-worst.png"
+    plot_stage1(run_case(cases[worst]), png)
+    out["worst_case"] = {"drive_seed": cases[worst].drive_seed, "plot": str(png)}
+    out["plots"] = str(png)
+    title = f"Stage 1 on {len(rows)} random drives" + (
+        f" ({args.random_vehicles} random vehicles)" if args.random_vehicles else ""
+    )
+    code = _stage1_verdict(out, targets(out), args.json, title, args.rtol)
+    for command in out["failures"]:  # type: ignore[attr-defined]
+        print(f"  reproduce: {command}", file=sys.stderr)
+    return code
+
+
+def _badness(row: dict[str, object]) -> float:
+    """How far a case is from its targets (the worst case is plotted)."""
+    motion = max(float(row[f"{n}_rel_err"]) for n in ("vx", "vy", "wz"))  # type: ignore[arg-type]
+    pressure = max(float(row[f"{n}_rel_err"]) for n in ("p_pr", "p_ret"))  # type: ignore[arg-type]
+    return max(motion / 0.01, pressure / 0.02) + float(row["cap_hit_ticks"])  # type: ignore[arg-type]
 
 
 def cmd_verify_curvature(args: argparse.Namespace) -> int:

@@ -10,6 +10,18 @@ from hstv_hil import __version__
 from hstv_hil.realtime import LINKS
 
 
+def seconds(text: str) -> float:
+    """An argparse type: a duration >= 0 (0: stop at once, after the start; a negative one
+    is a mistake)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (value >= 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text}: must be a number of seconds >= 0")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="hstv-hil",
@@ -42,6 +54,30 @@ def build_parser() -> argparse.ArgumentParser:
     s1.add_argument("--vehicle", default="hstv-18t")
     s1.add_argument("--scenario", default="s-manoeuvre")
     s1.add_argument("--all", action="store_true", help="every shipped scenario")
+    s1.add_argument(
+        "--random",
+        type=int,
+        metavar="N",
+        help="N generated closed-loop drives instead (docs/model.md, 'Generated inputs')",
+    )
+    s1.add_argument("--seed", type=int, default=0, help="--random: the first seed (0)")
+    s1.add_argument(
+        "--random-vehicles",
+        type=int,
+        default=0,
+        metavar="M",
+        help="--random: on M vehicles drawn from the documented box, each with its own "
+        "calibration derived from its file (0: on --vehicle)",
+    )
+    s1.add_argument(
+        "--drive-seconds", type=float, default=15.0, help="--random: length of a drive (15)"
+    )
+    s1.add_argument(
+        "--out",
+        type=Path,
+        default=Path("stage1-random"),
+        help="--random: failing cases as vehicle + scenario TOML here (stage1-random)",
+    )
     s1.add_argument("--rtol", type=float, default=1e-8, help="reference tolerance (1e-8)")
     s1.add_argument("--plot", type=Path, default=Path("stage1.png"), help="PNG (stage1.png)")
     s1.add_argument(
@@ -132,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="never enter the safe mode on missing sensor frames (for lock-step simulators)",
     )
-    ecu.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
+    ecu.add_argument("--seconds", type=seconds, help="stop after this long (default: Ctrl-C)")
     ecu.add_argument(
         "--sil", action="store_true", help="run the C ECU task (hstv-hil firmware) instead"
     )
@@ -149,6 +185,11 @@ def build_parser() -> argparse.ArgumentParser:
     fw_sub.add_parser(
         "build", help="compile the C core for this host (cffi and the system C compiler)"
     )
+    foot = fw_sub.add_parser(
+        "footprint",
+        help="measure the C core's struct sizes and stack frames (gcc -fstack-usage)",
+    )
+    foot.add_argument("--docs", type=Path, help="write the table into this doc's footprint section")
     exp = fw_sub.add_parser(
         "export",
         help="write the C core, the generated CAN codec and calibration header, and a sample "
@@ -162,20 +203,37 @@ def build_parser() -> argparse.ArgumentParser:
     bus_sub = bus.add_subparsers(dest="bus_command", required=True, metavar="WHAT")
     serve = bus_sub.add_parser(
         "serve",
-        help="serve a bus over python-can-remote (loopback by default): the simulator, an ECU "
-        "process and a logger join it with --interface remote --channel ws://127.0.0.1:PORT/",
+        help="serve a bus over python-can-remote on loopback: the simulator, an ECU process "
+        "and a logger join it with --interface remote --channel ws://127.0.0.1:PORT/TOKEN/ "
+        "(the URL it prints)",
     )
     bus_options(serve)
     serve.add_argument(
         "--host",
         default="127.0.0.1",
-        help="address to listen on (127.0.0.1); any other is reachable from the network and "
-        "python-can-remote has no authentication: a warning is printed",
+        help="address to listen on (127.0.0.1); any other is refused without --insecure-listen",
+    )
+    serve.add_argument(
+        "--insecure-listen",
+        action="store_true",
+        help="allow a non-loopback --host (the bus is then reachable from the network)",
+    )
+    serve.add_argument(
+        "--token",
+        help="the URL's secret path (default: a new random one, printed); 16+ letters, "
+        "digits, - and _",
+    )
+    serve.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="a browser origin allowed to connect (none by default; tools send no Origin)",
     )
     serve.add_argument("--port", type=int, default=54701, help="TCP port (54701)")
     serve.add_argument("--cert", type=Path, help="TLS: the server certificate (PEM)")
     serve.add_argument("--key", type=Path, help="TLS: its private key (PEM), if not in --cert")
-    serve.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
+    serve.add_argument("--seconds", type=seconds, help="stop after this long (default: Ctrl-C)")
 
     can_p = sub.add_parser("can", help="the CAN interface (DBC)")
     can_sub = can_p.add_subparsers(dest="can_command", required=True, metavar="WHAT")
@@ -228,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="use an SDL2 wheel / joystick; mapping from configs/joystick/<name>.toml or a path "
         "(default) (needs the joystick extra)",
     )
-    gui.add_argument("--seconds", type=float, help="--drive / --bench: how long")
+    gui.add_argument("--seconds", type=seconds, help="--drive / --bench: how long")
     gui.add_argument(
         "--camera",
         choices=("chase", "heading-up", "follow", "fixed"),
@@ -292,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="instead: the full tick at 100 Hz on the wall clock, quiet and with a CPU hog",
     )
     bench.add_argument(
-        "--seconds", type=float, default=20.0, help="--realtime: seconds per run (20)"
+        "--seconds", type=seconds, default=20.0, help="--realtime: seconds per run (20)"
     )
     return p
 

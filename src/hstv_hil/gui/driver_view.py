@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
@@ -53,7 +54,10 @@ def cone_tip(base: FloatArray, since_hit_s: float | None, away_rad: float) -> Fl
         else 0.5 * math.pi * min(1.0, max(0.0, since_hit_s / CONE_FALL_S))
     )
     c, s = math.cos(away_rad), math.sin(away_rad)
-    return base + CONE_HEIGHT_M * np.array([math.sin(a) * c, math.sin(a) * s, math.cos(a)])
+    tip: npt.NDArray[np.float64] = base + CONE_HEIGHT_M * np.array(
+        [math.sin(a) * c, math.sin(a) * s, math.cos(a)]
+    )
+    return tip
 
 
 def _box(length: float, width: float, z0: float, z1: float, dy: float = 0.0) -> FloatArray:

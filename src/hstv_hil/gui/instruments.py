@@ -148,7 +148,7 @@ class ScrollingPlots(pg.GraphicsLayoutWidget):
     def plot_window(
         self, t: npt.NDArray[np.float64], columns: dict[str, npt.NDArray[np.float64]]
     ) -> None:
-        keep = t >= t[-1] - PLOT_WINDOW_S if t.size else t
+        keep = t >= t[-1] - PLOT_WINDOW_S if t.size else np.zeros(0, dtype=bool)
         for name, _, span in self.SIGNALS:
             values = columns[name][keep]
             self.curves[name].setData(t[keep], values)

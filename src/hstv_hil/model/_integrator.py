@@ -28,11 +28,12 @@ from hstv_hil.model._kernels import (
     STATE_SCALE,
     rhs,
     switch_openings,
-    switch_time_constant,
+    switch_time_constants,
     unpack,
     work_size,
 )
 from hstv_hil.model.state import (
+    M_U_PREV,
     N_DYN,
     N_INPUT,
     N_MEM,
@@ -55,16 +56,47 @@ FD_REL_STEP = 1e-6  # central differences: truncation ~ step^2, rounding ~ eps /
 GROW_MAX = 4.0
 SHRINK_MIN = 0.2
 SAFETY = 0.9
+#: A stiff element switched where its stiffness changed by more than this / h: a step whose
+#: J is off by a fifth of 1 / h already misleads its error estimate (the make-up valve
+#: closing under a J taken while it was open: 32 t clutch dump, p 2.6 % at 1, 1.1 % at 0.2).
+SWITCH_SENSITIVITY = 0.5
+#: ... or where it changed by more than this share of itself, however short the step: else
+#: tiny sub-steps under a stale J (a gear engaged at rest: the contact's stiffness falls
+#: 10x as the tracks start) never see a change worth a new J, and stay tiny.
+RELATIVE_CHANGE = 0.5
+TICK_S = 0.01  # ... counted only for an element stiff at the scale of a tick
+#: A tick is checked where a stiff element's stiffness changed by more than this / dt over
+#: it (a J retake needs a change of 1 / h): a tenth-tick-sized change of a valve's
+#: stiffness already lets the sub-steps' estimate miss what the old J does to the lines.
+CHECK_SENSITIVITY = 0.2
+#: The tick's check accepts two passes this many tolerance units apart (the sub-steps keep
+#: each to one; over a tick's several sub-steps their errors add up to a few).
+CHECK_TOLERANCE = 3.0
+#: A kink (no stiffness of its own) counts as crossed when its opening moved by this.
+KINK_CHANGE = 0.25
+#: Each check pass of a switching tick: this much finer a tolerance, a first sub-step
+#: sqrt(this) shorter (second order: the step goes with the square root of the tolerance).
+CHECK_FACTOR = 4.0
+CHECK_STEP_FACTOR = math.sqrt(CHECK_FACTOR)
+#: Inputs that act on a stiff element directly, so that a step in one starts a transient
+#: there: a change retakes J and restarts the sub-steps short. The pump command and the
+#: pedal act through lags (swashplate, governor) and non-stiff shafts, so they do not.
+STEP_INPUTS = (int(U.GEAR_RATIO), int(U.BRAKE), int(U.GB_BRAKE), int(U.STARTER), int(U.ENGINE_ON))
+#: After an input step, the first sub-step: this share of the stiffest open element's time constant.
+RESTART_FRACTION = 0.5
 #: Rows of the vector workspace.
-F0, K1, K2, XT, FT, XC, FM, UL, SW, WK = range(10)
-N_VEC_ROWS = 10
+F0, K1, K2, XT, FT, XC, FM, UL, SW, WK, X1, TAU, BUD = range(13)
+N_VEC_ROWS = 13
+#: Slots of the tick's budget row: what is left to spend and what was spent.
+B_ATTEMPTS, B_MAX_ATTEMPTS, B_JAC, B_MAX_JAC, B_EVALS, B_SUBSTEPS, B_REJECTED, B_MAX_AGE = range(8)
+N_BUDGET = 8
 
 
 def make_workspace(n_wheels_per_side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Scratch arrays of :func:`advance`: (matrices, vectors, pivots)."""
     mats = np.zeros((2, N_STATE, N_STATE))
     vecs = np.zeros(
-        (N_VEC_ROWS, max(N_STATE, N_INPUT, 2 * N_SWITCHES, work_size(n_wheels_per_side)))
+        (N_VEC_ROWS, max(N_STATE, N_INPUT, 3 * N_SWITCHES, N_BUDGET, work_size(n_wheels_per_side)))
     )
     piv = np.zeros(N_STATE, dtype=np.int64)
     return mats, vecs, piv
@@ -152,30 +184,51 @@ def _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem):  # type: ignore[no-
         mem[M.JAC_SWITCHES + j] = sw[j]
     mem[M.JAC_VALID] = 1.0
     mem[M.JAC_AGE] = 0.0
-    mem[M.JAC_GEAR] = u[U.GEAR_RATIO]
 
 
 @njit(cache=True, nogil=True)
-def _switched(kp, sw, ref, ref_offset, h):  # type: ignore[no-untyped-def]
-    """Index of the first switching element whose opening differs from ref[ref_offset:] by
-    enough to matter over a step h (its stiffness changes by more than 1/h), or -1."""
+def _switched(taus, sw, ref, ref_offset, h):  # type: ignore[no-untyped-def]
+    """The shortest sub-step that crosses the elements that switched between the openings
+    ref[ref_offset:] and sw over a step h (inf: none switched, 0: only kinks did). A stiff
+    element switched when its stiffness changed by more than SWITCH_SENSITIVITY / h, or by
+    more than RELATIVE_CHANGE of itself while it is stiff at the tick's scale; it is crossed
+    accurately in sub-steps of twice its time constant at the stiffer end. A kink (time
+    constant 0) switched when the state went to its other side. Every row is looked at, so
+    the result does not depend on the table's order (the mirror image gives the same)."""
+    limit = math.inf
     for j in range(N_SWITCHES):
-        if abs(sw[j] - ref[ref_offset + j]) * h > switch_time_constant(kp, j):
-            return j
-    return -1
+        a = sw[j]
+        b = ref[ref_offset + j]
+        d = abs(a - b)
+        if taus[j] > 0.0:
+            big = max(a, b)
+            relative = d > RELATIVE_CHANGE * big and big * TICK_S > taus[j]
+            if d * h > SWITCH_SENSITIVITY * taus[j] or relative:
+                limit = min(limit, 2.0 * taus[j] / max(big, 1e-3))
+        elif d > KINK_CHANGE:
+            limit = min(limit, 0.0)
+    return limit
 
 
 @njit(cache=True, nogil=True)
-def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # type: ignore[no-untyped-def]
-    """Advance x over one tick of length dt with the inputs u_in held; x_out the result,
-    aux the auxiliaries at x_out; mem the integrator's memory, cfg its settings, stats this
-    tick's statistics (all indexed by state.M / C / T).
+def _tick_error(a, b, rtol):  # type: ignore[no-untyped-def]
+    """max_i |a_i - b_i| / tolerance_i, the sub-steps' own tolerance on the tick's end."""
+    err = 0.0
+    for i in range(N_STATE):
+        scale = rtol * (STATE_SCALE[i] + REL_WEIGHT[i] * max(abs(a[i]), abs(b[i])))
+        e = abs(a[i] - b[i]) / scale
+        if not e <= err:
+            err = e
+    return err
 
-    Event detection: a valve opening or closing (``_kernels.switch_openings``) changes the
-    Jacobian abruptly, and a linearly implicit step with the other side's stiffness is wrong
-    in a way its own error estimate cannot see. A sub-step that starts where the Jacobian's
-    stiffness is off by more than 1/h retakes it; a sub-step that crosses a switch is cut until
-    it is no longer than twice the element's time constant."""
+
+@njit(cache=True, nogil=True)
+def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  # type: ignore[no-untyped-def]
+    """One integration of the tick from x at tolerance rtol (<= 0: FIXED_SUBSTEPS equal steps)
+    starting with sub-step h0; budget (slots B_*) holds what may be spent and is charged.
+    Returns (h proposed next, cap hit, the largest opening change of any element over the
+    accepted sub-steps in units of what matters to it (>= 1: it switched), starved: a
+    Jacobian was due and the budget had none left)."""
     jac = mats[0]
     w = mats[1]
     f0 = vecs[F0, :N_STATE]
@@ -185,57 +238,44 @@ def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # t
     ft = vecs[FT, :N_STATE]
     xc = vecs[XC, :N_STATE]
     fm = vecs[FM, :N_STATE]
-    u = vecs[UL, :N_INPUT]
     sw = vecs[SW, :N_SWITCHES]
     sw_c = vecs[SW, N_SWITCHES : 2 * N_SWITCHES]
+    sw_0 = vecs[SW, 2 * N_SWITCHES : 3 * N_SWITCHES]
     wk = vecs[WK]
     no_aux = wk[:0]
-    for i in range(N_INPUT):
-        u[i] = u_in[i]
-    replay = cfg[C.REPLAY_ENGINE] > 0.5
-    if replay:
-        mem[M.ENGINE_ON] = u_in[U.ENGINE_ON]
-    elif u[U.STARTER] > 0.5:
-        mem[M.ENGINE_ON] = 1.0
-    u[U.ENGINE_ON] = mem[M.ENGINE_ON]
-    stats[T.ENGINE_ON] = mem[M.ENGINE_ON]
-
-    rtol = cfg[C.RTOL]
     adaptive = rtol > 0.0
-    max_attempts = int(cfg[C.MAX_ATTEMPTS])
-    max_jac = int(cfg[C.MAX_JACOBIANS])
     for i in range(N_STATE):
         xc[i] = x[i]
     rhs(xc, u, kp, f0, no_aux, wk)
-    evals = 1
-    n_jac = 0
+    budget[B_EVALS] += 1
     fresh = False
     switch_openings(xc, u, kp, sw_c)
+    for j in range(N_SWITCHES):
+        sw_0[j] = sw_c[j]
     if (
         not adaptive
         or mem[M.JAC_VALID] < 0.5
-        or mem[M.JAC_AGE] >= cfg[C.JAC_MAX_AGE]
-        or mem[M.JAC_GEAR] != u[U.GEAR_RATIO]
-        or _switched(kp, sw_c, mem, M.JAC_SWITCHES, dt) >= 0
+        or mem[M.JAC_AGE] >= budget[B_MAX_AGE]
+        or _switched(taus, sw_c, mem, M.JAC_SWITCHES, dt) < math.inf
     ):
         _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem)
-        evals += 2 * N_DYN
-        n_jac = 1
+        budget[B_EVALS] += 2 * N_DYN
+        budget[B_JAC] += 1
         fresh = True
 
-    h = (mem[M.H_NEXT] if mem[M.H_NEXT] > 0.0 else dt) if adaptive else dt / cfg[C.FIXED_SUBSTEPS]
+    h = h0
     h_next = h
     t = 0.0
-    attempts = 0
-    accepted = 0
-    rejected = 0
     cap_hit = 0
     h_factored = -1.0
     fac = 1.0
     hs = h
+    tau2 = 0.0
+    moved_max = 0.0
+    starved = False  # a Jacobian was due and none was left: this pass is not to be trusted
     while True:
         rem = dt - t
-        if attempts == max_attempts - 1:  # the cap: the rest of the tick in this attempt
+        if budget[B_ATTEMPTS] >= budget[B_MAX_ATTEMPTS] - 1:  # the cap: the rest in one step
             h = rem
             cap_hit = 1
         last = h >= rem * (1.0 - 1e-9)
@@ -254,13 +294,13 @@ def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # t
         for i in range(N_STATE):
             xt[i] = xc[i] + hs * k1[i]
         rhs(xt, u, kp, ft, no_aux, wk)
-        evals += 1
+        budget[B_EVALS] += 1
         for i in range(N_STATE):
             k2[i] = ft[i] - 2.0 * k1[i]
         _lu_solve(w, piv, k2)
         for i in range(N_STATE):
             x_out[i] = xc[i] + hs * (1.5 * k1[i] + 0.5 * k2[i])
-        attempts += 1
+        budget[B_ATTEMPTS] += 1
         err = 0.0
         crossing = False
         if adaptive:
@@ -275,48 +315,144 @@ def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # t
                 if not e <= err:  # also catches NaN
                     err = e
             switch_openings(x_out, u, kp, sw)
-            j = _switched(kp, sw, sw_c, 0, hs)
-            if j >= 0 and cap_hit == 0:
-                tau2 = 2.0 * switch_time_constant(kp, j)
-                crossing = hs > tau2 * 1.000001
+            tau2 = _switched(taus, sw, sw_c, 0, hs)
+            crossing = cap_hit == 0 and tau2 > 0.0 and hs > tau2 * 1.000001
         ok = not adaptive or cap_hit == 1 or (err <= 1.0 and not crossing)
         fac = SAFETY / math.sqrt(max(err, 1e-12)) if adaptive else 1.0
         if not math.isfinite(fac):
             fac = SHRINK_MIN
         if ok:
-            accepted += 1
             for i in range(N_STATE):
                 xc[i] = x_out[i]
+            if adaptive:
+                for j in range(N_SWITCHES):
+                    d = abs(sw[j] - sw_0[j])
+                    d = d * dt / (CHECK_SENSITIVITY * taus[j]) if taus[j] > 0.0 else d / KINK_CHANGE
+                    moved_max = max(moved_max, d)
             if last:
                 break
             t += hs
             rhs(xc, u, kp, f0, no_aux, wk)
-            evals += 1
+            budget[B_EVALS] += 1
             fresh = False
             if adaptive:
                 h = hs * min(GROW_MAX, max(SHRINK_MIN, fac))
                 h_next = h
-                switch_openings(xc, u, kp, sw_c)
-                moved = _switched(kp, sw_c, mem, M.JAC_SWITCHES, h) >= 0
-                if moved and n_jac < max_jac:
+                for j in range(N_SWITCHES):
+                    sw_c[j] = sw[j]
+                moved = _switched(taus, sw_c, mem, M.JAC_SWITCHES, h) < math.inf
+                starved = starved or (moved and budget[B_JAC] >= budget[B_MAX_JAC])
+                if moved and budget[B_JAC] < budget[B_MAX_JAC]:
                     _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem)
-                    evals += 2 * N_DYN
-                    n_jac += 1
+                    budget[B_EVALS] += 2 * N_DYN
+                    budget[B_JAC] += 1
                     fresh = True
                     h_factored = -1.0
         else:
-            rejected += 1
+            budget[B_REJECTED] += 1
             h = max(tau2, 0.3 * hs) if crossing else hs * max(SHRINK_MIN, min(1.0, fac))
-            if not fresh and n_jac < max_jac:  # an old J may be the cause
+            starved = starved or (not fresh and budget[B_JAC] >= budget[B_MAX_JAC])
+            if not fresh and budget[B_JAC] < budget[B_MAX_JAC]:  # an old J may be the cause
                 _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem)
-                evals += 2 * N_DYN
-                n_jac += 1
+                budget[B_EVALS] += 2 * N_DYN
+                budget[B_JAC] += 1
                 fresh = True
                 h_factored = -1.0
+        budget[B_SUBSTEPS] += 1 if ok else 0
+    if adaptive and not cap_hit:
+        h_next = max(h_next, hs * min(GROW_MAX, max(SHRINK_MIN, fac)))
+    return min(h_next, dt), cap_hit, moved_max, starved
+
+
+@njit(cache=True, nogil=True)
+def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # type: ignore[no-untyped-def]
+    """Advance x over one tick of length dt with the inputs u_in held; x_out the result,
+    aux the auxiliaries at x_out; mem the integrator's memory, cfg its settings, stats this
+    tick's statistics (all indexed by state.M / C / T).
+
+    Event detection, from the table of switching elements (state.W, ``_kernels``): a stiff
+    element opening or closing changes the Jacobian abruptly, and a linearly implicit step
+    with the other side's stiffness is wrong in a way its own error estimate cannot see.
+    Where an element switched (``_switched``) J is retaken, a sub-step across a stiff
+    element's band is cut to twice its time constant at the stiffer end, and a kink crossed
+    retakes J after it. A step in one of STEP_INPUTS retakes J and starts the tick short.
+
+    The tick's check: the sub-steps' estimate is local and can be blind across a switch, so
+    a tick in which an element switched (CHECK_SENSITIVITY) is integrated again CHECK_FACTOR
+    finer with a fresh J (up to CHECK_PASSES times) and the ends compared; the finer end is
+    taken, and a tick whose passes differ by more than CHECK_TOLERANCE units, or whose finer
+    pass ran out of budget, is flagged (T.CHECK_FAILED). Only the ticks that switch pay."""
+    u = vecs[UL, :N_INPUT]
+    x_first = vecs[X1, :N_STATE]
+    ft = vecs[FT, :N_STATE]
+    wk = vecs[WK]
+    taus = vecs[TAU, :N_SWITCHES]
+    budget = vecs[BUD, :N_BUDGET]
+    for i in range(N_INPUT):
+        u[i] = u_in[i]
+    replay = cfg[C.REPLAY_ENGINE] > 0.5
+    if replay:
+        mem[M.ENGINE_ON] = u_in[U.ENGINE_ON]
+    elif u[U.STARTER] > 0.5:
+        mem[M.ENGINE_ON] = 1.0
+    u[U.ENGINE_ON] = mem[M.ENGINE_ON]
+    stats[T.ENGINE_ON] = mem[M.ENGINE_ON]
+    switch_time_constants(kp, u, taus)
+    for i in range(N_BUDGET):
+        budget[i] = 0.0
+    budget[B_MAX_ATTEMPTS] = cfg[C.MAX_ATTEMPTS]
+    budget[B_MAX_JAC] = cfg[C.MAX_JACOBIANS]
+    budget[B_MAX_AGE] = cfg[C.JAC_MAX_AGE]
+
+    rtol = cfg[C.RTOL]
+    adaptive = rtol > 0.0
+    h0 = (mem[M.H_NEXT] if mem[M.H_NEXT] > 0.0 else dt) if adaptive else dt / cfg[C.FIXED_SUBSTEPS]
+    stepped = False
+    for i in STEP_INPUTS:
+        stepped = stepped or u[i] != mem[M_U_PREV + i]
+    for i in range(N_INPUT):
+        mem[M_U_PREV + i] = u[i]
+    if stepped:
+        mem[M.JAC_VALID] = 0.0
+    if adaptive and stepped:
+        # An input step starts a fast transient in whatever stiff element is open (a gear
+        # engaged at rest: the ground contact, tau ~ 0.1 ms); a first sub-step of half a
+        # tick across it gave 2.5x the carrier-speed error of a short restart (measured
+        # on the clutch dump's first tick; shorter than 0.5 tau changed nothing more).
+        sw = vecs[SW, :N_SWITCHES]
+        switch_openings(x, u, kp, sw)
+        for j in range(N_SWITCHES):
+            if taus[j] > 0.0 and sw[j] > 0.0:
+                h0 = min(h0, RESTART_FRACTION * taus[j] / sw[j])
+    h_next, cap_hit, moved, _ = _pass(
+        x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget
+    )
+    passes = 0
+    check_err = 0.0
+    failed = 0
+    if adaptive and moved >= 1.0 and cap_hit == 0:
+        tol = rtol
+        while passes < int(cfg[C.CHECK_PASSES]):
+            for i in range(N_STATE):
+                x_first[i] = x_out[i]
+            tol = tol / CHECK_FACTOR
+            mem[M.JAC_VALID] = 0.0  # a fresh Jacobian: the first one may be what was wrong
+            h0 = h0 / CHECK_STEP_FACTOR
+            _, capped, _, starved = _pass(
+                x, u, kp, dt, tol, h0, x_out, mats, vecs, piv, mem, taus, budget
+            )
+            passes += 1
+            if capped or starved:  # out of budget: the finer pass is the worse one, keep the last
+                for i in range(N_STATE):
+                    x_out[i] = x_first[i]
+                failed = 1
+                break
+            check_err = _tick_error(x_first, x_out, rtol) / CHECK_TOLERANCE
+            if check_err <= 1.0:
+                break
+        failed = 1 if check_err > 1.0 else failed
     if adaptive:
-        if not cap_hit:
-            h_next = max(h_next, hs * min(GROW_MAX, max(SHRINK_MIN, fac)))
-        mem[M.H_NEXT] = min(h_next, dt)
+        mem[M.H_NEXT] = h_next
     mem[M.JAC_AGE] += 1.0
 
     stalled = 0
@@ -330,13 +466,15 @@ def advance(x, u_in, kp, dt, x_out, aux, mats, vecs, piv, mem, cfg, stats):  # t
         stalled = 1
     u[U.ENGINE_ON] = mem[M.ENGINE_ON]
     rhs(x_out, u, kp, ft, aux, wk)
-    evals += 1
-    stats[T.RHS_EVALS] = evals
-    stats[T.SUBSTEPS] = accepted
-    stats[T.REJECTED] = rejected
-    stats[T.JACOBIANS] = n_jac
+    stats[T.RHS_EVALS] = budget[B_EVALS] + 1
+    stats[T.SUBSTEPS] = budget[B_SUBSTEPS]
+    stats[T.REJECTED] = budget[B_REJECTED]
+    stats[T.JACOBIANS] = budget[B_JAC]
     stats[T.CAP_HIT] = cap_hit
     stats[T.STALLED] = stalled
+    stats[T.CHECK_PASSES] = passes
+    stats[T.CHECK_ERR] = check_err
+    stats[T.CHECK_FAILED] = failed
 
 
 @njit(cache=True, nogil=True)

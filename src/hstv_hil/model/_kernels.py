@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from hstv_hil.model.params import KernelParams
-from hstv_hil.model.state import N_STATE, A, S, U
+from hstv_hil.model.state import N_STATE, A, S, U, W
 
 GRAVITY = 9.80665
 #: Typical magnitude of each state: the floor of the Jacobian's difference step and of the
@@ -414,32 +414,133 @@ def rhs(x, u, kp, dx, aux, wk):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def switch_openings(x, u, kp, out):  # type: ignore[no-untyped-def]
-    """How far each stiff switching element of ``rhs`` is into its transition band, 0 (closed)
-    .. 1 (fully open): the integrator's event detection (``_integrator.advance``)."""
-    out[0] = _clip((x[S.P_PR] - kp.p_relief) / kp.eps_p, 0.0, 1.0)
-    out[1] = _clip((x[S.P_RET] - kp.p_relief) / kp.eps_p, 0.0, 1.0)
-    out[2] = _clip((kp.p_charge - x[S.P_PR]) / kp.eps_p, 0.0, 1.0)
-    out[3] = _clip((kp.p_charge - x[S.P_RET]) / kp.eps_p, 0.0, 1.0)
-    stopped = u[U.ENGINE_ON] <= 0.5 and u[U.STARTER] <= 0.5
-    out[4] = _clip(-x[S.W_ICE] / kp.eps_w, 0.0, 1.0) if stopped else 0.0
-    sp = math.tanh((x[S.P_PR] - x[S.P_RET]) / kp.eps_p)
-    out[5] = 1.0 - sp * sp  # the slope of tanh: 1 where the lines cross
+def _band(z):  # type: ignore[no-untyped-def]
+    """1 - tanh(z)^2: the slope of a tanh regularisation, 1 in the middle of its band."""
+    t = math.tanh(z)
+    return 1.0 - t * t
 
 
 @njit(cache=True, nogil=True)
-def switch_time_constant(kp, j):  # type: ignore[no-untyped-def]
-    """Time constant (s) of switching element j once open: a step must be no longer than
-    about this to cross its opening accurately."""
-    if j < 2:
-        return 1.0 / (kp.k_relief * kp.e_over_v)
-    if j < 4:
-        return 1.0 / (kp.k_valve * kp.e_over_v)
-    if j == 4:
-        return kp.j_e / kp.c_hold
+def _kink(g, w):  # type: ignore[no-untyped-def]
+    """Which side of a kink at g = 0 the state is, as a ramp 0 .. 1 over a width w."""
+    return _clip(0.5 + g / w, 0.0, 1.0)
+
+
+@njit(cache=True, nogil=True)
+def switch_openings(x, u, kp, out):  # type: ignore[no-untyped-def]
+    """How far each switching element of ``rhs`` (state.W) is into its transition band,
+    0 .. 1: the integrator's event detection (``_integrator.advance``). A stiff element's
+    opening is the share of its full stiffness that acts (time constant: its entry in
+    ``switch_time_constants`` over the opening); a kink's says which side of it the state is
+    (0, 1, or 0.5 per kink crossed for two kinks in one row)."""
+    p_pr = x[S.P_PR]
+    p_ret = x[S.P_RET]
+    w_e = x[S.W_ICE]
+    out[W.RELIEF_PR] = _clip((p_pr - kp.p_relief) / kp.eps_p, 0.0, 1.0)
+    out[W.RELIEF_RET] = _clip((p_ret - kp.p_relief) / kp.eps_p, 0.0, 1.0)
+    out[W.MAKEUP_PR] = _clip((kp.p_charge - p_pr) / kp.eps_p, 0.0, 1.0)
+    out[W.MAKEUP_RET] = _clip((kp.p_charge - p_ret) / kp.eps_p, 0.0, 1.0)
+    running = u[U.ENGINE_ON] > 0.5
+    stopped = not running and u[U.STARTER] <= 0.5
+    out[W.ENGINE_HOLD] = _clip(-w_e / kp.eps_w, 0.0, 1.0) if stopped else 0.0
+    out[W.LEAK_TURNOVER] = _band((p_pr - p_ret) / kp.eps_p)
+    i_g = u[U.GEAR_RATIO]
+    if i_g != 0.0:
+        zc = _clip((w_e - kp.w_clutch0) / (kp.w_clutch1 - kp.w_clutch0), 0.0, 1.0)
+        cap = zc * zc * (3.0 - 2.0 * zc)
+        out[W.CLUTCH_STICK] = cap * _band((w_e - i_g * x[S.W_CAR]) / kp.eps_clutch)
+    else:
+        out[W.CLUTCH_STICK] = 0.0
+    w_l, w_r = drive_wheel_speeds(x[S.W_CAR], x[S.W_M], kp)
+    out[W.DRIVE_WHEEL_L] = _band(w_l / kp.eps_w)
+    out[W.DRIVE_WHEEL_R] = _band(w_r / kp.eps_w)
+    gb = _clip(u[U.GB_BRAKE], 0.0, 1.0)
+    out[W.GEARBOX_BRAKE] = _band(x[S.W_CAR] / kp.eps_w) if gb > 0.0 else 0.0
+    # the stiffest contact: its sliding reference speed (rhs: vref) nearest eps_v
+    ev2 = kp.eps_v * kp.eps_v
+    n = kp.wheel_x.shape[0]
+    vx = x[S.VX]
+    vy = x[S.VY]
+    wz = x[S.WZ]
+    worst = 0.0
+    for i in range(2 * n):
+        left = i < n
+        y_i = kp.half_gauge if left else -kp.half_gauge
+        vrx = vx - wz * y_i
+        vry = vy + wz * kp.wheel_x[i % n]
+        vt = (w_l if left else w_r) * kp.r_dw
+        # slip stiffness goes with 1 / vref: the share of its value at rest
+        rest = kp.eps_v / math.sqrt(max(vrx * vrx + vry * vry, vt * vt) + ev2)
+        worst = max(worst, rest)
+    out[W.CONTACT_AT_REST] = worst
+    if running:
+        w_set = kp.w_idle + _clip(u[U.ACCEL], 0.0, 1.0) * kp.w_gov_span
+        g = (w_set - w_e) / kp.w_droop  # fuel = clip(g, 0, 1): kinks at 0 and 1
+        out[W.GOVERNOR] = 0.5 * (_kink(g, 0.02) + _kink(g - 1.0, 0.02))
+    else:
+        out[W.GOVERNOR] = 0.0
+    h = _clip(u[U.PUMP_H], -1.0, 1.0)
+    rate = (h - x[S.E_P]) / kp.act_tau  # clipped at +-act_rate
+    out[W.ACTUATOR_RATE] = _kink(abs(rate) - kp.act_rate, 0.02 * kp.act_rate)
+    # the lightest road wheel's static share left: relu(rz) kinks where it reaches zero
+    out[W.WHEEL_LIFT] = _kink(-_lightest_load_share(x, kp), 0.02)
+    out[W.ENGINE_AT_REST] = _band(w_e / kp.eps_w)
+
+
+@njit(cache=True, nogil=True)
+def _lightest_load_share(x, kp):  # type: ignore[no-untyped-def]
+    """The smallest road-wheel load as a share of the static one, from the body's present
+    accelerations estimated by its velocities' turn rate (a cheap proxy of rhs's exact load
+    transfer: only its sign change matters here)."""
+    n = kp.wheel_x.shape[0]
+    ay = -x[S.WZ] * x[S.VX]
+    r0 = kp.m * GRAVITY / (2 * n)
+    gy = kp.m * kp.h_cg / (n * 2.0 * kp.half_gauge)
+    return (r0 - gy * abs(ay)) / r0
+
+
+@njit(cache=True, nogil=True)
+def switch_time_constants(kp, u, out):  # type: ignore[no-untyped-def]
+    """The shortest time constant (s) of each switching element (state.W) under the inputs u
+    held over a tick: a sub-step must be no longer than about twice this to cross the
+    element's band accurately. Kinks (no stiffness of their own) get a crossing resolution
+    0: they are crossed, not resolved, and retake J on the other side."""
+    e_v = kp.e_over_v
+    out[W.RELIEF_PR] = 1.0 / (kp.k_relief * e_v)
+    out[W.RELIEF_RET] = out[W.RELIEF_PR]
+    out[W.MAKEUP_PR] = 1.0 / (kp.k_valve * e_v)
+    out[W.MAKEUP_RET] = out[W.MAKEUP_PR]
+    out[W.ENGINE_HOLD] = kp.j_e / kp.c_hold
     # leakage switching over eps_p, at full pump flow (the shortest it can be)
     leak = kp.nv_p + kp.nv_m / (1.0 - kp.nv_m)
-    return kp.eps_p / (2.0 * kp.e_over_v * leak * kp.d_p * kp.w_full_pump)
+    out[W.LEAK_TURNOVER] = kp.eps_p / (2.0 * e_v * leak * kp.d_p * kp.w_full_pump)
+    a_k = kp.dw_per_car
+    b_k = kp.dw_per_motor
+    j_car = kp.j_c + 2.0 * a_k * a_k * kp.j_dw
+    j_mot = kp.j_m + 2.0 * b_k * b_k * kp.j_dw
+    i_g = u[U.GEAR_RATIO]
+    # stuck clutch: slip stiffness cap / eps over the engine and the carrier in series
+    inv_j = 1.0 / kp.j_e + i_g * i_g / j_car
+    out[W.CLUTCH_STICK] = kp.eps_clutch / (kp.clutch_cap * inv_j)
+    # a drive wheel at rest: brake and rolling resistance against what it turns (carrier
+    # and motor, each with its share of the drive sides)
+    inv_dw = a_k * a_k / j_car + b_k * b_k / j_mot
+    t_stick = _clip(u[U.BRAKE], 0.0, 1.0) * kp.brake_torque
+    t_stick += kp.f_roll * kp.m * GRAVITY * kp.r_dw * 0.5
+    out[W.DRIVE_WHEEL_L] = kp.eps_w / (t_stick * inv_dw)
+    out[W.DRIVE_WHEEL_R] = out[W.DRIVE_WHEEL_L]
+    gb = max(_clip(u[U.GB_BRAKE], 0.0, 1.0), 1e-3)
+    out[W.GEARBOX_BRAKE] = kp.eps_w * j_car / (gb * kp.gb_brake_torque)
+    # sliding at a reference speed of eps_v: force slope mu R / (S0 eps_v) against the body
+    # and, through the drive wheel, the drivetrain (the lighter of the two)
+    mu = max(kp.mu_x, kp.mu_y)
+    m_track = min(kp.m, 2.0 / (inv_dw * kp.r_dw * kp.r_dw))
+    out[W.CONTACT_AT_REST] = kp.s0 * kp.eps_v * m_track / (mu * kp.m * GRAVITY)
+    kink = 0.0  # no stiffness: crossed, not resolved (see _integrator._switched)
+    out[W.GOVERNOR] = kink
+    out[W.ACTUATOR_RATE] = kink
+    out[W.WHEEL_LIFT] = kink
+    out[W.ENGINE_AT_REST] = kp.eps_w * kp.j_e / (kp.fric0 + kp.starter_torque)
 
 
 @njit(cache=True, nogil=True)

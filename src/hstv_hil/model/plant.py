@@ -39,9 +39,10 @@ class IntegratorSettings:
 
     rtol: float = 1e-3
     max_attempts: int = 100  # sub-step attempts per tick before the tick is forced through
-    max_jacobians: int = 6  # Jacobians per tick (each costs 18 derivative evaluations)
+    max_jacobians: int = 10  # Jacobians per tick (each costs 18 derivative evaluations)
     jacobian_max_age_ticks: int = 10
     fixed_substeps: int = 1
+    check_passes: int = 1  # finer solutions of a tick in which an element switched (0: none)
 
     def __post_init__(self) -> None:
         if not (self.rtol >= 0.0 and min(self.max_attempts, self.max_jacobians) >= 1):
@@ -58,6 +59,7 @@ class IntegratorSettings:
         cfg[C.MAX_JACOBIANS] = self.max_jacobians
         cfg[C.JAC_MAX_AGE] = self.jacobian_max_age_ticks
         cfg[C.FIXED_SUBSTEPS] = self.fixed_substeps
+        cfg[C.CHECK_PASSES] = self.check_passes
         return cfg
 
     def describe(self) -> str:
@@ -70,7 +72,8 @@ REAL_TIME = IntegratorSettings()
 
 
 def offline(rtol: float) -> IntegratorSettings:
-    """Settings for a convergence study: the tolerance alone decides (no real-time caps)."""
+    """Settings for a convergence study: the tolerance alone decides (no real-time caps; the
+    tick's check as in real time: the ladder measures the plant as it runs)."""
     return IntegratorSettings(rtol=rtol, max_attempts=1_000_000, max_jacobians=1_000_000)
 
 

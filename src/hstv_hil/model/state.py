@@ -78,15 +78,40 @@ class M(IntEnum):
     H_NEXT = 0  # s, sub-step the error control proposes for the next tick (0 = one whole tick)
     JAC_AGE = 1  # ticks since the Jacobian was taken
     JAC_VALID = 2  # 1 once a Jacobian exists
-    JAC_GEAR = 3  # gear ratio it was taken with (a shift takes a new one)
-    ENGINE_ON = 4  # 1 running, 0 stalled
-    JAC_SWITCHES = 5  # N_SWITCHES slots: the switching elements' openings where J was taken
+    ENGINE_ON = 3  # 1 running, 0 stalled
+    JAC_SWITCHES = 4  # N_SWITCHES slots: the switching elements' openings where J was taken
 
 
-#: Stiff switching elements of the derivatives (``_kernels.switch_openings``): both relief
-#: valves, both make-up check valves, a stalled engine's hold, the leakage's turn-over.
-N_SWITCHES = 6
-N_MEM = M.JAC_SWITCHES + N_SWITCHES
+class W(IntEnum):
+    """The switching elements of the derivatives: every place where ``rhs`` changes its
+    stiffness or its slope abruptly. ``_kernels.switch_openings`` gives each row's opening
+    (0 .. 1, how far into its transition band) and ``_kernels.switch_time_constants`` the
+    shortest time constant it has there; the integrator knows them only by this table
+    (docs/model.md, "Switching elements"). A new element is one row here and one in each of
+    those two functions."""
+
+    RELIEF_PR = 0  # relief valve of the pressure line
+    RELIEF_RET = 1  # relief valve of the return line
+    MAKEUP_PR = 2  # make-up check valve from the charge circuit, pressure line
+    MAKEUP_RET = 3  # make-up check valve, return line
+    ENGINE_HOLD = 4  # a stalled engine's one-way hold below zero speed
+    LEAK_TURNOVER = 5  # leakage and mechanical losses turning over where the lines cross
+    CLUTCH_STICK = 6  # launch clutch sticking (slip inside its band) x engagement of its ramp
+    DRIVE_WHEEL_L = 7  # left drive wheel at rest: service brake, rolling resistance stick
+    DRIVE_WHEEL_R = 8  # right drive wheel at rest
+    GEARBOX_BRAKE = 9  # gearbox output-shaft brake sticking (carrier at rest)
+    CONTACT_AT_REST = 10  # track ground contact at (near) zero sliding reference speed
+    GOVERNOR = 11  # fuel at its limits (0 or full): the governor's two kinks
+    ACTUATOR_RATE = 12  # swashplate actuator at its rate limit
+    WHEEL_LIFT = 13  # a road wheel's load reaching zero (relu)
+    ENGINE_AT_REST = 14  # engine friction turning over at zero engine speed
+
+
+N_SWITCHES = len(W)
+#: The inputs of the last tick (N_INPUT slots after the openings): a step in any of them
+#: restarts the sub-steps short (``_integrator.advance``).
+M_U_PREV = M.JAC_SWITCHES + N_SWITCHES
+N_MEM = M_U_PREV + N_INPUT
 
 
 class C(IntEnum):
@@ -98,6 +123,7 @@ class C(IntEnum):
     FIXED_SUBSTEPS = 3  # sub-steps per tick when RTOL <= 0
     REPLAY_ENGINE = 4  # 1: the engine state comes from the inputs (a replay), not a stall check
     MAX_JACOBIANS = 5  # cap on Jacobians taken per tick
+    CHECK_PASSES = 6  # a tick that switched is checked by up to this many finer solutions
 
 
 N_CFG = len(C)
@@ -113,6 +139,9 @@ class T(IntEnum):
     CAP_HIT = 4  # 1 when the attempt cap forced the tick through
     STALLED = 5  # 1 when the engine stalled in this tick
     ENGINE_ON = 6  # the engine state the tick was integrated with (a reference replays it)
+    CHECK_PASSES = 7  # finer solutions the tick's check took (0: no element switched)
+    CHECK_ERR = 8  # the check's last pass-to-pass difference, in units of what it accepts
+    CHECK_FAILED = 9  # 1 when the check ran out of passes or budget above its tolerance
 
 
 N_STATS = len(T)

@@ -11,7 +11,7 @@ import can
 import numpy as np
 
 from hstv_hil.canbus.codec import DRIVER, GYRO, WHEELS, Codec, RxCounters
-from hstv_hil.closedloop import ClosedLoop, controller_on, driver_at, run_open_loop
+from hstv_hil.closedloop import ClosedLoop, controller_on, driver_at, run_any, run_open_loop
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
@@ -28,6 +28,7 @@ from hstv_hil.model.plant import (
 from hstv_hil.model.state import N_INPUT, T, U
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario, load_scenario
 from hstv_hil.signals import Command, CommandSource, Measurements, Mode
+from hstv_hil.verify.stage1 import random_cases
 
 
 def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
@@ -160,6 +161,20 @@ def bench_rhs(params: VehicleParams, repeats: int = 20000) -> float:
     return float(np.median(samples)) / 1000.0
 
 
+RANDOM_DRIVES = 10
+
+
+def _random_drive_evals(n: int) -> np.ndarray:
+    """Derivative evaluations of every tick of n generated closed-loop drives (15 s) on
+    vehicles drawn from the box (``verify stage1 --random n --random-vehicles n``'s set)."""
+    out = []
+    for case in random_cases(n, 0, None, n):
+        vehicle, drive = case.build()
+        config, cal = controller_on(vehicle, case.controller)
+        out.append(run_any(vehicle, drive, Controller(config, cal)).stats[:, T.RHS_EVALS])
+    return np.concatenate(out)
+
+
 def bench_plant(
     params: VehicleParams, scenario: Scenario, steps: int = 20000, warmup: int = 2000
 ) -> dict[str, float | int | str | None]:
@@ -208,6 +223,7 @@ def bench_plant(
     stiff = np.concatenate(
         [run_open_loop(params, load_scenario(n)).stats[:, T.RHS_EVALS] for n in STIFF_SCENARIOS]
     )
+    random_evals = _random_drive_evals(RANDOM_DRIVES)
     rhs_us = bench_rhs(params)
     ctrl_med, ctrl_p99, sil_med = bench_controller(params, steps)
     can_med, can_p99, can_raw = bench_can(max(steps // 4, 100))
@@ -221,6 +237,10 @@ def bench_plant(
         "plant_tick_rhs_evals_p99_stiff": float(np.percentile(stiff, 99)),
         "plant_tick_rhs_evals_max_stiff": float(stiff.max()),
         "stiff_scenarios": ",".join(STIFF_SCENARIOS),
+        "plant_tick_rhs_evals_median_random": float(np.median(random_evals)),
+        "plant_tick_rhs_evals_p99_random": float(np.percentile(random_evals, 99)),
+        "plant_tick_rhs_evals_max_random": float(random_evals.max()),
+        "random_drives": RANDOM_DRIVES,
         "plant_step_us_median": round(med, 2),
         "plant_step_us_p99": round(p99, 2),
         "plant_step_us_max": round(float(advance.max()) / 1000.0, 2),

@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hstv_hil import parallel
-from hstv_hil.closedloop import run_any
+from hstv_hil.closedloop import controller_on, run_any
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.model.params import VehicleParams
@@ -40,6 +40,7 @@ from hstv_hil.model.reference import reference_states
 from hstv_hil.model.state import S, T
 from hstv_hil.scenarios.timetable import Channel, Scenario, load_scenario
 from hstv_hil.signals import CommandSource
+from hstv_hil.verify.generate import random_drive, random_vehicle, write_case
 
 FloatArray = npt.NDArray[np.float64]
 PRESSURE_FLOOR_PA = 1e6
@@ -113,6 +114,7 @@ class Stage1Result:
     mirror: FloatArray  # the mirrored scenario's states, real-time settings
     reference_rtol: float
     relief_pa: float
+    override_pa: float
     wall_s: dict[str, float]
 
     def errors(self) -> dict[str, float]:
@@ -129,10 +131,12 @@ class Stage1Result:
         return all(b < a or b <= CONVERGED_FLOOR for a, b in itertools.pairwise(e))
 
     def row(self) -> dict[str, object]:
+        """The scenario's figures, with its verdict (``targets_met``) and, under ``_evals``,
+        every tick's derivative evaluations (for ``summarise``, which takes them out)."""
         st = self.real_time.stats
         p = self.real_time.states[:, [S.P_PR, S.P_RET]]
         e = self.errors()
-        return {
+        out: dict[str, object] = {
             "scenario": self.scenario,
             "closed_loop": self.closed_loop,
             **{f"{k}_rel_err": v for k, v in e.items()},
@@ -149,9 +153,15 @@ class Stage1Result:
             "rhs_evals_median_per_tick": float(np.median(st[:, T.RHS_EVALS])),
             "rhs_evals_p99_per_tick": float(np.percentile(st[:, T.RHS_EVALS], 99)),
             "cap_hit_ticks": int(st[:, T.CAP_HIT].sum()),
+            "check_failed_ticks": int(st[:, T.CHECK_FAILED].sum()),
+            "checked_ticks": int((st[:, T.CHECK_PASSES] > 0).sum()),
             "engine_stalls": int(st[:, T.STALLED].sum()),
+            "relief_override_pa": self.override_pa,
             "wall_s": {k: round(v, 2) for k, v in self.wall_s.items()},
         }
+        out["targets_met"] = {k: ok for k, (_, ok, _) in row_targets(out, self.override_pa).items()}
+        out["_evals"] = st[:, T.RHS_EVALS].tolist()
+        return out
 
 
 def run_stage1(
@@ -187,72 +197,96 @@ def run_stage1(
         mirror=mirror.states,
         reference_rtol=rtol,
         relief_pa=params.hydrostatics.relief_pressure_pa,
+        override_pa=params.hydrostatics.relief_override_pa,
         wall_s=wall,
     )
 
 
-def summarise(params: VehicleParams, results: Sequence[Stage1Result]) -> dict[str, object]:
-    """The top-level figures of ``verify stage1 --all --json`` (targets in docs/model.md)."""
-    rows = [r.row() for r in results]
-    hy = params.hydrostatics
+def row_targets(row: dict[str, object], override_pa: float) -> dict[str, tuple[object, bool, str]]:
+    """Each figure of one scenario's row (or of a summary: the same keys, worst values)
+    against its target (issues 12, 24): (value, met, target)."""
+
+    def num(key: str) -> float:
+        return float(row[key])  # type: ignore[arg-type]
+
+    motion = max(num(f"{n}_rel_err") for n, _, _ in SIGNALS) if "vx_rel_err" in row else None
+    pressure = max(num(f"{n}_rel_err") for n, _ in PRESSURES) if "p_pr_rel_err" in row else None
+    worst = num("worst_rel_err") if motion is None else motion
+    worst_p = num("worst_pressure_rel_err") if pressure is None else pressure
+    over = num(
+        "pressure_over_relief_pa"
+        if "pressure_over_relief_pa" in row
+        else "pressure_over_relief_max_pa"
+    )
+    caps = int(num("cap_hit_ticks"))
+    return {
+        "worst_rel_err": (f"{worst:.2e}", worst <= 0.01, "<= 0.01"),
+        "worst_pressure_rel_err": (f"{worst_p:.2e}", worst_p <= 0.02, "<= 0.02"),
+        "pressure_min_pa": (f"{num('pressure_min_pa'):.3g}", num("pressure_min_pa") >= 0.0, ">= 0"),
+        "pressure_over_relief_max_pa": (
+            f"{over:.3g}",
+            over <= override_pa,
+            f"<= the relief override {override_pa:g} Pa",
+        ),
+        "mirror_max_rel_diff": (
+            f"{num('mirror_rel_diff' if 'mirror_rel_diff' in row else 'mirror_max_rel_diff'):.1e}",
+            num("mirror_rel_diff" if "mirror_rel_diff" in row else "mirror_max_rel_diff") <= 1e-9,
+            "<= 1e-9",
+        ),
+        "convergence_monotone": (
+            row["convergence_monotone"],
+            bool(row["convergence_monotone"]),
+            "true",
+        ),
+        "cap_hit_ticks": (caps, caps == 0, "0"),
+    }
+
+
+def summarise(rows: Sequence[dict[str, object]], integrator: str = "") -> dict[str, object]:
+    """The top-level figures over scenario rows (each with its vehicle's ``relief_override_pa``
+    and ``targets_met``), as ``verify stage1 --json`` prints them (targets in docs/model.md)."""
 
     def worst(key: str) -> float:
         return max(float(row[key]) for row in rows)  # type: ignore[arg-type]
 
-    return {
-        "vehicle": params.name,
-        "integrator": REAL_TIME.describe(),
+    evals = np.concatenate([np.asarray(row.pop("_evals")) for row in rows if "_evals" in row])
+    out: dict[str, object] = {
+        "integrator": integrator or REAL_TIME.describe(),
+        "cases": len(rows),
+        "cases_failed": len([r for r in rows if not all(r["targets_met"].values())]),  # type: ignore[attr-defined]
         "worst_rel_err": max(worst(f"{n}_rel_err") for n, _, _ in SIGNALS),
         "worst_pressure_rel_err": max(worst(f"{n}_rel_err") for n, _ in PRESSURES),
         "pressure_min_pa": min(float(row["pressure_min_pa"]) for row in rows),  # type: ignore[arg-type]
         "pressure_over_relief_max_pa": worst("pressure_over_relief_pa"),
-        "relief_pressure_pa": hy.relief_pressure_pa,
-        "relief_override_pa": hy.relief_override_pa,
+        "relief_override_pa": min(float(row["relief_override_pa"]) for row in rows),  # type: ignore[arg-type]
+        "pressure_over_relief_margin_pa": min(
+            float(row["relief_override_pa"]) - float(row["pressure_over_relief_pa"])  # type: ignore[arg-type]
+            for row in rows
+        ),
         "mirror_max_rel_diff": worst("mirror_rel_diff"),
         "convergence_monotone": all(bool(row["convergence_monotone"]) for row in rows),
         "substeps_max_per_tick": int(worst("substeps_max_per_tick")),
         "cap_hit_ticks": int(sum(int(row["cap_hit_ticks"]) for row in rows)),  # type: ignore[call-overload]
-        "scenarios": rows,
+        "check_failed_ticks": int(sum(int(row["check_failed_ticks"]) for row in rows)),  # type: ignore[call-overload]
+        "rhs_evals_median_per_tick": float(np.median(evals)) if evals.size else 0.0,
+        "rhs_evals_p99_per_tick": float(np.percentile(evals, 99)) if evals.size else 0.0,
+        "rhs_evals_max_per_tick": int(evals.max()) if evals.size else 0,
+        "scenarios": list(rows),
     }
+    return out
 
 
 def targets(summary: dict[str, object]) -> dict[str, tuple[object, bool, str]]:
-    """Each figure of the summary against its target (issue 12): (value, met, target)."""
-    f = {k: summary[k] for k in summary if k != "scenarios"}
-    override = float(f["relief_override_pa"])  # type: ignore[arg-type]
-
-    def num(key: str) -> float:
-        return float(f[key])  # type: ignore[arg-type]
-
-    return {
-        "worst_rel_err": (f"{num('worst_rel_err'):.2e}", num("worst_rel_err") <= 0.01, "<= 0.01"),
-        "worst_pressure_rel_err": (
-            f"{num('worst_pressure_rel_err'):.2e}",
-            num("worst_pressure_rel_err") <= 0.02,
-            "<= 0.02",
-        ),
-        "pressure_min_pa": (f"{num('pressure_min_pa'):.3g}", num("pressure_min_pa") >= 0.0, ">= 0"),
-        "pressure_over_relief_max_pa": (
-            f"{num('pressure_over_relief_max_pa'):.3g}",
-            num("pressure_over_relief_max_pa") <= override,
-            f"<= the relief override {override:g} Pa",
-        ),
-        "mirror_max_rel_diff": (
-            f"{num('mirror_max_rel_diff'):.1e}",
-            num("mirror_max_rel_diff") <= 1e-9,
-            "<= 1e-9",
-        ),
-        "convergence_monotone": (
-            f["convergence_monotone"],
-            bool(f["convergence_monotone"]),
-            "true",
-        ),
-        "cap_hit_ticks": (
-            f["cap_hit_ticks"],
-            f["cap_hit_ticks"] == 0,
-            "0 (reported, not a target)",
-        ),
-    }
+    """The summary's figures against their targets: every case's own targets met (each
+    case against its own vehicle's relief override)."""
+    t = row_targets(summary, float(summary["relief_override_pa"]))  # type: ignore[arg-type]
+    margin = float(summary["pressure_over_relief_margin_pa"])  # type: ignore[arg-type]
+    t["pressure_over_relief_max_pa"] = (
+        t["pressure_over_relief_max_pa"][0],
+        margin >= 0.0,
+        "<= each vehicle's relief override",
+    )
+    return t
 
 
 def plot_stage1(result: Stage1Result, path: Path) -> None:
@@ -331,3 +365,88 @@ def run_all(
     return parallel.results(
         _run_named, jobs, min(workers, len(jobs)), progress, lambda i: f"stage 1 of {names[i]}"
     )
+
+
+@dataclass(frozen=True)
+class RandomCase:
+    """One generated case: a drive (by its seed) on a vehicle (a file's, or drawn by seed)."""
+
+    drive_seed: int
+    vehicle_seed: int | None  # None: ``vehicle`` as given
+    vehicle: VehicleParams | None
+    controller: str
+    duration_s: float
+
+    def build(self) -> tuple[VehicleParams, Scenario]:
+        vehicle = self.vehicle if self.vehicle_seed is None else random_vehicle(self.vehicle_seed)
+        assert vehicle is not None
+        return vehicle, random_drive(self.drive_seed, vehicle, self.duration_s)
+
+
+def run_case(case: RandomCase, ladder: Sequence[float] = LADDER_RTOL) -> Stage1Result:
+    vehicle, scenario = case.build()
+    config, cal = controller_on(vehicle, case.controller)
+    return run_stage1(vehicle, scenario, lambda: Controller(config, cal), ladder=ladder)
+
+
+def _random_row(case: RandomCase) -> dict[str, object]:
+    row = run_case(case).row()
+    row["vehicle"] = case.build()[0].name
+    row["drive_seed"] = case.drive_seed
+    row["vehicle_seed"] = case.vehicle_seed
+    return row
+
+
+def random_cases(
+    n: int,
+    seed: int,
+    vehicle: VehicleParams | None,
+    random_vehicles: int,
+    controller: str = "paper",
+    duration_s: float = 15.0,
+) -> list[RandomCase]:
+    """n drives, seeded from ``seed``; with random_vehicles M > 0 drive i runs on drawn
+    vehicle i mod M, else on ``vehicle``."""
+    return [
+        RandomCase(
+            drive_seed=seed * 100_000 + i,
+            vehicle_seed=seed * 1_000 + i % random_vehicles if random_vehicles else None,
+            vehicle=None if random_vehicles else vehicle,
+            controller=controller,
+            duration_s=duration_s,
+        )
+        for i in range(n)
+    ]
+
+
+def run_random(
+    cases: Sequence[RandomCase],
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict[str, object]]:
+    """Stage 1 of every generated case on the sweep executor: their rows, in order."""
+    return parallel.results(
+        _random_row,
+        list(cases),
+        min(workers, len(cases)),
+        progress,
+        lambda i: f"random drive {cases[i].drive_seed}",
+    )
+
+
+def write_failures(
+    rows: Sequence[dict[str, object]], cases: Sequence[RandomCase], directory: Path
+) -> list[str]:
+    """Each failing case as a vehicle and a scenario TOML in ``directory``; the commands
+    that reproduce them."""
+    commands = []
+    for row, case in zip(rows, cases, strict=True):
+        if all(row["targets_met"].values()):  # type: ignore[attr-defined]
+            continue
+        vehicle, scenario = case.build()
+        v_path, s_path = write_case(directory, vehicle, scenario)
+        commands.append(
+            f"hstv-hil verify stage1 --vehicle {v_path} --scenario {s_path} "
+            f"--controller-config {case.controller}"
+        )
+    return commands
