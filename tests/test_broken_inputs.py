@@ -211,3 +211,39 @@ def test_an_inject_rule_that_overloads_the_bus_warns(
     assert main(argv) == 0
     err = capsys.readouterr().err
     assert "warning: --inject garbage: 100 frames a tick plus the link's 4 is 266 %" in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["bus", "serve", "--seconds", "-1"], "must be a number of seconds >= 0"),
+        (["ecu", "--seconds", "-0.5"], "must be a number of seconds >= 0"),
+    ],
+)
+def test_quirky_arguments_are_one_line(
+    argv: list[str], words: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as info:
+        code = main(argv)
+        raise SystemExit(code)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+
+
+def test_an_inject_key_given_twice_is_refused() -> None:
+    from hstv_hil.canbus.inject import parse_rule
+    from hstv_hil.config import ConfigError
+
+    with pytest.raises(ConfigError, match="start_s is given twice"):
+        parse_rule("drop:message=ECU_Command,start_s=1,start_s=2,end_s=3")
+
+
+def test_an_absurd_slip_correction_is_refused(tmp_path: Path) -> None:
+    from hstv_hil.config import ConfigError, build, read_toml
+    from hstv_hil.control.calibration import Calibration
+
+    data = read_toml(resolve("calibration", "hstv-18t"))
+    data["slip_correction"] = 1e300
+    with pytest.raises(ConfigError, match="slip_correction"):
+        build(Calibration, data)

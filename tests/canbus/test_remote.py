@@ -6,6 +6,7 @@ clock alone."""
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -32,30 +33,29 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def wait_for_port(port: int, timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                return
-        except OSError:
-            time.sleep(0.1)
-    raise TimeoutError(f"nothing listens on 127.0.0.1:{port}")
-
-
 def stop(proc: subprocess.Popen[bytes] | None) -> None:
     if proc is not None and proc.poll() is None:
         proc.terminate()
         proc.wait(20)
 
 
+def serve(*extra: str) -> tuple[subprocess.Popen[bytes], str]:
+    """`hstv-hil bus serve` and the URL it prints once it listens (token included)."""
+    server = subprocess.Popen(
+        [EXE, "bus", "serve", "--port", str(free_port()), *extra], stderr=subprocess.PIPE
+    )
+    assert server.stderr is not None
+    line = server.stderr.readline().decode()
+    match = re.search(r" at (wss?://\S+/): join", line)
+    assert match, line
+    return server, match.group(1)
+
+
 @pytest.fixture(scope="module")
 def bus_url() -> Iterator[str]:
-    port = free_port()
-    server = subprocess.Popen([EXE, "bus", "serve", "--port", str(port)], stderr=subprocess.PIPE)
+    server, url = serve()
     try:
-        wait_for_port(port)
-        yield f"ws://127.0.0.1:{port}/"
+        yield url
     finally:
         stop(server)
 

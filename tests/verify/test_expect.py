@@ -110,3 +110,16 @@ def test_expectation_fields_are_checked() -> None:
         build(Expectation, {"check": "h == 0", "kind": "sometimes"})
     with pytest.raises(ConfigError, match=r"to_s = 1\.0: must be > from_s"):
         build(Expectation, {"check": "h == 0", "from_s": 2.0, "to_s": 1.0})
+
+
+def test_a_division_by_zero_is_undefined_and_fails_never_passes() -> None:
+    """`x / 0 > 1` is inf > 1, true: an expectation must not pass on arithmetic that gives no
+    number (issue 26). Undefined ticks fail whatever the kind, with the tick named."""
+    v = signals()  # speed 0 everywhere
+    for kind in ("always", "never"):
+        msg = verdict("pump_h_cmd / speed_m_s < 1", v, kind=kind)
+        assert msg is not None and f"undefined at {T[0]:.2f} s" in msg and "division by" in msg
+    late = signals(speed_m_s=np.where(T >= 1.0, 0.0, 2.0))
+    msg = verdict("1 / speed_m_s > 0", late)
+    assert msg is not None and "undefined at 1.00 s" in msg
+    assert verdict("1 / speed_m_s > 0", late, to_s=0.5) is None  # outside the window: fine

@@ -32,6 +32,7 @@ class BusLog(can.Listener):
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)  # as the recorders do (--record)
         self.writer = can.Logger(str(path))
         self._next_flush = time.monotonic() + FLUSH_S
 

@@ -85,6 +85,8 @@ def parse_rule(text: str) -> InjectRule:
         key, eq, value = item.partition("=")
         if not eq or key not in types:
             raise ConfigError(f"--inject {text!r}: {item!r} is not key=value with a known key")
+        if key in fields:
+            raise ConfigError(f"--inject {text!r}: {key} is given twice")
         try:
             fields[key] = types[key](value)
         except ValueError:

@@ -27,7 +27,11 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
     if args.command == "firmware":
         from hstv_hil.cli import firmware
 
-        return {"build": firmware.cmd_build, "export": firmware.cmd_export}[args.firmware_command]
+        return {
+            "build": firmware.cmd_build,
+            "export": firmware.cmd_export,
+            "footprint": firmware.cmd_footprint,
+        }[args.firmware_command]
     if args.command == "test":
         from hstv_hil.cli.acceptance import cmd_test
 

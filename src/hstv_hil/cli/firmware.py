@@ -24,6 +24,18 @@ def cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_footprint(args: argparse.Namespace) -> int:
+    from hstv_hil.firmware import footprint
+
+    fp = footprint.measure()
+    if args.docs is not None:
+        footprint.write_docs(args.docs, fp)
+        print(f"wrote the footprint into {args.docs}", file=sys.stderr)
+    else:
+        print(footprint.markdown(fp), end="")
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     from hstv_hil.firmware.generate import export
 

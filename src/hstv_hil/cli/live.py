@@ -57,13 +57,13 @@ def _check_hil_bus(args: argparse.Namespace) -> None:
     if args.bus_config is None and not args.interface:
         raise ConfigError(
             "hil needs the bus the ECU is on: --interface I --channel C (e.g. socketcan can0, "
-            "pcan PCAN_USBBUS1, or remote ws://127.0.0.1:54701/ for `hstv-hil bus serve`) or "
+            "pcan PCAN_USBBUS1, or remote ws://127.0.0.1:54701/TOKEN/ for `hstv-hil bus serve`) or "
             "--bus-config F"
         )
     if bus_from_args(args).interface == "virtual":
         raise ConfigError(
             "hil on the virtual bus: no other process can join it; run `hstv-hil bus serve` "
-            "and give --interface remote --channel ws://127.0.0.1:54701/, or use "
+            "and give --interface remote --channel ws://127.0.0.1:54701/TOKEN/, or use "
             "`hstv-hil run --controller virtual-ecu` for the in-process software ECU"
         )
 
@@ -356,14 +356,29 @@ def cmd_ecu(args: argparse.Namespace) -> int:
 def cmd_bus(args: argparse.Namespace) -> int:
     import threading
 
-    from hstv_hil.canbus.serve import client_url, exposure_warning, make_server, tls_context
+    from hstv_hil.canbus.serve import (
+        client_url,
+        exposure_warning,
+        make_server,
+        new_token,
+        tls_context,
+    )
 
     bus = bus_from_args(args)
     context = tls_context(args.cert, args.key)
-    server = make_server(bus, args.host, args.port, context)
+    token = args.token or new_token()
+    server = make_server(
+        bus,
+        args.host,
+        args.port,
+        context,
+        token,
+        tuple(args.allow_origin),
+        args.insecure_listen,
+    )
     if (warning := exposure_warning(args.host, context is not None)) is not None:
         print(f"hstv-hil: warning: {warning}", file=sys.stderr)
-    url = client_url(args.host, server.server_port, context is not None)
+    url = client_url(args.host, server.server_port, context is not None, token)
     print(
         f"serving {bus.interface} {bus.channel} at {url}: join with --interface remote "
         f"--channel {url}; Ctrl-C stops",

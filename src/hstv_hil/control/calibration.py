@@ -15,6 +15,10 @@ from hstv_hil.config import ConfigError, load, spec
 
 SLIP_MAP_MAX_POINTS = 8  # per axis; HSTV_SLIP_MAP_MAX_POINTS in the C core
 
+#: A curvature correction's plausible range: a track slips, it does not multiply the turn
+#: by 5 or cut it to a fifth (fitted maps: 1.08 .. 1.36 on the shipped vehicles).
+SLIP_CORRECTION_RANGE = (0.2, 5.0)
+
 
 @dataclass(frozen=True)
 class GearSlipMap:
@@ -25,7 +29,9 @@ class GearSlipMap:
     gear: str = spec(doc="a forward gear: 1 .. n")
     speed_m_s: tuple[float, ...] = spec("m/s", ge=0, doc="increasing")
     curvature_1_m: tuple[float, ...] = spec("1/m", ge=0, doc="increasing, |k_req|")
-    correction: tuple[float, ...] = spec("", gt=0, doc="speed-major: one row per speed")
+    correction: tuple[float, ...] = spec(
+        "", ge=SLIP_CORRECTION_RANGE[0], le=SLIP_CORRECTION_RANGE[1], doc="speed-major rows"
+    )
 
     def __post_init__(self) -> None:
         for name in ("speed_m_s", "curvature_1_m"):
@@ -84,7 +90,8 @@ class Calibration:
     motor_volumetric_efficiency: float = spec("", gt=0, le=1, doc="eta_vol m")
     slip_correction: float = spec(
         "",
-        gt=0,
+        ge=SLIP_CORRECTION_RANGE[0],
+        le=SLIP_CORRECTION_RANGE[1],
         default=1.0,
         doc="without a gyro the actual curvature is modelled as (B/L) k_t / this (1 = Eq. 13; "
         "`hstv-hil calibrate` fits it from steady turns in every gear)",

@@ -91,7 +91,8 @@ class FaultMonitor:
     def _debounced(self, fault: Fault) -> Fault:
         if fault is Fault.NONE or fault is not self._pending:
             self._pending, self._pending_ticks = fault, 0
-        self._pending_ticks += fault is not Fault.NONE
+        if fault is not Fault.NONE:  # saturating, as the C core's int must
+            self._pending_ticks = min(self._pending_ticks + 1, self.p.debounce_ticks)
         return fault if self._pending_ticks >= self.p.debounce_ticks else Fault.NONE
 
     def _kinematic_fault(self, m: Measurements, t: float) -> Fault:

@@ -68,9 +68,9 @@ def build_dir() -> Path:
     return cache / "hstv-hil" / f"firmware-{_digest()}"
 
 
-def compile_strict(out_dir: Path, cc: str) -> list[Path]:
+def compile_strict(out_dir: Path, cc: str, extra: tuple[str, ...] = ()) -> list[Path]:
     """The generated codec and each core source to an object file with STRICT_FLAGS (a
-    warning fails the build)."""
+    warning fails the build), and ``extra`` flags (``-fstack-usage``: firmware/footprint)."""
     from hstv_hil.firmware.generate import CODEC_SOURCE, codec_sources
 
     for name, text in codec_sources().items():
@@ -79,7 +79,8 @@ def compile_strict(out_dir: Path, cc: str) -> list[Path]:
     objects = []
     for src in sources:
         obj = out_dir / (src.stem + ".o")
-        cmd = [cc, *STRICT_FLAGS, "-I", str(source_dir()), "-I", str(out_dir), "-c", str(src)]
+        cmd = [cc, *STRICT_FLAGS, *extra, "-I", str(source_dir()), "-I", str(out_dir), "-c"]
+        cmd.append(str(src))
         done = subprocess.run([*cmd, "-o", str(obj)], capture_output=True, text=True)
         if done.returncode != 0:
             first = (done.stderr.strip().splitlines() or ["(no message)"])[0]

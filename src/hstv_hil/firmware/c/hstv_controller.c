@@ -170,7 +170,8 @@ static int debounced(hstv_controller_t *c, int fault)
         c->pending_fault = fault;
         c->pending_ticks = 0;
     }
-    c->pending_ticks += fault != HSTV_FAULT_NONE;
+    /* saturating: a fault pending for 2^31 ticks (248 days) must not wrap to "not yet" */
+    if (fault != HSTV_FAULT_NONE && c->pending_ticks < c->cfg.debounce_ticks) c->pending_ticks++;
     return c->pending_ticks >= c->cfg.debounce_ticks ? fault : HSTV_FAULT_NONE;
 }
 
@@ -295,6 +296,14 @@ void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
 {
     c->cal = *cal;
     c->cfg = *cfg;
+    hstv_controller_reset(c);
+}
+
+/* Controller.reset: the state as at start, with the calibration and config it holds */
+void hstv_controller_reset(hstv_controller_t *c)
+{
+    const hstv_config_t *cfg = &c->cfg;
+    const hstv_calibration_t *cal = &c->cal;
     c->ticks = 0;
     monitor_reset(c);
     c->mode = HSTV_STRAIGHT;

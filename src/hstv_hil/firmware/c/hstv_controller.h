@@ -93,9 +93,9 @@ typedef struct {
 typedef struct {
     hstv_calibration_t cal;
     hstv_config_t cfg;
-    unsigned long ticks; /* t = ticks * HSTV_TASK_PERIOD_S, as the Python task is called */
+    unsigned long long ticks; /* t = ticks * HSTV_TASK_PERIOD_S, as in Python; 64-bit: no wrap */
     /* fault monitor */
-    int pending_fault, pending_ticks;
+    int pending_fault, pending_ticks; /* pending_ticks saturates at the debounce count */
     hstv_stuck_t stuck[2];
     int implausible_active;
     double implausible_since_s, last_fault_s;
@@ -107,6 +107,7 @@ typedef struct {
 
 void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
                           const hstv_config_t *cfg);
+void hstv_controller_reset(hstv_controller_t *c);
 hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurements_t *m);
 
 #endif

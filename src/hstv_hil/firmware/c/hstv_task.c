@@ -23,8 +23,6 @@ static uint8_t checksum(uint32_t id, const uint8_t *data)
 void hstv_task_init(hstv_task_t *t, const hstv_calibration_t *cal, const hstv_config_t *cfg)
 {
     int i;
-    t->cal = *cal;
-    t->cfg = *cfg;
     hstv_controller_init(&t->controller, cal, cfg);
     for (i = 0; i < 3; i++) t->have[i] = 0;
     for (i = 0; i < 4; i++) t->last_counter[i] = -1;
@@ -118,9 +116,10 @@ int hstv_task_rx(hstv_task_t *t, uint32_t id, const uint8_t *data, size_t len, h
     t->set_counter = counter;
     t->cycles_silent = 0;
     if (t->safe_mode) {
-        if (fabs(t->m.steering_angle_deg) > t->cfg.dead_zone_deg) return safe_command(t, out);
+        if (fabs(t->m.steering_angle_deg) > t->controller.cfg.dead_zone_deg)
+            return safe_command(t, out);
         t->safe_mode = 0;
-        hstv_controller_init(&t->controller, &t->cal, &t->cfg);
+        hstv_controller_reset(&t->controller);
     }
     c = hstv_controller_step(&t->controller, &t->m);
     return send_command(t, &c, out);
@@ -129,7 +128,9 @@ int hstv_task_rx(hstv_task_t *t, uint32_t id, const uint8_t *data, size_t len, h
 int hstv_task_10ms(hstv_task_t *t, hstv_frame_t *out)
 {
     if (t->cycles_silent < 0) return 0;
-    if (++t->cycles_silent <= HSTV_TASK_TIMEOUT_CYCLES) return 0;
+    /* saturating just past the timeout: 2^31 silent periods must not wrap to "answering" */
+    if (t->cycles_silent <= HSTV_TASK_TIMEOUT_CYCLES) t->cycles_silent++;
+    if (t->cycles_silent <= HSTV_TASK_TIMEOUT_CYCLES) return 0;
     t->safe_mode = 1;
     return safe_command(t, out);
 }

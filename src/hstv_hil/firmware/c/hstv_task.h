@@ -18,9 +18,7 @@ typedef struct {
 } hstv_frame_t;
 
 typedef struct {
-    hstv_controller_t controller;
-    hstv_calibration_t cal;
-    hstv_config_t cfg;
+    hstv_controller_t controller; /* holds the one copy of the calibration and config */
     int have[3];         /* driver, wheels, gyro frames of the set being collected */
     int counter_of[3];   /* their alive counters */
     int last_counter[4]; /* per message, -1: none yet (repeat detection) */

@@ -124,40 +124,62 @@ class Check:
             self._validate(child, known)
 
     def evaluate(self, values: Mapping[str, Array]) -> npt.NDArray[np.bool_]:
+        return self.evaluate_defined(values)[0]
+
+    def evaluate_defined(
+        self, values: Mapping[str, Array]
+    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """The condition at every tick, and where it is undefined: some arithmetic in it gave
+        no finite number there (a division by zero, an overflow). Undefined ticks are neither
+        true nor false: ``judge`` fails an expectation that meets one in its window."""
+        undefined: list[AnyArray] = []
         with np.errstate(all="ignore"):
-            out = np.asarray(self._eval(self._tree, values))
+            out = np.asarray(self._eval(self._tree, values, undefined))
         if out.dtype != np.bool_:
             raise ConfigError(f"check = {self.text!r}: is a number, not a condition (compare it)")
         n = next(iter(values.values())).shape[0]
-        return np.broadcast_to(out, (n,))
+        bad = np.zeros(n, dtype=bool)
+        for mask in undefined:
+            bad |= np.broadcast_to(mask, (n,))
+        return np.broadcast_to(out, (n,)), bad
 
-    def _eval(self, node: ast.AST, v: Mapping[str, Array]) -> AnyArray:
+    def _eval(self, node: ast.AST, v: Mapping[str, Array], undefined: list[AnyArray]) -> AnyArray:
+        out = np.asarray(self._eval_node(node, v, undefined))
+        if isinstance(node, ast.BinOp | ast.Call | ast.UnaryOp) and out.dtype != np.bool_:
+            undefined.append(~np.isfinite(out))
+        return out
+
+    def _eval_node(
+        self, node: ast.AST, v: Mapping[str, Array], undefined: list[AnyArray]
+    ) -> AnyArray:
         if isinstance(node, ast.Name):
             return v[node.id]
         if isinstance(node, ast.Constant):
             return np.asarray(float(node.value))  # type: ignore[arg-type]  # checked: a number
         if isinstance(node, ast.Call):
             assert isinstance(node.func, ast.Name)
-            return _FUNCTIONS[node.func.id](*(self._eval(a, v) for a in node.args))
+            return _FUNCTIONS[node.func.id](*(self._eval(a, v, undefined) for a in node.args))
         if isinstance(node, ast.UnaryOp):
-            x = self._eval(node.operand, v)
+            x = self._eval(node.operand, v, undefined)
             if isinstance(node.op, ast.Not):
                 return np.logical_not(x)
             return -x if isinstance(node.op, ast.USub) else x
         if isinstance(node, ast.BinOp):
-            return _ARITH[type(node.op)](self._eval(node.left, v), self._eval(node.right, v))
+            return _ARITH[type(node.op)](
+                self._eval(node.left, v, undefined), self._eval(node.right, v, undefined)
+            )
         if isinstance(node, ast.BoolOp):
-            parts = [self._eval(x, v) for x in node.values]
+            parts = [self._eval(x, v, undefined) for x in node.values]
             join = np.logical_and if isinstance(node.op, ast.And) else np.logical_or
             out = parts[0]
             for p in parts[1:]:
                 out = join(out, p)
             return out
         assert isinstance(node, ast.Compare)
-        left = self._eval(node.left, v)
+        left = self._eval(node.left, v, undefined)
         result: AnyArray = np.asarray(True)
         for op, comparator in zip(node.ops, node.comparators, strict=True):
-            right = self._eval(comparator, v)
+            right = self._eval(comparator, v, undefined)
             result = np.logical_and(result, _COMPARE[type(op)](left, right))
             left = right
         return result
@@ -202,11 +224,22 @@ def _value_text(name: str, value: float) -> str:
 def judge(exp: Expectation, check: Check, values: Mapping[str, Array], t: Array) -> str | None:
     """None if the expectation holds on this run, else what failed: the expectation, the
     value seen and when."""
-    ok = check.evaluate(values)
+    ok, undefined = check.evaluate_defined(values)
 
     def seen(i: int) -> str:
         shown = [n for n in check.names if n != "t" and np.ndim(values[n]) == 1]
         return ", ".join(_value_text(n, float(values[n][i])) for n in shown)
+
+    end = exp.from_s + exp.within_s + exp.hold_s if exp.kind == "within" else math.inf
+    if exp.kind != "within" and exp.to_s is not None:
+        end = exp.to_s
+    span = _ticks(t, exp.from_s, end)
+    if span.size and undefined[span].any():
+        i = span[undefined[span]][0]
+        return (
+            f"{exp.describe()}: undefined at {t[i]:.2f} s (the check's arithmetic gives no "
+            f"finite number there: a division by zero?): {seen(i)}"
+        )
 
     if exp.kind == "within":
         window = _ticks(t, exp.from_s, exp.from_s + exp.within_s)
