@@ -273,3 +273,17 @@ def test_delayed_sensor_frames_still_reach_the_ecu(vehicle: VehicleParams) -> No
     assert ticks_of(run) == 400 and link.ecu is not None and link.can_link is not None
     assert link.ecu.stats.received == 3 * 400
     assert link.can_link.stats.unanswered_ticks == 5  # the five sets without their gyro frame
+
+
+def test_a_dropped_answer_does_not_stall_the_lockstep(vehicle: VehicleParams) -> None:
+    """ECU_Command dropped for 0.5 s (an injected fault on the simulator's side): the answers
+    reach the bus, so no tick waits out its answer timeout for them (the ECU, on its own clock
+    across a real bus, would otherwise go without sensor sets and enter its safe mode: issue
+    26); each dropped tick is unanswered and the fallback's hold applies."""
+    rule = parse_rule("drop:message=ECU_Command,start_s=1.0,end_s=1.5")
+    run, link = lockstep_run(vehicle, [rule])
+    assert link.can_link is not None
+    stats = link.can_link.stats
+    assert stats.answer_timeouts == 0
+    assert stats.unanswered_ticks == 50
+    assert ticks_of(run) == ticks_of(lockstep_run(vehicle, [])[0])

@@ -98,6 +98,7 @@ class LinkStats:
     stale_ticks: int = 0  # the newest command was >= stale_ticks old: the fallback applied
     late_ticks: int = 0  # the applied command was older than the best possible (0 / 1)
     unanswered_ticks: int = 0  # ticks whose own set got no answer in time (lock-step)
+    answer_timeouts: int = 0  # lock-step waits that ran to their deadline: the ECU silent
     max_age: int = 0  # the oldest command applied (while one was applied)
     excess_commands: int = 0  # further answers to a set already answered
     late_commands: int = 0  # answers to sets older than the one applied: discarded
@@ -114,6 +115,7 @@ class LinkStats:
             "stale_ticks": self.stale_ticks,
             "late_ticks": self.late_ticks,
             "unanswered_ticks": self.unanswered_ticks,
+            "answer_timeouts": self.answer_timeouts,
             "max_command_age_ticks": self.max_age,
             "excess_commands": self.excess_commands,
             "late_commands": self.late_commands,
@@ -173,6 +175,9 @@ class CanLink:
         self._newest: tuple[Command, int] | None = None  # a command and the tick it answers
         self._received = Command()  # the last valid command to arrive
         self._answered = True  # the last tick's own set was answered (lock-step waits long)
+        self._on_bus = -1  # the tick of the newest answer seen on the bus, as it came
+        self._bus_rx = RxCounters()  # the bus as it came, before any injected fault
+        self._heard = True  # the last tick's answer reached the bus (the ECU is there)
         self._unpaired = 0
         self._named_unpaired = self._named_excess = False
         self._condition = "fresh"  # fresh, stale (held) or zero: events on each change
@@ -194,11 +199,14 @@ class CanLink:
             self._send(frame)
         self._sent_tick = tick
         if self.lockstep:
-            # While the link is down, wait half a tick only: a silent ECU must not stall
-            # simulated time, and the answer of an ECU that is back is seen at once.
-            wait = self.policy.answer_timeout_s if self._answered else 0.5 * TICK_S
+            # While the ECU is silent, wait half a tick only: a silent ECU must not stall
+            # simulated time, and the answer of an ECU that is back is seen at once. An
+            # answer that reached the bus ends the wait even where an injected fault then
+            # drops or holds it: the wait is for the ECU, not for the fault.
+            wait = self.policy.answer_timeout_s if self._heard else 0.5 * TICK_S
             arrived += self._wait_answer(tick, time.monotonic() + wait)
             self._answered = self._newest is not None and self._newest[1] == tick
+            self._heard = self._on_bus == tick
             self.stats.unanswered_ticks += not self._answered
             self._check_pairing(arrived)
         self._tick += 1
@@ -329,6 +337,9 @@ class CanLink:
             frames.append(frame)
             if self.log is not None:
                 self.log.on_message_received(frame)
+            heard = self.codec.check(frame, self._bus_rx)
+            if heard is not None and heard[0] == COMMAND and self._sent_tick >= 0:
+                self._on_bus = self._set_tick(int(heard[1]["SensorCounter"]))
             timeout = 0.0
         out = []
         for frame in self.injector.frames(frames, self._tick * TICK_S, self._tick, outgoing=False):
@@ -338,13 +349,18 @@ class CanLink:
         return out
 
     def _wait_answer(self, tick: int, deadline: float) -> int:
-        """Lock-step: poll until the answer to this tick's set (its SensorCounter) is in;
-        the number of commands that arrived."""
+        """Lock-step: poll until the answer to this tick's set (its SensorCounter) is in, or
+        has at least reached the bus (an injected fault may drop or hold it); the number of
+        commands that arrived."""
         arrived = 0
         while True:
             remaining = deadline - time.monotonic()
             arrived += self._take(self._poll(max(remaining, 0.0)))
-            if (self._newest is not None and self._newest[1] == tick) or remaining <= 0:
+            answered = self._newest is not None and self._newest[1] == tick
+            if answered or self._on_bus == tick:
+                return arrived
+            if remaining <= 0:
+                self.stats.answer_timeouts += 1
                 return arrived
 
 
