@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -159,7 +160,7 @@ class Stage1Result:
             "relief_override_pa": self.override_pa,
             "wall_s": {k: round(v, 2) for k, v in self.wall_s.items()},
         }
-        out["targets_met"] = {k: ok for k, (_, ok, _) in row_targets(out, self.override_pa).items()}
+        out["targets_met"] = row_targets(out)
         out["_evals"] = st[:, T.RHS_EVALS].tolist()
         return out
 
@@ -202,47 +203,44 @@ def run_stage1(
     )
 
 
-def row_targets(row: dict[str, object], override_pa: float) -> dict[str, tuple[object, bool, str]]:
-    """Each figure of one scenario's row (or of a summary: the same keys, worst values)
-    against its target (issues 12, 24): (value, met, target)."""
-
-    def num(key: str) -> float:
-        return float(row[key])  # type: ignore[arg-type]
-
-    motion = max(num(f"{n}_rel_err") for n, _, _ in SIGNALS) if "vx_rel_err" in row else None
-    pressure = max(num(f"{n}_rel_err") for n, _ in PRESSURES) if "p_pr_rel_err" in row else None
-    worst = num("worst_rel_err") if motion is None else motion
-    worst_p = num("worst_pressure_rel_err") if pressure is None else pressure
-    over = num(
-        "pressure_over_relief_pa"
-        if "pressure_over_relief_pa" in row
-        else "pressure_over_relief_max_pa"
-    )
-    caps = int(num("cap_hit_ticks"))
-    return {
-        "worst_rel_err": (f"{worst:.2e}", worst <= 0.01, "<= 0.01"),
-        "worst_pressure_rel_err": (f"{worst_p:.2e}", worst_p <= 0.02, "<= 0.02"),
-        "pressure_min_pa": (f"{num('pressure_min_pa'):.3g}", num("pressure_min_pa") >= 0.0, ">= 0"),
-        "pressure_over_relief_max_pa": (
-            f"{over:.3g}",
-            over <= override_pa,
-            f"<= the relief override {override_pa:g} Pa",
-        ),
-        "mirror_max_rel_diff": (
-            f"{num('mirror_rel_diff' if 'mirror_rel_diff' in row else 'mirror_max_rel_diff'):.1e}",
-            num("mirror_rel_diff" if "mirror_rel_diff" in row else "mirror_max_rel_diff") <= 1e-9,
-            "<= 1e-9",
-        ),
-        "convergence_monotone": (
-            row["convergence_monotone"],
-            bool(row["convergence_monotone"]),
-            "true",
-        ),
-        "cap_hit_ticks": (caps, caps == 0, "0"),
-    }
+#: The targets (issues 12, 24): name -> (the summary's figure shown, the row's test, the text).
+TARGETS: dict[str, tuple[str, Callable[[dict[str, Any]], bool], str]] = {
+    "worst_rel_err": (
+        "worst_rel_err",
+        lambda r: max(r[f"{n}_rel_err"] for n, _, _ in SIGNALS) <= 0.01,
+        "<= 0.01",
+    ),
+    "worst_pressure_rel_err": (
+        "worst_pressure_rel_err",
+        lambda r: max(r[f"{n}_rel_err"] for n, _ in PRESSURES) <= 0.02,
+        "<= 0.02",
+    ),
+    "pressure_min_pa": ("pressure_min_pa", lambda r: r["pressure_min_pa"] >= 0.0, ">= 0"),
+    "pressure_over_relief_max_pa": (
+        "pressure_over_relief_max_pa",
+        lambda r: r["pressure_over_relief_pa"] <= r["relief_override_pa"],
+        "<= the vehicle's relief override",
+    ),
+    "mirror_max_rel_diff": (
+        "mirror_max_rel_diff",
+        lambda r: r["mirror_rel_diff"] <= 1e-9,
+        "<= 1e-9",
+    ),
+    "convergence_monotone": (
+        "convergence_monotone",
+        lambda r: bool(r["convergence_monotone"]),
+        "true",
+    ),
+    "cap_hit_ticks": ("cap_hit_ticks", lambda r: r["cap_hit_ticks"] == 0, "0"),
+}
 
 
-def summarise(rows: Sequence[dict[str, object]], integrator: str = "") -> dict[str, object]:
+def row_targets(row: dict[str, Any]) -> dict[str, bool]:
+    """Which targets one scenario's row meets."""
+    return {name: test(row) for name, (_, test, _) in TARGETS.items()}
+
+
+def summarise(rows: Sequence[dict[str, object]]) -> dict[str, object]:
     """The top-level figures over scenario rows (each with its vehicle's ``relief_override_pa``
     and ``targets_met``), as ``verify stage1 --json`` prints them (targets in docs/model.md)."""
 
@@ -251,7 +249,7 @@ def summarise(rows: Sequence[dict[str, object]], integrator: str = "") -> dict[s
 
     evals = np.concatenate([np.asarray(row.pop("_evals")) for row in rows if "_evals" in row])
     out: dict[str, object] = {
-        "integrator": integrator or REAL_TIME.describe(),
+        "integrator": REAL_TIME.describe(),
         "cases": len(rows),
         "cases_failed": len([r for r in rows if not all(r["targets_met"].values())]),  # type: ignore[attr-defined]
         "worst_rel_err": max(worst(f"{n}_rel_err") for n, _, _ in SIGNALS),
@@ -259,10 +257,6 @@ def summarise(rows: Sequence[dict[str, object]], integrator: str = "") -> dict[s
         "pressure_min_pa": min(float(row["pressure_min_pa"]) for row in rows),  # type: ignore[arg-type]
         "pressure_over_relief_max_pa": worst("pressure_over_relief_pa"),
         "relief_override_pa": min(float(row["relief_override_pa"]) for row in rows),  # type: ignore[arg-type]
-        "pressure_over_relief_margin_pa": min(
-            float(row["relief_override_pa"]) - float(row["pressure_over_relief_pa"])  # type: ignore[arg-type]
-            for row in rows
-        ),
         "mirror_max_rel_diff": worst("mirror_rel_diff"),
         "convergence_monotone": all(bool(row["convergence_monotone"]) for row in rows),
         "substeps_max_per_tick": int(worst("substeps_max_per_tick")),
@@ -276,17 +270,16 @@ def summarise(rows: Sequence[dict[str, object]], integrator: str = "") -> dict[s
     return out
 
 
-def targets(summary: dict[str, object]) -> dict[str, tuple[object, bool, str]]:
-    """The summary's figures against their targets: every case's own targets met (each
-    case against its own vehicle's relief override)."""
-    t = row_targets(summary, float(summary["relief_override_pa"]))  # type: ignore[arg-type]
-    margin = float(summary["pressure_over_relief_margin_pa"])  # type: ignore[arg-type]
-    t["pressure_over_relief_max_pa"] = (
-        t["pressure_over_relief_max_pa"][0],
-        margin >= 0.0,
-        "<= each vehicle's relief override",
-    )
-    return t
+def targets(summary: dict[str, Any]) -> dict[str, tuple[object, bool, str]]:
+    """The summary's figures against their targets: (worst value, met by every case, target);
+    each case is judged against its own vehicle (its relief override)."""
+    rows = summary["scenarios"]
+    out: dict[str, tuple[object, bool, str]] = {}
+    for name, (key, _, text) in TARGETS.items():
+        value = summary[key]
+        shown = f"{value:.3g}" if isinstance(value, float) else value
+        out[name] = (shown, all(r["targets_met"][name] for r in rows), text)
+    return out
 
 
 def plot_stage1(result: Stage1Result, path: Path) -> None:
