@@ -322,6 +322,7 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
         if not math.isfinite(fac):
             fac = SHRINK_MIN
         if ok:
+            budget[B_SUBSTEPS] += 1
             for i in range(N_STATE):
                 xc[i] = x_out[i]
             if adaptive:
@@ -358,7 +359,6 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
                 budget[B_JAC] += 1
                 fresh = True
                 h_factored = -1.0
-        budget[B_SUBSTEPS] += 1 if ok else 0
     if adaptive and not cap_hit:
         h_next = max(h_next, hs * min(GROW_MAX, max(SHRINK_MIN, fac)))
     return min(h_next, dt), cap_hit, moved_max, starved
