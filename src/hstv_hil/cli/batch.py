@@ -281,7 +281,8 @@ def _stage1_verdict(
         print(json.dumps(out))
     else:
         print(f"{title}: {out['integrator']} vs Radau rtol {rtol:g}")
-        print("  error = max |a - ref| / max(range(ref), floor); ladder: rtol 1e-2 .. 1e-5")
+        ladder = ", ".join(f"{r:g}" for r in out["scenarios"][0]["ladder_rtol"])  # type: ignore[index]
+        print(f"  error = max |a - ref| / max(range(ref), floor); ladder: rtol {ladder}")
         print(
             f"  {'scenario':24s} {'vx':>8s} {'vy':>8s} {'wz':>8s} {'p':>8s} {'mirror':>8s} "
             f"{'p min':>6s} {'p max':>6s} {'sub max':>7s}  ladder (worst of vx, vy, wz)"
@@ -318,6 +319,7 @@ def _verify_stage1_random(args: argparse.Namespace) -> int:
         run_random,
         summarise,
         targets,
+        worst_row,
         write_failures,
     )
 
@@ -335,7 +337,7 @@ def _verify_stage1_random(args: argparse.Namespace) -> int:
         args.drive_seconds,
     )
     rows = run_random(cases, args.workers, percent_printer(f"{len(cases)} random drives"))
-    worst = max(range(len(rows)), key=lambda i: _badness(rows[i]))
+    worst = worst_row(rows)
     out = summarise(rows)
     out["seed"] = args.seed
     out["random_vehicles"] = args.random_vehicles
@@ -351,13 +353,6 @@ def _verify_stage1_random(args: argparse.Namespace) -> int:
     for command in out["failures"]:  # type: ignore[attr-defined]
         print(f"  reproduce: {command}", file=sys.stderr)
     return code
-
-
-def _badness(row: dict[str, object]) -> float:
-    """How far a case is from its targets (the worst case is plotted)."""
-    motion = max(float(row[f"{n}_rel_err"]) for n in ("vx", "vy", "wz"))  # type: ignore[arg-type]
-    pressure = max(float(row[f"{n}_rel_err"]) for n in ("p_pr", "p_ret"))  # type: ignore[arg-type]
-    return max(motion / 0.01, pressure / 0.02) + float(row["cap_hit_ticks"])  # type: ignore[arg-type]
 
 
 def cmd_verify_curvature(args: argparse.Namespace) -> int:

@@ -57,14 +57,13 @@ GROW_MAX = 4.0
 SHRINK_MIN = 0.2
 SAFETY = 0.9
 #: A stiff element switched where its stiffness changed by more than this / h: a step whose
-#: J is off by a fifth of 1 / h already misleads its error estimate (the make-up valve
-#: closing under a J taken while it was open: 32 t clutch dump, p 2.6 % at 1, 1.1 % at 0.2).
+#: J is off by half of 1 / h already misleads its error estimate (the make-up valve closing
+#: under a J taken while it was open: 32 t clutch dump, p 2.6 % at 1, 1.1 % at 0.5 and 0.2).
 SWITCH_SENSITIVITY = 0.5
 #: ... or where it changed by more than this share of itself, however short the step: else
 #: tiny sub-steps under a stale J (a gear engaged at rest: the contact's stiffness falls
 #: 10x as the tracks start) never see a change worth a new J, and stay tiny.
 RELATIVE_CHANGE = 0.5
-TICK_S = 0.01  # ... counted only for an element stiff at the scale of a tick
 #: A tick is checked where a stiff element's stiffness changed by more than this / dt over
 #: it (a J retake needs a change of 1 / h): a tenth-tick-sized change of a valve's
 #: stiffness already lets the sub-steps' estimate miss what the old J does to the lines.
@@ -187,11 +186,11 @@ def _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem):  # type: ignore[no-
 
 
 @njit(cache=True, nogil=True)
-def _switched(taus, sw, ref, ref_offset, h):  # type: ignore[no-untyped-def]
+def _switched(taus, sw, ref, ref_offset, h, dt):  # type: ignore[no-untyped-def]
     """The shortest sub-step that crosses the elements that switched between the openings
     ref[ref_offset:] and sw over a step h (inf: none switched, 0: only kinks did). A stiff
     element switched when its stiffness changed by more than SWITCH_SENSITIVITY / h, or by
-    more than RELATIVE_CHANGE of itself while it is stiff at the tick's scale; it is crossed
+    more than RELATIVE_CHANGE of itself while it is stiff at the scale of the tick dt; it is crossed
     accurately in sub-steps of twice its time constant at the stiffer end. A kink (time
     constant 0) switched when the state went to its other side. Every row is looked at, so
     the result does not depend on the table's order (the mirror image gives the same)."""
@@ -202,7 +201,7 @@ def _switched(taus, sw, ref, ref_offset, h):  # type: ignore[no-untyped-def]
         d = abs(a - b)
         if taus[j] > 0.0:
             big = max(a, b)
-            relative = d > RELATIVE_CHANGE * big and big * TICK_S > taus[j]
+            relative = d > RELATIVE_CHANGE * big and big * dt > taus[j]
             if d * h > SWITCH_SENSITIVITY * taus[j] or relative:
                 limit = min(limit, 2.0 * taus[j] / max(big, 1e-3))
         elif d > KINK_CHANGE:
@@ -256,7 +255,7 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
         not adaptive
         or mem[M.JAC_VALID] < 0.5
         or mem[M.JAC_AGE] >= budget[B_MAX_AGE]
-        or _switched(taus, sw_c, mem, M.JAC_SWITCHES, dt) < math.inf
+        or _switched(taus, sw_c, mem, M.JAC_SWITCHES, dt, dt) < math.inf
     ):
         _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem)
         budget[B_EVALS] += 2 * N_DYN
@@ -315,7 +314,7 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
                 if not e <= err:  # also catches NaN
                     err = e
             switch_openings(x_out, u, kp, sw)
-            tau2 = _switched(taus, sw, sw_c, 0, hs)
+            tau2 = _switched(taus, sw, sw_c, 0, hs, dt)
             crossing = cap_hit == 0 and tau2 > 0.0 and hs > tau2 * 1.000001
         ok = not adaptive or cap_hit == 1 or (err <= 1.0 and not crossing)
         fac = SAFETY / math.sqrt(max(err, 1e-12)) if adaptive else 1.0
@@ -341,7 +340,7 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
                 h_next = h
                 for j in range(N_SWITCHES):
                     sw_c[j] = sw[j]
-                moved = _switched(taus, sw_c, mem, M.JAC_SWITCHES, h) < math.inf
+                moved = _switched(taus, sw_c, mem, M.JAC_SWITCHES, h, dt) < math.inf
                 starved = starved or (moved and budget[B_JAC] >= budget[B_MAX_JAC])
                 if moved and budget[B_JAC] < budget[B_MAX_JAC]:
                     _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem)

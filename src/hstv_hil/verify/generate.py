@@ -64,6 +64,10 @@ def _lerp(box: tuple[float, float], f: float) -> float:
     return box[0] + f * (box[1] - box[0])
 
 
+def random_vehicle_name(seed: int) -> str:
+    return f"random-{seed}"
+
+
 def random_vehicle(seed: int) -> VehicleParams:
     """A vehicle drawn from VEHICLE_BOX (named ``random-<seed>``, its own calibration derived
     from its file: ``calibration`` left empty)."""
@@ -138,7 +142,7 @@ def random_vehicle(seed: int) -> VehicleParams:
         motor_inertia_kg_m2=hy["motor_inertia_kg_m2"] * hssm,
         line_volume_m3=hy["line_volume_m3"] * hssm,
     )
-    data["name"] = f"random-{seed}"
+    data["name"] = random_vehicle_name(seed)
     data["calibration"] = ""
     return build(VehicleParams, data, f"random vehicle {seed}")
 

@@ -41,7 +41,7 @@ from hstv_hil.model.reference import reference_states
 from hstv_hil.model.state import S, T
 from hstv_hil.scenarios.timetable import Channel, Scenario, load_scenario
 from hstv_hil.signals import CommandSource
-from hstv_hil.verify.generate import random_drive, random_vehicle, write_case
+from hstv_hil.verify.generate import random_drive, random_vehicle, random_vehicle_name, write_case
 
 FloatArray = npt.NDArray[np.float64]
 PRESSURE_FLOOR_PA = 1e6
@@ -133,7 +133,8 @@ class Stage1Result:
 
     def row(self) -> dict[str, object]:
         """The scenario's figures, with its verdict (``targets_met``) and, under ``_evals``,
-        every tick's derivative evaluations (for ``summarise``, which takes them out)."""
+        every tick's derivative evaluations (for ``summarise``, which leaves them out of its
+        ``scenarios``)."""
         st = self.real_time.stats
         p = self.real_time.states[:, [S.P_PR, S.P_RET]]
         e = self.errors()
@@ -203,17 +204,29 @@ def run_stage1(
     )
 
 
+MOTION_TARGET = 0.01  # worst of vx, vy, wz against the reference
+PRESSURE_TARGET = 0.02  # worst of the line pressures
+
+
+def _motion(row: dict[str, Any]) -> float:
+    return max(float(row[f"{n}_rel_err"]) for n, _, _ in SIGNALS)
+
+
+def _pressure(row: dict[str, Any]) -> float:
+    return max(float(row[f"{n}_rel_err"]) for n, _ in PRESSURES)
+
+
 #: The targets (issues 12, 24): name -> (the summary's figure shown, the row's test, the text).
 TARGETS: dict[str, tuple[str, Callable[[dict[str, Any]], bool], str]] = {
     "worst_rel_err": (
         "worst_rel_err",
-        lambda r: max(r[f"{n}_rel_err"] for n, _, _ in SIGNALS) <= 0.01,
-        "<= 0.01",
+        lambda r: _motion(r) <= MOTION_TARGET,
+        f"<= {MOTION_TARGET:g}",
     ),
     "worst_pressure_rel_err": (
         "worst_pressure_rel_err",
-        lambda r: max(r[f"{n}_rel_err"] for n, _ in PRESSURES) <= 0.02,
-        "<= 0.02",
+        lambda r: _pressure(r) <= PRESSURE_TARGET,
+        f"<= {PRESSURE_TARGET:g}",
     ),
     "pressure_min_pa": ("pressure_min_pa", lambda r: r["pressure_min_pa"] >= 0.0, ">= 0"),
     "pressure_over_relief_max_pa": (
@@ -240,6 +253,17 @@ def row_targets(row: dict[str, Any]) -> dict[str, bool]:
     return {name: test(row) for name, (_, test, _) in TARGETS.items()}
 
 
+def worst_row(rows: Sequence[dict[str, Any]]) -> int:
+    """The index of the case farthest from its error targets (capped ticks count extra):
+    the one ``--random`` plots."""
+
+    def badness(r: dict[str, Any]) -> float:
+        over = max(_motion(r) / MOTION_TARGET, _pressure(r) / PRESSURE_TARGET)
+        return over + float(r["cap_hit_ticks"])
+
+    return max(range(len(rows)), key=lambda i: badness(rows[i]))
+
+
 def summarise(rows: Sequence[dict[str, object]]) -> dict[str, object]:
     """The top-level figures over scenario rows (each with its vehicle's ``relief_override_pa``
     and ``targets_met``), as ``verify stage1 --json`` prints them (targets in docs/model.md)."""
@@ -247,7 +271,7 @@ def summarise(rows: Sequence[dict[str, object]]) -> dict[str, object]:
     def worst(key: str) -> float:
         return max(float(row[key]) for row in rows)  # type: ignore[arg-type]
 
-    evals = np.concatenate([np.asarray(row.pop("_evals")) for row in rows if "_evals" in row])
+    evals = np.concatenate([np.asarray(row["_evals"]) for row in rows if "_evals" in row])
     out: dict[str, object] = {
         "integrator": REAL_TIME.describe(),
         "cases": len(rows),
@@ -265,7 +289,7 @@ def summarise(rows: Sequence[dict[str, object]]) -> dict[str, object]:
         "rhs_evals_median_per_tick": float(np.median(evals)) if evals.size else 0.0,
         "rhs_evals_p99_per_tick": float(np.percentile(evals, 99)) if evals.size else 0.0,
         "rhs_evals_max_per_tick": int(evals.max()) if evals.size else 0,
-        "scenarios": list(rows),
+        "scenarios": [{k: v for k, v in r.items() if k != "_evals"} for r in rows],
     }
     return out
 
@@ -370,6 +394,13 @@ class RandomCase:
     controller: str
     duration_s: float
 
+    @property
+    def vehicle_name(self) -> str:
+        if self.vehicle_seed is None:
+            assert self.vehicle is not None
+            return self.vehicle.name
+        return random_vehicle_name(self.vehicle_seed)
+
     def build(self) -> tuple[VehicleParams, Scenario]:
         vehicle = self.vehicle if self.vehicle_seed is None else random_vehicle(self.vehicle_seed)
         assert vehicle is not None
@@ -384,7 +415,7 @@ def run_case(case: RandomCase, ladder: Sequence[float] = LADDER_RTOL) -> Stage1R
 
 def _random_row(case: RandomCase) -> dict[str, object]:
     row = run_case(case).row()
-    row["vehicle"] = case.build()[0].name
+    row["vehicle"] = case.vehicle_name
     row["drive_seed"] = case.drive_seed
     row["vehicle_seed"] = case.vehicle_seed
     return row
