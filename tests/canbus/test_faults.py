@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from hstv_hil.canbus.inject import InjectRule, parse_rule
-from hstv_hil.canbus.nodes import CanLink, EcuNode, LinkPolicy, start_ecu_thread
+from hstv_hil.canbus.linkstats import LinkPolicy
+from hstv_hil.canbus.nodes import CanLink, EcuNode, start_ecu_thread
 from hstv_hil.closedloop import ClosedLoop, ClosedLoopRun, driver_at, run_scenario
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller, load_controller

@@ -14,7 +14,9 @@ import can
 import pytest
 
 from hstv_hil.canbus.codec import Codec
-from hstv_hil.canbus.nodes import UNPAIRED_TICKS, CanLink, LinkPolicy
+from hstv_hil.canbus.limits import LinkLimits
+from hstv_hil.canbus.linkstats import LinkPolicy
+from hstv_hil.canbus.nodes import UNPAIRED_TICKS, CanLink
 from hstv_hil.config import ConfigError
 from hstv_hil.signals import Command, CommandOrigin, Measurements
 
@@ -157,6 +159,33 @@ def test_an_ecu_that_does_not_echo_is_named_in_lockstep(scripted: Make) -> None:
     # fresh for 2 ticks, held at 2, zero for the other 13
     zeroed = sum(cmd.pump_h == 0 for cmd, _, _ in out[4:])
     assert zeroed >= 0.7 * len(out[4:])
+
+
+def test_an_ecu_that_does_not_echo_runs_free_running_paired_by_arrival(scripted: Make) -> None:
+    """The DBC: an ECU that does not fill SensorCounter can only run free-running. There its
+    commands are paired by arrival (age 1) once the echo stayed put UNPAIRED_TICKS times, with
+    a warning; before that a constant echo is read as an old set (held, then zeroed)."""
+    link, ecu = scripted(lambda c: [0])
+    out = run(link, ecu, 400)
+    named = [tick for tick, m in events(link) if "paired by arrival" in m]
+    assert len(named) == 1 and named[0] <= UNPAIRED_TICKS + 2
+    after = out[named[0] + 1 :]
+    assert all(age == 1 and origin is CommandOrigin.ECU for _, age, origin in after)
+    assert link.stats.verdict(LinkLimits(), own_clock=True)[0]
+
+
+def test_the_verdict_names_each_figure_over_its_limit(scripted: Make) -> None:
+    """Ten answers a set: 900 % excess fails; late answers fail the late limit; both lines
+    put the figure over its limit first and give the limit."""
+    link, ecu = scripted(lambda c: [c] * 10)
+    run(link, ecu, 200)
+    ok, line = link.stats.verdict(LinkLimits(), own_clock=True)
+    assert not ok and line.startswith("FAIL: excess commands 895.50 % (limit 1 %), link")
+    late, ecu = scripted(lambda c: [(c - 1) & 0xF], stale_ticks=3, zero_after_ticks=3)
+    run(late, ecu, 200)
+    ok, line = late.stats.verdict(LinkLimits(), own_clock=True)
+    assert not ok and line.startswith("FAIL: late 99.00 % (limit 5 %), link down 1.00 %")
+    assert late.stats.verdict(LinkLimits(late_pct=99.0), own_clock=True)[0]
 
 
 def test_a_bad_policy_is_refused() -> None:

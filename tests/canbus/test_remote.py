@@ -82,11 +82,13 @@ def test_lockstep_with_an_ecu_in_another_process(
 ) -> None:
     """Every tick answered and recorded; the yaw rate as with the in-process controller (only
     the DBC's quantisation differs). --answer-timeout 10: a busy CI machine may hold the ECU
-    process back for a while; lock-step then waits rather than counting a loss."""
+    process back for a while; lock-step then waits rather than counting a loss (and the
+    latency limit is lifted)."""
     ecu = start_ecu(bus_url, "--no-timeout")
     mf4 = tmp_path / "hil.mf4"
     try:
         argv = ["step-steer-wheel", "--lockstep", "--json", "--answer-timeout", "10"]
+        argv += ["--max-latency-ms", "1e6"]  # a busy host's latency is not this test's
         done = subprocess.run(
             hil(bus_url, *argv, "--record", str(mf4)), capture_output=True, timeout=300
         )
@@ -181,6 +183,43 @@ def test_a_50_ms_late_ecu_is_stale_and_falls_back(bus_url: str, tmp_path: Path) 
     assert np.count_nonzero(fallback) > 300  # of 400
     assert np.nanmax(rec.columns["command_age_ticks"]) >= 3
     assert np.all(rec.columns["pump_h_cmd"][fallback] == 0)
+
+
+def lockstep_run(url: str, *ecu_options: str) -> tuple[int, dict[str, object], str]:
+    """`hil --lockstep --json` on step-steer-wheel against an ECU on its own (wall) clock."""
+    ecu = start_ecu(url, *ecu_options)
+    try:
+        done = subprocess.run(
+            hil(url, "step-steer-wheel", "--lockstep", "--json"), capture_output=True, timeout=300
+        )
+    finally:
+        stop(ecu)
+    return done.returncode, json.loads(done.stdout), done.stderr.decode()
+
+
+def test_lockstep_keeps_an_ecu_that_drops_answers_fed(bus_url: str) -> None:
+    """One answer in 50 lost: each such tick waits 20 ms (one period short of the ECU's 30 ms
+    sensor timeout) and goes on with the held command, so the ECU never starves: no safe
+    mode, 8 late ticks of 400 (2 %, limit 5 %), PASS."""
+    code, out, err = lockstep_run(bus_url, "--drop-every", "50")
+    assert out["ecu_safe_mode_ticks"] == 0, err
+    assert out["answer_timeouts"] == 8 and out["late_ticks"] == 8
+    assert code == 0 and out["verdict"] == "PASS", out["verdict_line"]
+
+
+def test_a_50_ms_late_ecu_fails_lockstep_with_the_reason(bus_url: str) -> None:
+    """Lock-step hides lateness from the command ages (every answer arrives before the
+    next set); the answer latency does not: p99 ~50 ms against the 10 ms limit."""
+    code, out, _ = lockstep_run(bus_url, "--answer-delay-ms", "50")
+    assert code == 1 and out["verdict"] == "FAIL"
+    line = str(out["verdict_line"])
+    assert line.startswith("FAIL: ") and "answer latency p99" in line.split(";")[0]
+    assert float(out["answer_latency_ms_p50"]) >= 45.0  # type: ignore[arg-type]
+
+
+def test_an_ecu_at_ten_times_the_rate_fails(bus_url: str) -> None:
+    code, out, _ = lockstep_run(bus_url, "--answers-per-set", "10")
+    assert code == 1 and str(out["verdict_line"]).startswith("FAIL: excess commands")
 
 
 def test_no_ecu_at_all_fails_with_a_one_line_verdict(bus_url: str) -> None:

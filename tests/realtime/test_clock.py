@@ -63,7 +63,9 @@ def test_hybrid_wait_sleeps_then_yields_only_inside_the_margin() -> None:
     assert 90 <= clock.yields <= 101  # ~1 ms of 10 us yields, not 10 ms
 
 
-def test_skip_policy_drops_missed_deadlines_and_stays_on_the_grid() -> None:
+def test_skip_policy_runs_the_late_tick_at_once_and_moves_the_grid() -> None:
+    """After an overrun the next tick follows at once, the one after a period later: no gap
+    of two periods between ticks (sensor sets) for an ECU to time out on."""
     clock = FakeClock()
     p = pacer(clock, overrun_policy="skip")
     p.start()
@@ -71,11 +73,11 @@ def test_skip_policy_drops_missed_deadlines_and_stays_on_the_grid() -> None:
     p.wait()  # tick 1 at start + 10 ms
     clock.work(25 * MS)  # a 25 ms tick: the deadlines at 20 and 30 ms pass
     late = p.wait()
-    assert clock.t - late == start + 40 * MS  # the next slot on the grid
+    assert clock.t == start + 35 * MS and late == 15 * MS  # at once, 15 ms after its slot
     st = p.stats()
-    assert (st.overruns, st.skipped) == (1, 2)
+    assert (st.overruns, st.skipped) == (1, 1)  # the 30 ms slot is dropped
     p.wait()
-    assert clock.t == pytest.approx(start + 50 * MS, abs=20_000)
+    assert clock.t == pytest.approx(start + 45 * MS, abs=20_000)  # one period after
 
 
 def test_catch_up_policy_runs_missed_ticks_back_to_back() -> None:

@@ -126,6 +126,32 @@ def test_a_broken_controller_config_fails_the_cases_that_check_it(
             assert "expect[" in (failure.get("message") or "") and " s" in (failure.text or "")
 
 
+@pytest.mark.parametrize(
+    ("change", "failing"),
+    [
+        ("k_max_1_m = 0.12", {"law-curvature-request", "law-dead-zone", "law-k-max-at-full-lock"}),
+        ("dead_zone_deg = 3.0", {"law-curvature-request", "law-dead-zone"}),
+    ],
+)
+def test_a_wrong_law_fails_the_law_cases_with_expected_and_seen(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: str, failing: set[str]
+) -> None:
+    """A k_max 20 % off, a dead zone 1 deg wide: the law cases compare with the suite's own
+    law (paper.toml), not with what the ECU reports, and name both numbers."""
+    paper = (Path(__file__).parents[2] / "configs" / "controller" / "paper.toml").read_text()
+    key = change.split(" = ")[0]
+    wrong = "\n".join(change if line.startswith(key) else line for line in paper.splitlines())
+    config = tmp_path / "wrong.toml"
+    config.write_text(wrong)
+    args = ["test", "ecu-acceptance", "--controller-config", str(config), "--case", "law-*"]
+    assert main([*args, "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert {r["name"] for r in out["results"] if r["verdict"] == "fail"} == failing
+    if "k_max" in change:
+        k_max = next(r for r in out["results"] if r["name"] == "law-k-max-at-full-lock")
+        assert "(compared: k_req = 0.12; k_max = 0.1)" in k_max["message"]
+
+
 def test_an_ecu_with_a_slower_sensor_timeout_fails_the_timeout_cases(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -2,16 +2,32 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from hstv_hil.canbus.bus import BITRATES
 from hstv_hil.canbus.codec import COMMAND, DRIVER, GYRO, SENSOR_MESSAGES, WHEELS, load_database
-from hstv_hil.canbus.nodes import ECU_TIMEOUT_CYCLES, UNPAIRED_TICKS, LinkPolicy
+from hstv_hil.canbus.limits import LinkLimits, limit_flag
+from hstv_hil.canbus.linkstats import (
+    ECU_TIMEOUT_CYCLES,
+    OWN_CLOCK_WAIT_S,
+    SIMULATED_CLOCK_WAIT_S,
+    LinkPolicy,
+)
+from hstv_hil.canbus.nodes import UNPAIRED_TICKS
 from hstv_hil.signals import Fault
 
 
 def _fmt(v: Any) -> str:
     return "" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _limits() -> list[tuple[str, float, str, str]]:
+    """(name, default, unit, doc) of each verdict limit."""
+    return [
+        (f.name, float(f.default), f.metadata["unit"], f.metadata["doc"])  # type: ignore[arg-type]
+        for f in dataclasses.fields(LinkLimits)
+    ]
 
 
 def _protocol() -> list[str]:
@@ -45,18 +61,38 @@ def _protocol() -> list[str]:
         f"(`stale_ticks`, `--stale-ticks`): the fallback applies, `{p.fallback}` by default:",
         f"the stale command is held until {p.zero_after_ticks} ticks old, then the swashplate",
         "command goes to 0 (`--fallback zero`: at once). A tick with no ECU command applied (none",
-        "yet, or h set to 0) is *link-down*; `hil` fails its verdict (exit 1) when no ECU",
-        "answered or more than `--max-link-loss` (1 %) of the ticks were link-down. The record",
+        "yet, or h set to 0) is *link-down*. The record",
         "says for each tick: `link_ok`, `command_age_ticks`, `command_source` (0 in-process,",
         "1 ecu, 2 fallback); `mode` and `fault` are as last received, `pump_h_cmd` as applied.",
         "",
+        "**Verdict** (`hil`, exit 1 on FAIL, the figures over their limits first). It fails",
+        "when no ECU answered, or when any of these is over its limit:",
+        "",
+        "| figure | limit (default) | flag |",
+        "|---|---|---|",
+        *(
+            f"| {doc} | {value:g} {unit} | `{limit_flag(name)}` |"
+            for name, value, unit, doc in _limits()
+        ),
+        "",
+        "The answer latency is the wall time from a set's last frame sent to the first answer",
+        "to it on the bus (`answer_latency_ms_p50` / `_p99` / `_max`); it is judged only for an",
+        "ECU on its own clock (`hil`, `--controller can`): an in-process ECU's clock is simulated.",
+        "`ecu_safe_mode_ticks` counts the ticks whose received command said",
+        f"{Fault.SENSOR_FRAMES_TIMEOUT.label}: the ECU starved of sensor sets.",
+        "",
         "**Deadlines.** Free-running, an answer must arrive within the tick (10 ms) to be",
-        f"applied at age 1. In lock-step each tick waits up to {p.answer_timeout_s:g} s",
-        "(`--answer-timeout`) for the answer to its own set while the link is up, and only",
-        "half a tick (5 ms) once a tick went unanswered, so that a silent ECU cannot stall",
+        "applied at age 1. In lock-step each tick waits for the answer to its own set while",
+        f"the link is up: {OWN_CLOCK_WAIT_S * 1000:g} ms for an ECU on its own clock (one period",
+        f"short of its {ECU_TIMEOUT_CYCLES * 10} ms sensor timeout: a lost answer never starves",
+        f"it of sets), {SIMULATED_CLOCK_WAIT_S:g} s for an in-process ECU whose clock the",
+        "simulator drives (`--answer-timeout` sets either); only half a tick (5 ms) once a",
+        "tick went unanswered, so that a silent ECU cannot stall",
         "simulated time; the ticks go on (the record stays contiguous, 10 ms apart) with the",
         "fallback applied. An ECU whose answers keep coming but never echo the set just sent",
-        f"is named after {UNPAIRED_TICKS} such ticks.",
+        f"is named after {UNPAIRED_TICKS} such ticks. Free-running, such an ECU (SensorCounter",
+        "staying put while the sets advance) is paired by arrival, as the DBC allows, with a",
+        "warning.",
         "",
         "**Lock-step pacing.** `hil --lockstep` is paced on the wall clock at 100 Hz and waits",
         "each tick for the answer: a slow answer delays the tick (the lateness says by how",

@@ -39,7 +39,7 @@ from hstv_hil.canbus.codec import (
     bus_load_pct,
 )
 from hstv_hil.canbus.inject import Injector, InjectRule
-from hstv_hil.config import ConfigError, spec
+from hstv_hil.canbus.linkstats import ECU_TIMEOUT_CYCLES, LinkPolicy, LinkStats
 from hstv_hil.signals import (
     Command,
     CommandOrigin,
@@ -50,96 +50,7 @@ from hstv_hil.signals import (
     Mode,
 )
 
-ECU_TIMEOUT_CYCLES = 3  # the software ECU: cycles without a complete set before its safe mode
 UNPAIRED_TICKS = 3  # lock-step: ticks of answers that echo no set sent before it is named
-FALLBACKS = ("hold", "zero")
-
-
-@dataclass(frozen=True)
-class LinkPolicy:
-    """How the simulator judges the ECU's commands and what it applies instead (docs/
-    can-interface.md, "Deadlines"). The age of a command is the number of ticks since the
-    sensor set it answers (its ``SensorCounter``) was sent: 0 at best in lock-step, 1 at best
-    free-running (the simulator takes the commands that arrived before it sends the next set)."""
-
-    stale_ticks: int = spec(
-        "ticks", ge=1, le=15, default=2, doc="a command this old is stale: the fallback applies"
-    )
-    fallback: str = spec(
-        default="hold",
-        doc="hold: the stale command is held until zero_after_ticks old, then h = 0; zero: h = 0",
-    )
-    zero_after_ticks: int = spec(
-        "ticks", ge=1, le=1000, default=3, doc="hold: swashplate to 0 once a command is this old"
-    )
-    answer_timeout_s: float = spec(
-        "s", gt=0, le=10, default=0.5, doc="lock-step: how long a tick waits for its answer"
-    )
-
-    def __post_init__(self) -> None:
-        if self.fallback not in FALLBACKS:
-            raise ConfigError(f"fallback = {self.fallback!r}: must be hold or zero")
-        if self.zero_after_ticks < self.stale_ticks:
-            raise ConfigError(
-                f"zero_after_ticks = {self.zero_after_ticks}: must be >= stale_ticks "
-                f"({self.stale_ticks})"
-            )
-
-
-@dataclass
-class LinkStats:
-    """The simulator side's account of a run (``hil --json`` prints these keys)."""
-
-    ticks: int = 0
-    sent: int = 0
-    received: int = 0
-    commands: int = 0  # valid ECU_Command frames that answered a set
-    link_down_ticks: int = 0  # no ECU command applied: none yet, or the fallback zeroed h
-    stale_ticks: int = 0  # the newest command was >= stale_ticks old: the fallback applied
-    late_ticks: int = 0  # the applied command was older than the best possible (0 / 1)
-    unanswered_ticks: int = 0  # ticks whose own set got no answer in time (lock-step)
-    answer_timeouts: int = 0  # lock-step waits that ran to their deadline: the ECU silent
-    max_age: int = 0  # the oldest command applied (while one was applied)
-    excess_commands: int = 0  # further answers to a set already answered
-    late_commands: int = 0  # answers to sets older than the one applied: discarded
-    fallbacks: int = 0  # times the swashplate went to zero for want of a fresh command
-    rx: RxCounters = field(default_factory=RxCounters)
-
-    def summary(self, bitrate: int) -> dict[str, float | int]:
-        return {
-            "ticks": self.ticks,
-            "frames_sent": self.sent,
-            "frames_received": self.received,
-            "ecu_commands": self.commands,
-            "link_down_ticks": self.link_down_ticks,
-            "stale_ticks": self.stale_ticks,
-            "late_ticks": self.late_ticks,
-            "unanswered_ticks": self.unanswered_ticks,
-            "answer_timeouts": self.answer_timeouts,
-            "max_command_age_ticks": self.max_age,
-            "excess_commands": self.excess_commands,
-            "late_commands": self.late_commands,
-            "fallbacks": self.fallbacks,
-            **self.rx.summary(),
-            "bus_load_pct": round(bus_load_pct(self.sent + self.received, self.ticks, bitrate), 2),
-        }
-
-    def verdict(self, max_link_loss_pct: float) -> tuple[bool, str]:
-        """PASS when an ECU answered and at most ``max_link_loss_pct`` % of the ticks were
-        link-down; the line says why either way."""
-        loss = 100.0 * self.link_down_ticks / max(self.ticks, 1)
-        if self.commands == 0:
-            return False, (
-                f"FAIL: no ECU answered ({self.ticks} ticks, {self.received} frames received, "
-                "no valid ECU_Command answering a sensor set)"
-            )
-        figures = (
-            f"link down {self.link_down_ticks} of {self.ticks} ticks ({loss:.2f} %, limit "
-            f"{max_link_loss_pct:g} %), stale {self.stale_ticks}, max age {self.max_age} ticks"
-        )
-        if loss > max_link_loss_pct:
-            return False, f"FAIL: {figures}"
-        return True, f"PASS: {figures}"
 
 
 class CanLink:
@@ -167,6 +78,7 @@ class CanLink:
         self.on_event = on_event
         self.stats = LinkStats()
         self.best_age = 0 if lockstep else 1
+        self.answer_wait_s = self.policy.answer_wait_s(simulated_ecu_clock=ecu_clock is not None)
         self.reset()
 
     def reset(self) -> None:
@@ -178,6 +90,12 @@ class CanLink:
         self._on_bus = -1  # the tick of the newest answer seen on the bus, as it came
         self._bus_rx = RxCounters()  # the bus as it came, before any injected fault
         self._heard = True  # the last tick's answer reached the bus (the ECU is there)
+        self._sent_at = [0.0] * 16  # when each of the last 16 sets went out (by counter)
+        self._timed = -1  # the newest set whose answer latency is recorded
+        self._echo_run = 0  # free-running: answers in a row that echoed the same counter
+        self._by_arrival = False  # free-running: the ECU does not echo; paired as they come
+        self._last_echo: int | None = None
+        self._echo_tick = -1
         self._unpaired = 0
         self._named_unpaired = self._named_excess = False
         self._condition = "fresh"  # fresh, stale (held) or zero: events on each change
@@ -197,13 +115,14 @@ class CanLink:
         frames = self.codec.encode_measurements(m, tick & 0xF)
         for frame in self.injector.frames(frames, t, tick, outgoing=True):
             self._send(frame)
+        self._sent_at[tick & 0xF] = time.monotonic()
         self._sent_tick = tick
         if self.lockstep:
             # While the ECU is silent, wait half a tick only: a silent ECU must not stall
             # simulated time, and the answer of an ECU that is back is seen at once. An
             # answer that reached the bus ends the wait even where an injected fault then
             # drops or holds it: the wait is for the ECU, not for the fault.
-            wait = self.policy.answer_timeout_s if self._heard else 0.5 * TICK_S
+            wait = self.answer_wait_s if self._heard else 0.5 * TICK_S
             arrived += self._wait_answer(tick, time.monotonic() + wait)
             self._answered = self._newest is not None and self._newest[1] == tick
             self._heard = self._on_bus == tick
@@ -223,7 +142,7 @@ class CanLink:
             if self._sent_tick < 0:
                 self.stats.late_commands += 1  # an answer before any set was sent: old
                 continue
-            answered = self._set_tick(echo)
+            answered = self._sent_tick if self._no_echo(echo) else self._set_tick(echo)
             newest = self._newest[1] if self._newest is not None else -1
             if answered < 0:
                 self.stats.late_commands += 1  # a set from before this run (a reset)
@@ -246,6 +165,25 @@ class CanLink:
                 self.stats.commands += 1
         return len(answers)
 
+    def _no_echo(self, echo: int) -> bool:
+        """Free-running: an ECU whose SensorCounter stays put while the sets advance does not
+        echo it; the DBC allows that free-running, so its commands are paired by arrival
+        (each with the newest set sent before it), with a warning once."""
+        if self.lockstep or self._by_arrival:
+            return self._by_arrival
+        same = echo == self._last_echo and self._sent_tick > self._echo_tick
+        self._echo_run = self._echo_run + 1 if same else 0
+        self._last_echo, self._echo_tick = echo, self._sent_tick
+        if self._echo_run >= UNPAIRED_TICKS:
+            self._by_arrival = True
+            self._event(
+                "link",
+                f"warning: ECU_Command.SensorCounter stays at {echo} while the sets advance: "
+                "the ECU does not echo it; its commands are paired by arrival (free-running "
+                "only; ages are then 1 at best, and lateness is not seen)",
+            )
+        return self._by_arrival
+
     def _check_pairing(self, arrived: int) -> None:
         """Lock-step: commands that keep arriving but never answer the set just sent mean
         the ECU does not echo SensorCounter; say so once."""
@@ -264,6 +202,7 @@ class CanLink:
     def _apply(self, tick: int) -> Command:
         st, policy = self.stats, self.policy
         st.ticks += 1
+        st.safe_mode_ticks += self._received.fault is Fault.SENSOR_FRAMES_TIMEOUT
         if self._newest is None:
             st.link_down_ticks += 1
             if st.ticks == self.policy.stale_ticks + self.best_age:
@@ -340,6 +279,7 @@ class CanLink:
             heard = self.codec.check(frame, self._bus_rx)
             if heard is not None and heard[0] == COMMAND and self._sent_tick >= 0:
                 self._on_bus = self._set_tick(int(heard[1]["SensorCounter"]))
+                self._time_answer(self._on_bus)
             timeout = 0.0
         out = []
         for frame in self.injector.frames(frames, self._tick * TICK_S, self._tick, outgoing=False):
@@ -347,6 +287,13 @@ class CanLink:
             if accepted is not None:
                 out.append(accepted)
         return out
+
+    def _time_answer(self, answered: int) -> None:
+        """The latency of a set's first answer on the bus (before any injected fault)."""
+        if answered > self._timed and answered >= 0:
+            self._timed = answered
+            latency = time.monotonic() - self._sent_at[answered & 0xF]
+            self.stats.latencies_ms.append(1000.0 * latency)
 
     def _wait_answer(self, tick: int, deadline: float) -> int:
         """Lock-step: poll until the answer to this tick's set (its SensorCounter) is in, or
@@ -372,7 +319,7 @@ class EcuStats:
     safe_mode_entries: int = 0
     rx: RxCounters = field(default_factory=RxCounters)
 
-    def summary(self, bitrate: int) -> dict[str, float | int]:
+    def summary(self, bitrate: int) -> dict[str, float | int | None]:
         return {
             "sets": self.sets,
             "frames_sent": self.sent,
@@ -410,8 +357,10 @@ class EcuLike(Protocol):
 class EcuNode:
     """The software ECU: a controller behind the DBC's frames. ``wheel_turned`` tells the
     safe mode when the steering wheel is out of neutral (the controller's dead zone).
-    ``answer_delay_s`` holds each answer back that long: a slow ECU, to try the simulator's
-    stale-command handling on (``hstv-hil ecu --answer-delay-ms``).
+    ``answer_delay_s`` holds each answer back that long, ``drop_every`` leaves out every
+    n-th answer, ``answers_per_set`` sends each that many times: a slow, lossy or chattering
+    ECU, to try the simulator's judgement on (``hstv-hil ecu --answer-delay-ms``,
+    ``--drop-every``, ``--answers-per-set``).
 
     The sensor timeout counts the ECU's 10 ms periods: on the wall clock, or, with
     ``simulated_clock``, one period per ``clock_tick()`` (a lock-step simulator calls it once a
@@ -427,6 +376,8 @@ class EcuNode:
         timeout_cycles: int | None = ECU_TIMEOUT_CYCLES,
         codec: Codec | None = None,
         answer_delay_s: float = 0.0,
+        drop_every: int = 0,
+        answers_per_set: int = 1,
         simulated_clock: bool = False,
     ) -> None:
         self.bus = bus
@@ -437,6 +388,8 @@ class EcuNode:
         self.codec = codec or Codec()
         self.timeout_cycles = timeout_cycles
         self.answer_delay_s = answer_delay_s
+        self.drop_every = drop_every
+        self.answers_per_set = answers_per_set
         self.stats = EcuStats()
         self._stop = threading.Event()
         self.reset()
@@ -518,8 +471,12 @@ class EcuNode:
                 return
             self.safe_mode = False
             self.controller.reset()
-        self._send(self.controller.step(m, self._ticks * TICK_S), now)
+        command = self.controller.step(m, self._ticks * TICK_S)
         self._ticks += 1
+        if self.drop_every and self._ticks % self.drop_every == 0:
+            return
+        for _ in range(self.answers_per_set):
+            self._send(command, now)
 
     def _safe_command(self) -> Command:
         return Command(mode=Mode.TRN_EMERGENCY, fault=Fault.SENSOR_FRAMES_TIMEOUT)

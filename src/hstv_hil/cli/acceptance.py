@@ -8,16 +8,12 @@ import sys
 
 from hstv_hil.cli.batch import controller_for
 from hstv_hil.config import ConfigError
+from hstv_hil.control.controller import load_controller
 from hstv_hil.model.params import load_vehicle
-
-#: How long a lock-step tick waits for its answer. On ``can`` it must stay below a real ECU's
-#: sensor timeout (30 ms), or a deliberately lost answer starves the ECU of sensor sets.
-ANSWER_TIMEOUT_S = {"can": 0.02}
-DEFAULT_ANSWER_TIMEOUT_S = 0.5
 
 
 def cmd_test(args: argparse.Namespace) -> int:
-    from hstv_hil.canbus.nodes import LinkPolicy
+    from hstv_hil.canbus.linkstats import LinkPolicy
     from hstv_hil.cli.live import bus_from_args
     from hstv_hil.verify.acceptance.report import SuiteRun, result_line
     from hstv_hil.verify.acceptance.runner import CaseResult, LinkSetup, run_suite
@@ -34,10 +30,8 @@ def cmd_test(args: argparse.Namespace) -> int:
         from hstv_hil.firmware.build import load
 
         load()  # build (or find) the library first: a missing compiler is one line, exit 2
-    timeout = args.answer_timeout
-    if timeout is None:
-        timeout = ANSWER_TIMEOUT_S.get(args.controller, DEFAULT_ANSWER_TIMEOUT_S)
-    if not 0.0 < timeout <= 10.0:
+    timeout = args.answer_timeout  # None: the policy's, from the ECU's clock
+    if timeout is not None and not 0.0 < timeout <= 10.0:
         raise ConfigError(f"--answer-timeout {timeout:g}: must be > 0 and <= 10 s")
     link = LinkSetup(
         args.controller,
@@ -55,7 +49,8 @@ def cmd_test(args: argparse.Namespace) -> int:
     def say(i: int, result: CaseResult) -> None:
         print(f"[{i + 1:2d}/{len(cases)}]" + result_line(result)[1:], file=out, flush=True)
 
-    results = run_suite(cases, vehicle, config, cal, link, progress=say)
+    specified = load_controller(suite.suite.controller)[0].law  # what the law cases expect
+    results = run_suite(cases, vehicle, config, cal, link, progress=say, law=specified)
     run = SuiteRun(
         suite.suite.name, args.controller, vehicle.name, config.name or "custom", results
     )

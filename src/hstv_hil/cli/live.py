@@ -26,7 +26,8 @@ from hstv_hil.signals import Mode
 
 if TYPE_CHECKING:
     from hstv_hil.canbus.bus import BusConfig
-    from hstv_hil.canbus.nodes import LinkPolicy
+    from hstv_hil.canbus.limits import LinkLimits
+    from hstv_hil.canbus.linkstats import LinkPolicy
     from hstv_hil.firmware.sil import SilEcuNode
     from hstv_hil.realtime.clock import PacingConfig
     from hstv_hil.realtime.links import Link
@@ -69,7 +70,7 @@ def _check_hil_bus(args: argparse.Namespace) -> None:
 
 
 def link_policy(args: argparse.Namespace) -> LinkPolicy:
-    from hstv_hil.canbus.nodes import LinkPolicy
+    from hstv_hil.canbus.linkstats import LinkPolicy
     from hstv_hil.config import build
 
     fields = {
@@ -78,7 +79,25 @@ def link_policy(args: argparse.Namespace) -> LinkPolicy:
         "zero_after_ticks": args.zero_after_ticks,
         "answer_timeout_s": args.answer_timeout,
     }
-    return build(LinkPolicy, fields, "link options")
+    given = {name: value for name, value in fields.items() if value is not None}
+    return build(LinkPolicy, given, "link options")
+
+
+def link_limits(args: argparse.Namespace) -> LinkLimits:
+    import dataclasses
+
+    from hstv_hil.canbus.limits import LinkLimits, limit_flag
+    from hstv_hil.config import build
+
+    fields = {f.name: getattr(args, f"max_{f.name.removesuffix('_pct')}") for f in
+              dataclasses.fields(LinkLimits)}  # fmt: skip
+    try:
+        return build(LinkLimits, fields, "link limits")
+    except ConfigError as exc:  # name the flag, not the field
+        text = str(exc)
+        for f in dataclasses.fields(LinkLimits):
+            text = text.replace(f.name, limit_flag(f.name))
+        raise ConfigError(text) from None
 
 
 def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, lockstep: bool) -> int:
@@ -95,8 +114,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
             f"scenario {scenario.name!r} scripts the pump (pump_h): run it with "
             "`hstv-hil simulate`, or give it a steering_deg channel"
         )
-    if not 0 <= args.max_link_loss <= 100:
-        raise ConfigError(f"--max-link-loss {args.max_link_loss:g}: must be 0 .. 100 (%)")
+    link_limits(args)  # bad limits fail now, not after the run
     controller = load_controller_checked(args, vehicle)
     bus = bus_from_args(args)
     policy = link_policy(args)
@@ -196,7 +214,7 @@ class RunReport:
         can_link = self.link.can_link
         verdict = None
         if can_link is not None:
-            verdict = can_link.stats.verdict(args.max_link_loss)
+            verdict = can_link.stats.verdict(link_limits(args), own_clock=self.link.ecu is None)
         elif errors:
             verdict = (False, f"FAIL: {errors[0].message}")
         if args.json:
@@ -298,20 +316,21 @@ def _progress_line(session: Session) -> None:
 
 def cmd_ecu(args: argparse.Namespace) -> int:
     from hstv_hil.canbus.bus import open_bus
-    from hstv_hil.canbus.nodes import ECU_TIMEOUT_CYCLES, EcuNode
+    from hstv_hil.canbus.linkstats import ECU_TIMEOUT_CYCLES
+    from hstv_hil.canbus.nodes import EcuNode
 
     config, cal = load_controller(args.controller_config)
     if args.calibration:
         cal = load_calibration(args.calibration)
-    if args.answer_delay_ms < 0 or (args.seconds is not None and args.seconds < 0):
-        raise ConfigError("--answer-delay-ms and --seconds: must be >= 0")
+    if args.answer_delay_ms < 0 or args.drop_every < 0 or args.answers_per_set < 1:
+        raise ConfigError("--answer-delay-ms, --drop-every: must be >= 0; --answers-per-set >= 1")
     bus_config = bus_from_args(args)
     node: EcuNode | SilEcuNode
     if args.sil:
         from hstv_hil.firmware.sil import SilEcuNode
 
-        if args.answer_delay_ms:
-            raise ConfigError("--answer-delay-ms is the Python ECU's: not with --sil")
+        if args.answer_delay_ms or args.drop_every or args.answers_per_set != 1:
+            raise ConfigError("the misbehaviour options are the Python ECU's: not with --sil")
         node = SilEcuNode(open_bus(bus_config), config, cal, timeout=not args.no_timeout)
     else:
         node = EcuNode(
@@ -320,6 +339,8 @@ def cmd_ecu(args: argparse.Namespace) -> int:
             config.law.is_turned,
             timeout_cycles=None if args.no_timeout else ECU_TIMEOUT_CYCLES,
             answer_delay_s=args.answer_delay_ms / 1000.0,
+            drop_every=args.drop_every,
+            answers_per_set=args.answers_per_set,
         )
     bus = node.bus
     print(

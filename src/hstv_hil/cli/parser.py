@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 from pathlib import Path
 
 from hstv_hil import __version__
+from hstv_hil.canbus.limits import LinkLimits, limit_flag
 from hstv_hil.realtime import LINKS
 
 
@@ -178,6 +180,20 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="hold each answer back this long: a slow ECU, to try the simulator's stale-command "
         "handling (0)",
+    )
+    ecu.add_argument(
+        "--drop-every",
+        type=int,
+        default=0,
+        metavar="N",
+        help="leave out every N-th answer: a lossy ECU (0: none)",
+    )
+    ecu.add_argument(
+        "--answers-per-set",
+        type=int,
+        default=1,
+        metavar="N",
+        help="send each answer N times: a chattering ECU (1)",
     )
 
     fw = sub.add_parser("firmware", help="the controller in C: host build (SIL), ECU export")
@@ -528,17 +544,19 @@ def link_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--answer-timeout",
         type=float,
-        default=0.5,
         metavar="S",
-        help="lock-step: how long a tick waits for its answer while the link is up (0.5 s)",
+        help="lock-step: how long a tick waits for its answer while the link is up (0.02 s "
+        "for an ECU on its own clock, one period short of its 30 ms timeout; 0.5 s in-process)",
     )
-    g.add_argument(
-        "--max-link-loss",
-        type=float,
-        default=1.0,
-        metavar="PCT",
-        help="fail the run above this share of link-down ticks (1 %%)",
-    )
+    for f in dataclasses.fields(LinkLimits):
+        unit = f.metadata["unit"].replace("%", "%%")
+        g.add_argument(
+            limit_flag(f.name),
+            type=float,
+            default=f.default,
+            metavar="MS" if f.metadata["unit"] == "ms" else "PCT",
+            help=f"fail the run above this: {f.metadata['doc']} ({f.default:g} {unit})",
+        )
     g.add_argument(
         "--json", action="store_true", help="print one JSON summary on stdout (the rest: stderr)"
     )

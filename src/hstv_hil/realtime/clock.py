@@ -94,9 +94,13 @@ class Pacer:
         if now > self._next:
             self._overruns += 1
             if self._skip:
-                missed = (now - self._next) // self._period + 1
-                self._skipped += missed
-                self._next += missed * self._period
+                # Run the late tick at once and put the grid on it: waiting for the next grid
+                # slot left up to two periods between ticks, i.e. between the sensor sets an
+                # ECU times out on (3 periods), and two overruns in a row starved it.
+                late = now - self._next
+                self._skipped += late // self._period
+                self._next = now + self._period
+                return self._record(late)
         deadline = self._next
         remaining = deadline - now
         if remaining > self._spin:
@@ -105,6 +109,9 @@ class Pacer:
             self._yield()  # os.sched_yield releases the GIL
         late = self._now() - deadline
         self._next = deadline + self._period
+        return self._record(late)
+
+    def _record(self, late: int) -> int:
         self._lateness[self._n % self.SAMPLES] = late
         self._n += 1
         self._late += late > self._late_bound

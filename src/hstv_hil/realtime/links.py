@@ -16,14 +16,8 @@ import can
 from hstv_hil.canbus.bus import BusConfig, open_bus
 from hstv_hil.canbus.buslog import BusLog
 from hstv_hil.canbus.inject import InjectRule
-from hstv_hil.canbus.nodes import (
-    ECU_TIMEOUT_CYCLES,
-    CanLink,
-    EcuLike,
-    EcuNode,
-    LinkPolicy,
-    start_ecu_thread,
-)
+from hstv_hil.canbus.linkstats import ECU_TIMEOUT_CYCLES, LinkPolicy
+from hstv_hil.canbus.nodes import CanLink, EcuLike, EcuNode, start_ecu_thread
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
 from hstv_hil.realtime import LINKS
@@ -48,8 +42,8 @@ class Link:
             closer()
         self._closers.clear()
 
-    def stats(self) -> dict[str, dict[str, float | int]]:
-        out = {}
+    def stats(self) -> dict[str, dict[str, float | int | None]]:
+        out: dict[str, dict[str, float | int | None]] = {}
         if self.can_link is not None:
             out["simulator"] = self.can_link.stats.summary(self.bitrate)
         if self.ecu is not None:

@@ -44,7 +44,7 @@ class Stage2Result:
     reference: dict[str, FloatArray]  # in-process, lock-step: vx, vy
     lockstep: dict[str, FloatArray]  # software ECU over the virtual bus, lock-step
     free: dict[str, FloatArray]  # the same, free-running on the wall clock
-    link_stats: dict[str, dict[str, dict[str, float | int]]]
+    link_stats: dict[str, dict[str, dict[str, float | int | None]]]
     free_loop: dict[str, float | int]  # the free-running loop's timing and the ECU's safe mode
 
     def errors(self) -> dict[str, float]:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import ast
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -143,6 +143,28 @@ class Check:
             bad |= np.broadcast_to(mask, (n,))
         return np.broadcast_to(out, (n,)), bad
 
+    def explain(self, values: Mapping[str, Array], i: int) -> list[str]:
+        """What the first comparison of the check that is false at tick i compared: both
+        sides' values, and inside ``abs(a - b)`` the two that differ (expected and seen)."""
+
+        def at(node: ast.AST) -> float:
+            with np.errstate(all="ignore"):
+                out = np.asarray(self._eval(node, values, []))
+            return float(out if out.ndim == 0 else out[i])
+
+        for node in _conjuncts(self._tree):
+            if not isinstance(node, ast.Compare) or len(node.ops) != 1 or at(node):
+                continue
+            left, right = node.left, node.comparators[0]
+            sides = [left, right]
+            inner = left.args[0] if isinstance(left, ast.Call) else None
+            if isinstance(inner, ast.BinOp) and isinstance(inner.op, ast.Sub):
+                sides = [inner.left, inner.right, right]
+            return [
+                f"{ast.unparse(n)} = {at(n):.6g}" for n in sides if not isinstance(n, ast.Constant)
+            ]
+        return []
+
     def _eval(self, node: ast.AST, v: Mapping[str, Array], undefined: list[AnyArray]) -> AnyArray:
         out = np.asarray(self._eval_node(node, v, undefined))
         if isinstance(node, ast.BinOp | ast.Call | ast.UnaryOp) and out.dtype != np.bool_:
@@ -183,6 +205,15 @@ class Check:
             result = np.logical_and(result, _COMPARE[type(op)](left, right))
             left = right
         return result
+
+
+def _conjuncts(node: ast.AST) -> Iterator[ast.AST]:
+    """The parts of a check joined by ``and`` (the check itself if there are none)."""
+    if isinstance(node, ast.BoolOp) and isinstance(node.op, ast.And):
+        for part in node.values:
+            yield from _conjuncts(part)
+    else:
+        yield node
 
 
 @dataclass(frozen=True)
@@ -227,8 +258,13 @@ def judge(exp: Expectation, check: Check, values: Mapping[str, Array], t: Array)
     ok, undefined = check.evaluate_defined(values)
 
     def seen(i: int) -> str:
+        """The values the check read at tick i, the mode and fault there, and what a false
+        comparison compared (the expected value beside the seen one)."""
         shown = [n for n in check.names if n != "t" and np.ndim(values[n]) == 1]
-        return ", ".join(_value_text(n, float(values[n][i])) for n in shown)
+        shown += [n for n in ("mode", "fault") if n in values and n not in shown]
+        text = ", ".join(_value_text(n, float(values[n][i])) for n in shown)
+        compared = check.explain(values, i)
+        return text + (f" (compared: {'; '.join(compared)})" if compared else "")
 
     end = exp.from_s + exp.within_s + exp.hold_s if exp.kind == "within" else math.inf
     if exp.kind != "within" and exp.to_s is not None:

@@ -1,12 +1,15 @@
 """Running an acceptance suite on one controller link, case by case.
 
-Every case runs in a lock-step Session (simulated time, never the wall clock): on
+Every case runs in a lock-step Session (each tick waits for its answer): on
 ``in-process`` the controller is called directly (sensor faults applied to its inputs;
 frame faults do not exist there: those cases are skipped); on ``virtual-ecu`` and ``sil`` the
 software ECU (Python or the C task) answers over python-can's virtual bus and its 10 ms
 period follows simulated time (``EcuNode.clock_tick``); on ``can`` whatever ECU is on the
-bus answers on its own clock. Faults are injected on the simulator's side, as ``--inject``
-does. Each case's record (every telemetry channel) is judged against its expectations.
+bus answers on its own clock, so there the cases are paced on the wall clock at 100 Hz (as
+``hil --lockstep``): an ECU polling in its 10 ms task, with its timers and debounces on its
+own clock, then sees one set per period and answers within it (0-10 ms), as the contract
+has it. Faults are injected on the simulator's side, as ``--inject`` does. Each case's
+record (every telemetry channel) is judged against its expectations.
 """
 
 from __future__ import annotations
@@ -19,10 +22,11 @@ import numpy as np
 
 from hstv_hil.canbus.bus import BusConfig
 from hstv_hil.canbus.inject import Injector, InjectRule
-from hstv_hil.canbus.nodes import LinkPolicy
+from hstv_hil.canbus.linkstats import LinkPolicy
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.realtime.links import open_link
 from hstv_hil.realtime.session import Session
@@ -31,13 +35,17 @@ from hstv_hil.signals import Command, CommandSource, Measurements
 from hstv_hil.verify.acceptance.expect import ALIASES, LABELS, Array, Check, judge
 from hstv_hil.verify.acceptance.suite import Case
 
-#: Named numbers an expectation may use besides the mode and fault names, from the vehicle
-#: and its calibration.
-CONSTANTS: dict[str, Callable[[VehicleParams, Calibration], float]] = {
-    "relief_pa": lambda v, _: v.hydrostatics.relief_pressure_pa,
-    "relief_override_pa": lambda v, _: v.hydrostatics.relief_override_pa,
-    "charge_pa": lambda v, _: v.hydrostatics.charge_pressure_pa,
-    "slip_ratio": lambda _, cal: cal.slip_ratio,
+#: Named numbers an expectation may use besides the mode and fault names, from the vehicle,
+#: its calibration, and the steering law the suite specifies (its ``controller``'s, not the
+#: ECU's: a law case checks the ECU against the specification, never against itself).
+CONSTANTS: dict[str, Callable[[VehicleParams, Calibration, SteeringLaw], float]] = {
+    "relief_pa": lambda v, _, __: v.hydrostatics.relief_pressure_pa,
+    "relief_override_pa": lambda v, _, __: v.hydrostatics.relief_override_pa,
+    "charge_pa": lambda v, _, __: v.hydrostatics.charge_pressure_pa,
+    "slip_ratio": lambda _, cal, __: cal.slip_ratio,
+    "k_max": lambda _, __, law: law.k_max_1_m,
+    "alpha_max_deg": lambda _, __, law: law.alpha_max_deg,
+    "dead_zone_deg": lambda _, __, law: law.dead_zone_deg,
 }
 _CHANNEL_NAMES = {c.name for c in CHANNELS}
 
@@ -46,8 +54,8 @@ def known_name(name: str) -> bool:
     return name in ALIASES or name in LABELS or name in _CHANNEL_NAMES or name in CONSTANTS
 
 
-def constants(vehicle: VehicleParams, cal: Calibration) -> dict[str, float]:
-    return {**LABELS, **{name: value(vehicle, cal) for name, value in CONSTANTS.items()}}
+def constants(vehicle: VehicleParams, cal: Calibration, law: SteeringLaw) -> dict[str, float]:
+    return {**LABELS, **{name: value(vehicle, cal, law) for name, value in CONSTANTS.items()}}
 
 
 @dataclass
@@ -112,7 +120,10 @@ def run_case(
     cal: Calibration,
     link: LinkSetup,
     keep: bool = False,
+    law: SteeringLaw | None = None,
 ) -> CaseResult:
+    """One case; ``law`` is the specified steering law its constants come from (default: the
+    controller's own)."""
     t0 = time.perf_counter()
     if case.needs == "frames" and link.kind == "in-process":
         return CaseResult(case.name, "skip", "needs CAN frames (frame faults): not in-process")
@@ -140,7 +151,7 @@ def run_case(
         session = Session(
             vehicle,
             source,
-            realtime=False,
+            realtime=link.kind == "can",  # an ECU on its own clock: sets 10 ms apart, as on a bench
             initial=scenario.initial_state(vehicle),
             script=scenario.driver_timeline(vehicle),
             gyro=case.gyro,
@@ -159,7 +170,7 @@ def run_case(
             case.name, "error", why if len(batch.rows) else "no ticks ran", wall_s=wall
         )
     columns = {c.name: batch.rows[:, i] for i, c in enumerate(CHANNELS)}
-    values = signal_values(columns, constants(vehicle, cal))
+    values = signal_values(columns, constants(vehicle, cal, law or config.law))
     t = columns["t_s"]
     failures = [
         f"expect[{i}] {msg}"
@@ -192,6 +203,7 @@ def run_suite(
     link: LinkSetup,
     progress: Callable[[int, CaseResult], None] | None = None,
     keep: bool = False,
+    law: SteeringLaw | None = None,
 ) -> list[CaseResult]:
     """Every case in order; a case that raises is an error, the rest still run. Every
     expectation is compiled first: a mistake in the file stops before any case runs."""
@@ -204,7 +216,7 @@ def run_suite(
     results = []
     for i, case in enumerate(cases):
         try:
-            result = run_case(case, vehicle, config, cal, link, keep)
+            result = run_case(case, vehicle, config, cal, link, keep, law)
         except Exception as exc:  # one broken case (or ECU) must not hide the others
             result = CaseResult(case.name, "error", f"{type(exc).__name__}: {exc}")
         results.append(result)
