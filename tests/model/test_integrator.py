@@ -98,3 +98,22 @@ def test_the_cap_forces_the_tick_through_and_says_so() -> None:
     st = _run(u, x0, max_attempts=3).stats
     assert st[30, T.CAP_HIT] == 1
     assert np.isfinite(st[:, T.RHS_EVALS]).all()
+
+
+@pytest.mark.parametrize(("drive", "vehicle"), [(17, 17), (140, 0), (13, 13), (192, 12), (37, 17)])
+def test_generated_drives_that_hit_the_cap_no_longer_do(drive: int, vehicle: int) -> None:
+    """Random drives on random vehicles (`verify stage1 --random 200 --random-vehicles 20`,
+    seed 0) that hit the sub-step cap before the motor's losses at rest, each track's own
+    contact row, the contact's saturation and the leakage's flow share were in the table:
+    a gear engaged at rest at full pedal with one track spinning up first (17, 140), a
+    clutch locking up while reversing (13), a braked stop at full pedal (192), a clutch
+    locking up at speed, each retry of the sub-step across it only 0.1 % shorter (37)."""
+    from hstv_hil.closedloop import controller_on, run_any
+    from hstv_hil.control.controller import Controller
+    from hstv_hil.verify.stage1 import RandomCase
+
+    v, scenario = RandomCase(drive, vehicle, None, "paper", 15.0).build()
+    config, cal = controller_on(v, "paper")
+    stats = run_any(v, scenario, Controller(config, cal)).stats
+    assert stats[:, T.CAP_HIT].sum() == 0
+    assert stats[:, T.RHS_EVALS].max() <= 400

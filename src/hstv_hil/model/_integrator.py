@@ -83,6 +83,8 @@ CHECK_STEP_FACTOR = math.sqrt(CHECK_FACTOR)
 STEP_INPUTS = (int(U.GEAR_RATIO), int(U.BRAKE), int(U.GB_BRAKE), int(U.STARTER), int(U.ENGINE_ON))
 #: After an input step, the first sub-step: this share of the stiffest open element's time constant.
 RESTART_FRACTION = 0.5
+#: A sub-step rejected for crossing a switch is at least this much shorter on its retry.
+CROSSING_CUT = 0.9
 #: Rows of the vector workspace.
 F0, K1, K2, XT, FT, XC, FM, UL, SW, WK, X1, TAU, BUD = range(13)
 N_VEC_ROWS = 13
@@ -271,6 +273,7 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
     hs = h
     tau2 = 0.0
     moved_max = 0.0
+    h_accepted = math.inf  # before the first acceptance any rejection may be J's
     starved = False  # a Jacobian was due and none was left: this pass is not to be trusted
     while True:
         rem = dt - t
@@ -322,6 +325,7 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
             fac = SHRINK_MIN
         if ok:
             budget[B_SUBSTEPS] += 1
+            h_accepted = hs
             for i in range(N_STATE):
                 xc[i] = x_out[i]
             if adaptive:
@@ -350,9 +354,18 @@ def _pass(x, u, kp, dt, rtol, h0, x_out, mats, vecs, piv, mem, taus, budget):  #
                     h_factored = -1.0
         else:
             budget[B_REJECTED] += 1
-            h = max(tau2, 0.3 * hs) if crossing else hs * max(SHRINK_MIN, min(1.0, fac))
-            starved = starved or (not fresh and budget[B_JAC] >= budget[B_MAX_JAC])
-            if not fresh and budget[B_JAC] < budget[B_MAX_JAC]:  # an old J may be the cause
+            h = hs * max(SHRINK_MIN, min(1.0, fac))
+            if crossing:
+                # cut to the crossing's resolution, at least by a tenth: tau2 comes from the
+                # rejected step's end and barely moves with the step, so h = tau2 alone crept
+                # down 0.1 % a try (a clutch locking up: 90 rejections, the cap)
+                h = min(h, max(tau2, 0.3 * hs), CROSSING_CUT * hs)
+            # a step that grew past the last accepted one failed by its length; one that did
+            # not, by its J (retaking J on every rejection spent the budget on growth: a
+            # clutch locking up later in the tick then found none left)
+            suspect = not fresh and hs <= h_accepted * (1.0 + 1e-9)
+            starved = starved or (suspect and budget[B_JAC] >= budget[B_MAX_JAC])
+            if suspect and budget[B_JAC] < budget[B_MAX_JAC]:
                 _take_jacobian(xc, u, kp, jac, xt, ft, fm, wk, sw, mem)
                 budget[B_EVALS] += 2 * N_DYN
                 budget[B_JAC] += 1

@@ -443,7 +443,11 @@ def switch_openings(x, u, kp, out):  # type: ignore[no-untyped-def]
     running = u[U.ENGINE_ON] > 0.5
     stopped = not running and u[U.STARTER] <= 0.5
     out[W.ENGINE_HOLD] = _clip(-w_e / kp.eps_w, 0.0, 1.0) if stopped else 0.0
-    out[W.LEAK_TURNOVER] = _band((p_pr - p_ret) / kp.eps_p)
+    # the leakage's slope goes with the flows it is a share of: the share of full pump flow
+    nv_m = kp.nv_m / (1.0 - kp.nv_m)
+    leak = kp.nv_p * abs(kp.d_p * x[S.E_P] * w_e / kp.i_pto) + nv_m * abs(kp.d_m * x[S.W_M])
+    full = (kp.nv_p + nv_m) * kp.d_p * kp.w_full_pump
+    out[W.LEAK_TURNOVER] = _band((p_pr - p_ret) / kp.eps_p) * min(leak / full, 1.0)
     i_g = u[U.GEAR_RATIO]
     if i_g != 0.0:
         zc = _clip((w_e - kp.w_clutch0) / (kp.w_clutch1 - kp.w_clutch0), 0.0, 1.0)
@@ -456,23 +460,29 @@ def switch_openings(x, u, kp, out):  # type: ignore[no-untyped-def]
     out[W.DRIVE_WHEEL_R] = _band(w_r / kp.eps_w)
     gb = _clip(u[U.GB_BRAKE], 0.0, 1.0)
     out[W.GEARBOX_BRAKE] = _band(x[S.W_CAR] / kp.eps_w) if gb > 0.0 else 0.0
-    # the stiffest contact: its sliding reference speed (rhs: vref) nearest eps_v
+    # each track's stiffest contact: its sliding reference speed (rhs: vref) nearest eps_v
     ev2 = kp.eps_v * kp.eps_v
     n = kp.wheel_x.shape[0]
     vx = x[S.VX]
     vy = x[S.VY]
     wz = x[S.WZ]
-    worst = 0.0
+    out[W.CONTACT_L] = 0.0
+    out[W.CONTACT_R] = 0.0
     for i in range(2 * n):
         left = i < n
         y_i = kp.half_gauge if left else -kp.half_gauge
         vrx = vx - wz * y_i
         vry = vy + wz * kp.wheel_x[i % n]
         vt = (w_l if left else w_r) * kp.r_dw
-        # slip stiffness goes with 1 / vref: the share of its value at rest
-        rest = kp.eps_v / math.sqrt(max(vrx * vrx + vry * vry, vt * vt) + ev2)
-        worst = max(worst, rest)
-    out[W.CONTACT_AT_REST] = worst
+        # slip stiffness mu R g(S) / vref (rhs): the share of its value at rest, S = 0 and
+        # vref = eps_v. g(S) S0 = (1 - exp(-z)) / z falls as the slip saturates: a track
+        # spinning up from rest loses most of its stiffness while vref is still ~eps_v
+        vref = math.sqrt(max(vrx * vrx + vry * vry, vt * vt) + ev2)
+        sx = vrx - vt
+        z = math.sqrt(sx * sx + vry * vry) / (vref * kp.s0)
+        saturation = 1.0 - 0.5 * z if z < 1e-6 else -math.expm1(-z) / z
+        row = W.CONTACT_L if left else W.CONTACT_R
+        out[row] = max(out[row], saturation * kp.eps_v / vref)
     if running:
         w_set = kp.w_idle + _clip(u[U.ACCEL], 0.0, 1.0) * kp.w_gov_span
         g = (w_set - w_e) / kp.w_droop  # fuel = clip(g, 0, 1): kinks at 0 and 1
@@ -485,6 +495,9 @@ def switch_openings(x, u, kp, out):  # type: ignore[no-untyped-def]
     # the lightest road wheel's static share left: relu(rz) kinks where it reaches zero
     out[W.WHEEL_LIFT] = _kink(-_lightest_load_share(x, kp), 0.02)
     out[W.ENGINE_AT_REST] = _band(w_e / kp.eps_w)
+    # the motor's losses go with the line pressure: the share of their slope at relief
+    dp_share = min(abs(p_pr - p_ret) / kp.p_relief, 1.0)
+    out[W.MOTOR_AT_REST] = _band(x[S.W_M] / kp.eps_w) * dp_share
 
 
 @njit(cache=True, nogil=True)
@@ -527,6 +540,9 @@ def switch_time_constants(kp, u, out):  # type: ignore[no-untyped-def]
     inv_dw = a_k * a_k / j_car + b_k * b_k / j_mot
     t_stick = _clip(u[U.BRAKE], 0.0, 1.0) * kp.brake_torque
     t_stick += kp.f_roll * kp.m * GRAVITY * kp.r_dw * 0.5
+    # the final drive's loss (1 - eta_fd) |ground torque| sticks too: at full grip the most
+    # (a launch: the track's grip torque, not the brake, holds a wheel at rest)
+    t_stick += (1.0 - kp.eta_fd) * max(kp.mu_x, kp.mu_y) * kp.m * GRAVITY * kp.r_dw * 0.5
     out[W.DRIVE_WHEEL_L] = kp.eps_w / (t_stick * inv_dw)
     out[W.DRIVE_WHEEL_R] = out[W.DRIVE_WHEEL_L]
     gb = max(_clip(u[U.GB_BRAKE], 0.0, 1.0), 1e-3)
@@ -535,12 +551,16 @@ def switch_time_constants(kp, u, out):  # type: ignore[no-untyped-def]
     # and, through the drive wheel, the drivetrain (the lighter of the two)
     mu = max(kp.mu_x, kp.mu_y)
     m_track = min(kp.m, 2.0 / (inv_dw * kp.r_dw * kp.r_dw))
-    out[W.CONTACT_AT_REST] = kp.s0 * kp.eps_v * m_track / (mu * kp.m * GRAVITY)
+    out[W.CONTACT_L] = kp.s0 * kp.eps_v * m_track / (mu * kp.m * GRAVITY)
+    out[W.CONTACT_R] = out[W.CONTACT_L]
     kink = 0.0  # no stiffness: crossed, not resolved (see _integrator._switched)
     out[W.GOVERNOR] = kink
     out[W.ACTUATOR_RATE] = kink
     out[W.WHEEL_LIFT] = kink
     out[W.ENGINE_AT_REST] = kp.eps_w * kp.j_e / (kp.fric0 + kp.starter_torque)
+    # rhs: m_m_loss + m_add_loss, each ~ tanh(w_m / eps_w), at the relief pressure
+    t_motor = kp.d_m * kp.p_relief * (kp.nm_m + (1.0 - kp.eta_add) * (1.0 + kp.nm_m))
+    out[W.MOTOR_AT_REST] = kp.eps_w * j_mot / t_motor
 
 
 @njit(cache=True, nogil=True)

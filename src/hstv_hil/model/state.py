@@ -100,11 +100,13 @@ class W(IntEnum):
     DRIVE_WHEEL_L = 7  # left drive wheel at rest: service brake, rolling resistance stick
     DRIVE_WHEEL_R = 8  # right drive wheel at rest
     GEARBOX_BRAKE = 9  # gearbox output-shaft brake sticking (carrier at rest)
-    CONTACT_AT_REST = 10  # track ground contact at (near) zero sliding reference speed
-    GOVERNOR = 11  # fuel at its limits (0 or full): the governor's two kinks
-    ACTUATOR_RATE = 12  # swashplate actuator at its rate limit
-    WHEEL_LIFT = 13  # a road wheel's load reaching zero (relu)
-    ENGINE_AT_REST = 14  # engine friction turning over at zero engine speed
+    CONTACT_L = 10  # left track's ground contact: slip stiffness, at its largest at rest
+    CONTACT_R = 11  # right track's (one row a track: one side spinning up alone shifts J too)
+    GOVERNOR = 12  # fuel at its limits (0 or full): the governor's two kinks
+    ACTUATOR_RATE = 13  # swashplate actuator at its rate limit
+    WHEEL_LIFT = 14  # a road wheel's load reaching zero (relu)
+    ENGINE_AT_REST = 15  # engine friction turning over at zero engine speed
+    MOTOR_AT_REST = 16  # HSSM motor losses turning over at zero motor speed (x line pressure)
 
 
 N_SWITCHES = len(W)
