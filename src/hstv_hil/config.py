@@ -74,6 +74,26 @@ def _type_name(tp: Any) -> str:
     return str(tp)
 
 
+def field_rows(cls: type, prefix: str = "") -> list[str]:
+    """Markdown table rows (key | default | unit | allowed | meaning) of a config dataclass,
+    nested tables as dotted keys: the documented defaults, from the code itself."""
+    rows = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(hints[f.name]):
+            rows += field_rows(hints[f.name], f"{key}.")
+            continue
+        default = f.default
+        shown = "" if default is dataclasses.MISSING else f"`{default!r}`".replace("'", '"')
+        if isinstance(default, bool):
+            shown = f"`{str(default).lower()}`"  # as TOML writes it
+        meta = f.metadata
+        doc = meta.get("doc", "").replace("|", "\\|")
+        rows.append(f"| `{key}` | {shown} | {meta.get('unit', '')} | {_range_text(meta)} | {doc} |")
+    return rows
+
+
 def _convert(value: Any, tp: Any, where: str, meta: Mapping[str, Any]) -> Any:
     """Convert one TOML value to the declared type, checking its range."""
     origin = typing.get_origin(tp)

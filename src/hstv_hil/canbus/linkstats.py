@@ -14,12 +14,15 @@ from hstv_hil.config import ConfigError, spec
 
 ECU_TIMEOUT_CYCLES = 3  # the DBC: 3 cycles (30 ms) without a valid sensor set is a timeout
 FALLBACKS = ("hold", "zero")
-#: Lock-step with an ECU on its own clock: a tick waits this long for its answer, one period
-#: short of the ECU's sensor timeout, so that a lost answer never starves the ECU (the next
-#: set leaves within 20 ms + one plant step). With an ECU whose clock the simulator drives
+#: Lock-step with an ECU on its own clock: a tick waits one period for its answer, the time
+#: the contract gives it (an ECU polling in its 10 ms task answers 0-10 ms after the set).
+#: A lost answer or a lost set then costs one period, so the sets never come more than about
+#: a period apart: waiting longer starved the ECU (two corrupt sets in a row, 20 + 5 ms of
+#: waiting, 35 ms between good sets: its 30 ms timeout, reported as its fault). With an ECU
+#: whose clock the simulator drives
 #: (in-process ``virtual-ecu`` / ``sil``) waiting cannot time it out: a busy host may then
 #: take up to SIMULATED_CLOCK_WAIT_S without changing the run.
-OWN_CLOCK_WAIT_S = (ECU_TIMEOUT_CYCLES - 1) * TICK_S
+OWN_CLOCK_WAIT_S = TICK_S
 SIMULATED_CLOCK_WAIT_S = 0.5
 
 
@@ -45,8 +48,8 @@ class LinkPolicy:
         gt=0,
         le=10,
         default=None,
-        doc="lock-step: how long a tick waits for its answer; none: 0.02 s for an ECU on its "
-        "own clock (one period short of its 30 ms timeout), 0.5 s for an in-process one",
+        doc="lock-step: how long a tick waits for its answer; none: one period (0.01 s) for "
+        "an ECU on its own clock, 0.5 s for an in-process one whose clock the simulator drives",
     )
 
     def __post_init__(self) -> None:
