@@ -8,6 +8,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -197,6 +198,80 @@ def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path: Path) -> Non
     failed = [r for r in rows if r["status"] == "failed"]
     assert all("beyond this law's reach" in r["error"] for r in failed)
     assert all(r["k_rel_err"] is None for r in failed)
+
+
+def test_failed_cases_fail_the_command_unless_allowed(tmp_path: Path) -> None:
+    text = SMALL.replace("values = [0.005, 0.012]", "values = [0.005, 0.5]")  # beyond lock
+    text = text.replace('values = ["1", "2"]', 'values = ["1"]').replace("steps = 2", "steps = 1")
+    text = text.replace("values = [0.5, 0.7]", "values = [0.7]")
+    spec = spec_file(tmp_path, text)
+    args = ["sweep", str(spec), "--workers", "1", "--json"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 1  # 1 of 2 failed
+    assert main([*args, "--out", str(tmp_path / "b"), "--allow-failures", "0.5"]) == 0
+
+
+PROVENANCE = """
+[case]
+kind = "steady-turn"
+vehicle = "VEHICLE"
+gyro = false
+duration_s = 1.0
+gear = "2"
+engine_rpm = 1600.0
+[design]
+kind = "grid"
+[[vary]]
+name = "k_req_1_m"
+values = [0.005, 0.01, 0.015]
+"""
+
+
+def test_a_resume_refuses_an_edited_vehicle_or_other_code(tmp_path: Path) -> None:
+    """The rows of a sweep are computed from its files and its code: after the vehicle file
+    changed, or the code, a resume would put rows of two vehicles (or plants) under one
+    key. Refused naming the file; the code change only with --allow-code-change, recorded."""
+    vehicle = tmp_path / "my-vehicle.toml"
+    shipped = Path(__file__).parents[2] / "configs" / "vehicle" / "hstv-18t.toml"
+    vehicle.write_text(shipped.read_text(encoding="utf-8"), encoding="utf-8")
+    spec = load_spec(str(spec_file(tmp_path, PROVENANCE.replace("VEHICLE", str(vehicle)))))
+    out = tmp_path / "out"
+    assert run_sweep(spec, out, workers=1).ok == 3
+    info = json.loads((out / "sweep.json").read_text())
+    held = info["inputs"][f"vehicle:{vehicle}"]
+    assert held["text"] == vehicle.read_text(encoding="utf-8") and len(held["sha256"]) == 64
+    assert any(k.startswith("calibration:") for k in info["inputs"])
+    assert len(info["code"]["source_sha256"]) == 64
+    vehicle.write_text(re.sub(r"mass_kg = ([0-9.]+)", r"mass_kg = \g<1>1", held["text"]))
+    with pytest.raises(ConfigError, match=f"{vehicle.name} changed since this sweep began"):
+        run_sweep(spec, out, workers=1)
+    vehicle.write_text(held["text"], encoding="utf-8")  # restored: the resume goes on
+    assert run_sweep(spec, out, workers=1).skipped == 3
+    info["code"]["source_sha256"] = "0" * 64  # as if another version had run it
+    (out / "sweep.json").write_text(json.dumps(info))
+    with pytest.raises(ConfigError, match="the code differs from the sweep's"):
+        run_sweep(spec, out, workers=1)
+    run_sweep(spec, out, workers=1, allow_code_change=True)
+    changes = json.loads((out / "sweep.json").read_text())["code_changes"]
+    assert len(changes) == 1 and "the code differs" in changes[0]["change"]
+
+
+def test_a_second_client_on_one_output_is_refused(tmp_path: Path) -> None:
+    """Two clients on one --out both ran everything (130 rows for 120 cases): the output
+    is locked by the first; a lock whose process is gone is taken over."""
+    import socket
+
+    spec = load_spec(str(spec_file(tmp_path, PROVENANCE.replace("VEHICLE", "hstv-18t"))))
+    out = tmp_path / "out"
+    out.mkdir()
+    lock = out / ".lock"
+    lock.write_text(json.dumps({"pid": os.getppid(), "host": socket.gethostname()}))
+    with pytest.raises(ConfigError, match=f"in use by pid {os.getppid()}"):
+        run_sweep(spec, out, workers=1)
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    lock.write_text(json.dumps({"pid": int(gone.stdout), "host": socket.gethostname()}))
+    assert run_sweep(spec, out, workers=1).ok == 3
+    assert not lock.exists()
 
 
 def test_one_case_alone_reproduces_its_row(reference: tuple[Path, Any]) -> None:
@@ -396,9 +471,13 @@ def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(
     assert killed_case in ok or "KilledWorker" in got[killed_case]["error"]
 
 
-def test_ctrl_c_keeps_every_finished_case(tmp_path: Path) -> None:
-    """SIGINT once the progress line says cases are done: exit 130, and the dataset holds
-    exactly the cases the last progress line counts, each once (the rest a re-run's)."""
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_and_sigterm_keep_every_finished_case(
+    tmp_path: Path, signum: signal.Signals, code: int
+) -> None:
+    """SIGINT (or SIGTERM, what batch schedulers send) once the progress line says cases are
+    done: exit 130 (143), and the dataset holds exactly the cases the last progress line
+    counts, each once (the rest a re-run's)."""
     text = SMALL.replace("duration_s = 5.0", "duration_s = 20.0")
     text = text.replace('kind = "grid"', 'kind = "random"\ncases = 80').replace("steps = 2\n", "")
     spec = spec_file(tmp_path, text)
@@ -421,11 +500,12 @@ def test_ctrl_c_keeps_every_finished_case(tmp_path: Path) -> None:
     for line in proc.stderr:  # the first progress line: at least one case is done
         if line.startswith("sweep: ") and not line.startswith("sweep: 0/"):
             break
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     result = json.loads(out)
     assert result["interrupted"] is True and 1 <= result["ok"] < 80
+    assert result["stopped_by"] == signum.name
     last = [ln for ln in err.splitlines() if ln.startswith("sweep: ")][-1]
     assert last.startswith(f"sweep: {result['ok']}/80 done")
     rows = read_results(tmp_path / "out").to_pylist()

@@ -467,6 +467,18 @@ def sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-
         help="run K cases serially first, to report speedup_vs_serial",
     )
     sw.add_argument("--case", type=int, help="run this one case alone, here, and print it")
+    sw.add_argument(
+        "--allow-failures",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="exit 0 while at most this fraction of the cases run failed (0: any failure: 1)",
+    )
+    sw.add_argument(
+        "--allow-code-change",
+        action="store_true",
+        help="resume although the code differs from the sweep's (recorded in sweep.json)",
+    )
     sw.add_argument("--metric", action="append", help="report: a metric to plot (repeatable)")
     sw.add_argument("--x", help="report: the heat map's x input")
     sw.add_argument("--y", help="report: the heat map's y input")

@@ -28,7 +28,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.compare_serial < 0:
         raise ConfigError(f"--compare-serial {args.compare_serial}: must be >= 0")
     print(f"sweep {spec.name}: {spec.n_cases} cases ({spec.design}) -> {out}", file=sys.stderr)
-    run = run_sweep(spec, out, args.workers, args.scheduler, args.compare_serial)
+    if not 0.0 <= args.allow_failures <= 1.0:
+        raise ConfigError(f"--allow-failures {args.allow_failures:g}: a fraction, 0 .. 1")
+    run = run_sweep(
+        spec,
+        out,
+        args.workers,
+        args.scheduler,
+        args.compare_serial,
+        allow_code_change=args.allow_code_change,
+    )
     result = {"spec": spec.name, "out": str(out), **run.to_json()}
     if args.json:
         print(json.dumps(result))
@@ -44,7 +53,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             + (" - interrupted: run it again to go on" if run.interrupted else "")
         )
         print(f"results: {out}/results (Parquet); `hstv-hil sweep report {out}` to look at them")
-    return 130 if run.interrupted else 0
+    if run.interrupted:
+        return 143 if run.stopped_by == "SIGTERM" else 130
+    ran = run.ok + run.failed
+    if run.failed and run.failed > args.allow_failures * ran:
+        print(
+            f"hstv-hil: {run.failed} of {ran} cases failed (allowed: "
+            f"{args.allow_failures:g} of them, --allow-failures): their rows say why (error)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
 
 
 def _one_case(spec: SweepSpec, index: int, as_json: bool) -> int:

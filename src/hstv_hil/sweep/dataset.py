@@ -1,6 +1,8 @@
 """A sweep's results: a Parquet dataset (pyarrow), one row per case.
 
-    DIR/sweep.json            the spec's name, digest and text, the versions, the case count
+    DIR/sweep.json            the spec's name, digest and text, the versions, the case count,
+                              the code (commit, source digest) and every file the cases read
+                              (text and digest: a resume refuses when any differs)
     DIR/results/part-*.parquet  rows as they finished, written in batches, each file whole
                                 (written aside and renamed: a crash loses at most a batch)
 
@@ -12,10 +14,13 @@ metadata, so a part read alone still says where it came from.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
+import socket
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +30,7 @@ import pyarrow.parquet as pq
 from hstv_hil import __version__
 from hstv_hil.config import ConfigError
 from hstv_hil.parallel import Outcome
+from hstv_hil.sweep import provenance
 from hstv_hil.sweep.cases import BOOL_METRICS, METRICS
 from hstv_hil.sweep.spec import SweepSpec, case_key
 
@@ -45,6 +51,9 @@ def versions() -> dict[str, str]:
         "hstv_hil": __version__,
         "python": platform.python_version(),
         "numpy": version("numpy"),
+        "scipy": version("scipy"),
+        "numba": version("numba"),
+        "python-can": version("python-can"),
         "dask": version("dask"),
         "pyarrow": pa.__version__,
         "platform": platform.platform(),
@@ -125,9 +134,13 @@ class ResultWriter:
         self._rows = []
 
 
-def open_output(out: Path, spec: SweepSpec) -> None:
-    """Create the output or check that it holds this spec's results (resume)."""
+def open_output(
+    out: Path, spec: SweepSpec, cases: list[dict[str, Any]], allow_code_change: bool = False
+) -> None:
+    """Create the output, or check that it holds this spec's results computed from the same
+    files and code (resume; ``provenance.check_resume``)."""
     info = out / "sweep.json"
+    now_inputs, now_code = provenance.inputs(cases), provenance.code_state()
     if info.exists():
         held = json.loads(info.read_text(encoding="utf-8"))
         if held.get("digest") != spec.digest:
@@ -135,6 +148,15 @@ def open_output(out: Path, spec: SweepSpec) -> None:
                 f"--out {out}: holds the results of another spec ({held.get('spec_name')}, "
                 f"digest {held.get('digest')}; this one {spec.digest}): choose another --out"
             )
+        try:
+            change = provenance.check_resume(held, now_inputs, now_code, allow_code_change)
+        except ConfigError as exc:
+            raise ConfigError(f"--out {out}: {exc}") from None
+        if change is not None:  # allowed, and said where the rows are
+            held.setdefault("code_changes", []).append(
+                {"at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "change": change, "code": now_code}
+            )
+            info.write_text(json.dumps(held, indent=1), encoding="utf-8")
         return
     out.mkdir(parents=True, exist_ok=True)
     body = {
@@ -144,8 +166,54 @@ def open_output(out: Path, spec: SweepSpec) -> None:
         "cases": spec.n_cases,
         "spec": spec.text,
         "versions": versions(),
+        "code": now_code,
+        "inputs": now_inputs,
     }
     info.write_text(json.dumps(body, indent=1), encoding="utf-8")
+
+
+@contextlib.contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """One client at a time on an output: a second one would run every case again beside the
+    first (130 rows for 120 cases). The lock file names its holder; one left by a process
+    that is gone (same host) is taken over."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock = out / ".lock"
+    me = {"pid": os.getpid(), "host": socket.gethostname()}
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                holder = json.loads(lock.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                holder = {}
+            if holder.get("host") == me["host"] and not _alive(int(holder.get("pid", -1))):
+                lock.unlink(missing_ok=True)  # left by a process that is gone
+                continue
+            raise ConfigError(
+                f"--out {out}: in use by pid {holder.get('pid', '?')} on {holder.get('host', '?')}"
+                f" (its lock {lock}): wait for that sweep, or choose another --out"
+            ) from None
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(me, f)
+        break
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _parts(out: Path) -> list[Path]:

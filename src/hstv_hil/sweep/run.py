@@ -8,15 +8,18 @@ the executor's throughput over it, start-up of the cluster included.
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
 from hstv_hil import parallel
 from hstv_hil.sweep.cases import run_case
-from hstv_hil.sweep.dataset import ResultWriter, done_indices, open_output
+from hstv_hil.sweep.dataset import ResultWriter, done_indices, locked, open_output
 from hstv_hil.sweep.spec import SweepSpec
 
 
@@ -30,6 +33,7 @@ class SweepRun:
     where: str = ""
     workers: int = 1
     interrupted: bool = False
+    stopped_by: str | None = None  # SIGINT or SIGTERM
     serial_runs: int = 0
     serial_wall_s: float = 0.0
     parallel_runs: int = 0
@@ -47,6 +51,7 @@ class SweepRun:
             "executor": self.where,
             "workers": self.workers,
             "interrupted": self.interrupted,
+            "stopped_by": self.stopped_by,
         }
         if self.serial_runs:
             serial = self.serial_runs / self.serial_wall_s
@@ -83,6 +88,26 @@ class Progress:
         self.stream.flush()
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what batch schedulers send): ended like Ctrl-C, every finished row kept."""
+
+
+def _sigterm_as_interrupt() -> Callable[[], None]:
+    """Turn SIGTERM into :class:`Terminated` while the sweep runs; returns the undo."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def raise_terminated(_signum: int, _frame: object) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+
+    def undo() -> None:
+        signal.signal(signal.SIGTERM, previous)
+
+    return undo
+
+
 def run_sweep(
     spec: SweepSpec,
     out: Path,
@@ -90,9 +115,26 @@ def run_sweep(
     scheduler: str | None = None,
     compare_serial: int = 0,
     progress: Progress | None = None,
+    allow_code_change: bool = False,
 ) -> SweepRun:
-    open_output(out, spec)
     cases = spec.cases()
+    with locked(out):
+        return _run(spec, out, cases, workers, scheduler, compare_serial, progress,
+                    allow_code_change)  # fmt: skip
+
+
+def _run(
+    spec: SweepSpec,
+    out: Path,
+    cases: list[dict[str, Any]],
+    workers: int,
+    scheduler: str | None,
+    compare_serial: int,
+    progress: Progress | None,
+    allow_code_change: bool,
+) -> SweepRun:
+    open_output(out, spec, cases, allow_code_change)
+    signal_back = _sigterm_as_interrupt()
     done = done_indices(out)
     pending = [(i, c) for i, c in enumerate(cases) if i not in done]
     run = SweepRun(cases=len(cases), skipped=len(done))
@@ -120,9 +162,11 @@ def run_sweep(
                 for outcome in ex.run(run_case, rest):
                     keep(outcome)
         run.parallel_runs, run.parallel_wall_s = len(rest), time.perf_counter() - t1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         run.interrupted = True
+        run.stopped_by = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
     finally:
+        signal_back()
         writer.flush()
         run.wall_s = time.perf_counter() - t0
         progress.update(run, final=True)
