@@ -4,7 +4,8 @@
                               the code (commit, source digest) and every file the cases read
                               (text and digest: a resume refuses when any differs)
     DIR/results/part-*.parquet  rows as they finished, written in batches, each file whole
-                                (written aside and renamed: a crash loses at most a batch)
+                                (written beside results/ and renamed into it: a crash loses
+                                at most a batch and leaves nothing half-written in results/)
 
 A row: ``index``, ``key`` (digest of the case's inputs), ``status`` (ok | failed),
 ``error``, ``wall_s``, ``worker``, one ``in.<factor>`` column per varied field, and the
@@ -127,7 +128,9 @@ class ResultWriter:
             return
         table = pa.Table.from_pylist(self._rows, schema=self.schema)
         path = self.dir / f"part-{self._part:06d}.parquet"
-        tmp = path.with_suffix(".tmp")
+        # written beside results/, not in it: a half-written part left by a crash must not be
+        # in the dataset (pq.read_table(DIR/results), pandas and polars read every file there)
+        tmp = self.dir.parent / f".{path.name}.tmp"
         pq.write_table(table, tmp)
         os.replace(tmp, path)  # a part is there whole or not at all
         self._part += 1
