@@ -400,9 +400,8 @@ class EcuNode:
         self._ticks = 0
         self._pending: dict[str, tuple[int, dict[str, float]]] = {}
         self._set_counter = 0
-        self._last_set: float | None = None  # the timeout is armed by the first set
-        self._periods_silent = -1  # simulated clock: periods since the last set (-1: unarmed)
-        self._next_safe = 0.0
+        self._periods_silent = -1  # own periods since the last set (-1: unarmed)
+        self._next_period = time.monotonic() + TICK_S
         self._outbox: collections.deque[tuple[float, can.Message]] = collections.deque()
         self.safe_mode = False
 
@@ -417,11 +416,18 @@ class EcuNode:
     def clock_tick(self) -> None:
         """One 10 ms period of the simulated clock (``simulated_clock``)."""
         with self._lock:
-            if self._periods_silent < 0:
-                return
-            self._periods_silent += 1
-            if self.timeout_cycles is not None and self._periods_silent > self.timeout_cycles:
-                self._enter_safe_mode(time.monotonic())
+            self._period(time.monotonic())
+
+    def _period(self, now: float) -> None:
+        """One of the ECU's own 10 ms periods: the sensor timeout counts these, as the C
+        task's ``hstv_task_10ms`` does (safe mode on the 4th period without a set, 30-40 ms
+        after the last one), never the wall time since the set (a set 30.5 ms late is not
+        a timeout on a TTC 580 polling every 10 ms)."""
+        if self._periods_silent < 0:
+            return
+        self._periods_silent = min(self._periods_silent + 1, 1 << 20)
+        if self.timeout_cycles is not None and self._periods_silent > self.timeout_cycles:
+            self._enter_safe_mode(now)
 
     def _enter_safe_mode(self, now: float) -> None:
         if not self.safe_mode:
@@ -447,12 +453,9 @@ class EcuNode:
                 self._try_set(now)
         while self._outbox and self._outbox[0][0] <= now:
             transmit(self.bus, self._outbox.popleft()[1], self.stats)
-        cycles = self.timeout_cycles
-        last = self._last_set
-        silent = cycles is not None and last is not None and now - last > cycles * TICK_S
-        if silent and not self.simulated_clock and now >= self._next_safe:
-            self._enter_safe_mode(now)
-            self._next_safe = now + TICK_S
+        if not self.simulated_clock and now >= self._next_period:  # the ECU's own period
+            self._next_period = max(self._next_period + TICK_S, now)
+            self._period(now)
 
     def _try_set(self, now: float) -> None:
         parts = [self._pending.get(name) for name in (DRIVER, WHEELS, GYRO)]
@@ -461,7 +464,6 @@ class EcuNode:
         driver, wheels, gyro = (p[1] for p in parts if p)
         self._set_counter = parts[1][0] if parts[1] else 0
         self._pending.clear()
-        self._last_set = now
         self._periods_silent = 0
         self.stats.sets += 1
         m = self.codec.measurements(driver, wheels, gyro)
