@@ -28,15 +28,16 @@ def test_cantools_and_canmatrix_load_the_same_messages(tmp_path: Path) -> None:
 
 def test_the_link_timing_is_the_dbcs() -> None:
     """The cycle, the ECU's sensor timeout and the lock-step wait come from the contract: the
-    DBC's GenMsgCycleTime and its "3 cycles (30 ms)"; the wait is one cycle."""
+    DBC's GenMsgCycleTime and its "3 cycles (30 ms)"; the wait is one cycle but the plant's
+    step."""
     from hstv_hil.canbus.codec import TICK_S
-    from hstv_hil.canbus.linkstats import ECU_TIMEOUT_CYCLES, OWN_CLOCK_WAIT_S
+    from hstv_hil.canbus.linkstats import ECU_TIMEOUT_CYCLES, OWN_CLOCK_WAIT_S, PLANT_MARGIN_S
 
     db = load_database()
     assert {m.cycle_time for m in db.messages} == {round(TICK_S * 1000)}
     cycles = ECU_TIMEOUT_CYCLES
     assert f"{cycles} cycles ({cycles * round(TICK_S * 1000)} ms)" in dbc_text()
-    assert OWN_CLOCK_WAIT_S == TICK_S
+    assert math.isclose(OWN_CLOCK_WAIT_S + PLANT_MARGIN_S, TICK_S)
 
 
 def test_every_message_has_counter_and_checksum_and_j1939_ids() -> None:

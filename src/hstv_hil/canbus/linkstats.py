@@ -14,15 +14,18 @@ from hstv_hil.config import ConfigError, spec
 
 ECU_TIMEOUT_CYCLES = 3  # the DBC: 3 cycles (30 ms) without a valid sensor set is a timeout
 FALLBACKS = ("hold", "zero")
-#: Lock-step with an ECU on its own clock: a tick waits one period for its answer, the time
-#: the contract gives it (an ECU polling in its 10 ms task answers 0-10 ms after the set).
-#: A lost answer or a lost set then costs one period, so the sets never come more than about
-#: a period apart: waiting longer starved the ECU (two corrupt sets in a row, 20 + 5 ms of
-#: waiting, 35 ms between good sets: its 30 ms timeout, reported as its fault). With an ECU
-#: whose clock the simulator drives
+#: Lock-step with an ECU on its own clock: a tick waits for its answer until its period is
+#: over but for the plant's step (PLANT_MARGIN_S), counted from the tick's start: the time
+#: the contract gives the ECU (polling in its 10 ms task, it answers 0-10 ms after the set),
+#: and the sets stay on their 10 ms grid whatever the ECU does, as free-running. Waiting
+#: longer starved it: 20 ms for an unanswered set, then 5 ms, put 35 ms between good sets
+#: (its 30 ms timeout, reported as its fault); 10 ms from the set's sending still shifted the
+#: grid by the plant's step at each unanswered tick (C ECU, 1 in 19 runs of a case with two
+#: lost sets). With an ECU whose clock the simulator drives
 #: (in-process ``virtual-ecu`` / ``sil``) waiting cannot time it out: a busy host may then
 #: take up to SIMULATED_CLOCK_WAIT_S without changing the run.
-OWN_CLOCK_WAIT_S = TICK_S
+PLANT_MARGIN_S = 0.001
+OWN_CLOCK_WAIT_S = TICK_S - PLANT_MARGIN_S
 SIMULATED_CLOCK_WAIT_S = 0.5
 
 
@@ -48,8 +51,9 @@ class LinkPolicy:
         gt=0,
         le=10,
         default=None,
-        doc="lock-step: how long a tick waits for its answer; none: one period (0.01 s) for "
-        "an ECU on its own clock, 0.5 s for an in-process one whose clock the simulator drives",
+        doc="lock-step: how long a tick waits for its answer, from its start; none: 9 ms (the "
+        "period but the plant's step) for an ECU on its own clock, 0.5 s for an in-process "
+        "one whose clock the simulator drives",
     )
 
     def __post_init__(self) -> None:

@@ -108,6 +108,7 @@ class CanLink:
 
     def step(self, m: Measurements, t: float) -> Command:
         tick = self._tick
+        started = time.monotonic()  # the waits run from here: the tick keeps its period
         if self.ecu_clock is not None:
             self.ecu_clock()  # before the set: a timeout's safe command is seen this tick
         arrived = self._take(self._poll(0.0))  # what came since the last tick
@@ -123,7 +124,7 @@ class CanLink:
             # answer that reached the bus ends the wait even where an injected fault then
             # drops or holds it: the wait is for the ECU, not for the fault.
             wait = self.answer_wait_s if self._heard else 0.5 * TICK_S
-            arrived += self._wait_answer(tick, time.monotonic() + wait)
+            arrived += self._wait_answer(tick, started + wait)
             self._answered = self._newest is not None and self._newest[1] == tick
             self._heard = self._on_bus == tick
             self.stats.unanswered_ticks += not self._answered

@@ -342,8 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--answer-timeout",
         type=float,
         metavar="S",
-        help="how long a tick waits for the ECU's answer (0.5 s; on can 0.01 s, one period: "
-        "the time the contract gives an ECU on its own clock)",
+        help="how long a tick waits for the ECU's answer, from its start (0.5 s; on can "
+        "0.009 s: the period but the plant's step, as the contract gives an ECU on its clock)",
     )
     tst.add_argument(
         "--case", action="append", default=[], metavar="PATTERN", help="only these (fnmatch)"
@@ -557,8 +557,9 @@ def link_options(p: argparse.ArgumentParser) -> None:
         "--answer-timeout",
         type=float,
         metavar="S",
-        help="lock-step: how long a tick waits for its answer while the link is up (0.01 s, "
-        "one period, for an ECU on its own clock; 0.5 s in-process)",
+        help="lock-step: how long a tick waits for its answer while the link is up, from its "
+        "start (0.009 s, the period but the plant's step, for an ECU on its own clock; 0.5 s "
+        "in-process)",
     )
     for f in dataclasses.fields(LinkLimits):
         unit = f.metadata["unit"].replace("%", "%%")
