@@ -123,3 +123,18 @@ def test_a_division_by_zero_is_undefined_and_fails_never_passes() -> None:
     msg = verdict("1 / speed_m_s > 0", late)
     assert msg is not None and "undefined at 1.00 s" in msg
     assert verdict("1 / speed_m_s > 0", late, to_s=0.5) is None  # outside the window: fine
+
+
+def test_on_can_every_window_allows_one_tick_of_ecu_latency() -> None:
+    """An ECU on its own clock answers 0-10 ms after a set: on ``can`` each window starts
+    (or, for within, ends) a tick later; the simulated-clock links are judged exactly."""
+    from hstv_hil.verify.acceptance.expect import Expectation
+    from hstv_hil.verify.acceptance.runner import CAN_LATENCY_S, allow_latency
+
+    within = Expectation(check="mode == straight", kind="within", from_s=1.0, within_s=0.02)
+    always = Expectation(check="mode == straight", from_s=1.01, to_s=2.0)
+    whole = Expectation(check="mode == straight")
+    assert allow_latency(within, "sil") is within and allow_latency(always, "in-process") is always
+    assert allow_latency(within, "can").within_s == 0.02 + CAN_LATENCY_S
+    assert allow_latency(always, "can").from_s == 1.01 + CAN_LATENCY_S
+    assert allow_latency(whole, "can") == whole  # from the start: nothing to answer late

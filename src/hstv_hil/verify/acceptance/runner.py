@@ -8,12 +8,14 @@ period follows simulated time (``EcuNode.clock_tick``); on ``can`` whatever ECU 
 bus answers on its own clock, so there the cases are paced on the wall clock at 100 Hz (as
 ``hil --lockstep``): an ECU polling in its 10 ms task, with its timers and debounces on its
 own clock, then sees one set per period and answers within it (0-10 ms), as the contract
-has it. Faults are injected on the simulator's side, as ``--inject`` does. Each case's
+has it, and every expectation's window allows it one tick of that latency
+(``CAN_LATENCY_S``). Faults are injected on the simulator's side, as ``--inject`` does. Each case's
 record (every telemetry channel) is judged against its expectations.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -32,7 +34,7 @@ from hstv_hil.realtime.links import open_link
 from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import CHANNELS
 from hstv_hil.signals import Command, CommandSource, Measurements
-from hstv_hil.verify.acceptance.expect import ALIASES, LABELS, Array, Check, judge
+from hstv_hil.verify.acceptance.expect import ALIASES, LABELS, Array, Check, Expectation, judge
 from hstv_hil.verify.acceptance.suite import Case
 
 #: Named numbers an expectation may use besides the mode and fault names, from the vehicle,
@@ -175,7 +177,7 @@ def run_case(
     failures = [
         f"expect[{i}] {msg}"
         for i, (exp, check) in enumerate(zip(case.expect, checks, strict=True))
-        if (msg := judge(exp, check, values, t)) is not None
+        if (msg := judge(allow_latency(exp, link.kind), check, values, t)) is not None
     ]
     return CaseResult(
         case.name,
@@ -186,6 +188,23 @@ def run_case(
         wall_s=wall,
         record=columns if keep else None,
     )
+
+
+#: ``can``: an ECU on its own clock answers 0-10 ms after a set, as the contract allows; an
+#: answer after the tick's cutoff takes effect a tick later. Every window there starts (or
+#: ends, for ``within``) this much later; the simulated-clock links are judged exactly.
+CAN_LATENCY_S = 0.01
+
+
+def allow_latency(exp: Expectation, link_kind: str) -> Expectation:
+    """The expectation as judged on this link (``CAN_LATENCY_S`` of slack on ``can``)."""
+    if link_kind != "can":
+        return exp
+    if exp.kind == "within":
+        return dataclasses.replace(exp, within_s=exp.within_s + CAN_LATENCY_S)
+    if exp.from_s > 0.0 and (exp.to_s is None or exp.to_s > exp.from_s + CAN_LATENCY_S):
+        return dataclasses.replace(exp, from_s=exp.from_s + CAN_LATENCY_S)
+    return exp
 
 
 def signal_values(columns: Mapping[str, Array], numbers: Mapping[str, float]) -> dict[str, Array]:
