@@ -137,4 +137,4 @@ def test_on_can_every_window_allows_one_tick_of_ecu_latency() -> None:
     assert allow_latency(within, "sil") is within and allow_latency(always, "in-process") is always
     assert allow_latency(within, "can").within_s == 0.02 + CAN_LATENCY_S
     assert allow_latency(always, "can").from_s == 1.01 + CAN_LATENCY_S
-    assert allow_latency(whole, "can") == whole  # from the start: nothing to answer late
+    assert allow_latency(whole, "can").from_s == CAN_LATENCY_S  # the first answer may be late

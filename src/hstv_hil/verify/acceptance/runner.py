@@ -202,7 +202,8 @@ def allow_latency(exp: Expectation, link_kind: str) -> Expectation:
         return exp
     if exp.kind == "within":
         return dataclasses.replace(exp, within_s=exp.within_s + CAN_LATENCY_S)
-    if exp.from_s > 0.0 and (exp.to_s is None or exp.to_s > exp.from_s + CAN_LATENCY_S):
+    # from the start too: the first row holds the answer to the first set, which may be late
+    if exp.to_s is None or exp.to_s > exp.from_s + CAN_LATENCY_S:
         return dataclasses.replace(exp, from_s=exp.from_s + CAN_LATENCY_S)
     return exp
 
