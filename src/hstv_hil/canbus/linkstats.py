@@ -4,6 +4,7 @@ can-interface.md, "Deadlines" and "Verdict")."""
 
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,6 +13,7 @@ from hstv_hil.canbus.codec import TICK_S, RxCounters, bus_load_pct
 from hstv_hil.canbus.limits import LinkLimits
 from hstv_hil.config import ConfigError, spec
 
+LATENCY_SAMPLES = 1 << 18
 ECU_TIMEOUT_CYCLES = 3  # the DBC: 3 cycles (30 ms) without a valid sensor set is a timeout
 FALLBACKS = ("hold", "zero")
 #: Lock-step with an ECU on its own clock: a tick waits for its answer until its period is
@@ -89,7 +91,10 @@ class LinkStats:
     late_commands: int = 0  # answers to sets older than the one applied: discarded
     fallbacks: int = 0  # times the swashplate went to zero for want of a fresh command
     safe_mode_ticks: int = 0  # ticks whose received command said sensor_frames_timeout
-    latencies_ms: list[float] = field(default_factory=list)  # each set's first answer
+    # each set's first answer, the last LATENCY_SAMPLES of them (~44 min at 100 Hz): bounded
+    latencies_ms: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=LATENCY_SAMPLES)
+    )
     rx: RxCounters = field(default_factory=RxCounters)
 
     def latency_ms(self) -> dict[str, float | None]:
