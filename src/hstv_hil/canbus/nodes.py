@@ -114,7 +114,8 @@ class CanLink:
         arrived = self._take(self._poll(0.0))  # what came since the last tick
         m = self.injector.sensors(m, t)
         frames = self.codec.encode_measurements(m, tick & 0xF)
-        for frame in self.injector.frames(frames, t, tick, outgoing=True):
+        sent = list(self.injector.frames(frames, t, tick, outgoing=True))
+        for frame in sent:
             self._send(frame)
         self._sent_at[tick & 0xF] = time.monotonic()
         self._sent_tick = tick
@@ -122,11 +123,14 @@ class CanLink:
             # While the ECU is silent, wait half a tick only: a silent ECU must not stall
             # simulated time, and the answer of an ECU that is back is seen at once. An
             # answer that reached the bus ends the wait even where an injected fault then
-            # drops or holds it: the wait is for the ECU, not for the fault.
+            # drops or holds it: the wait is for the ECU, not for the fault. Likewise a set
+            # an injected fault broke says nothing of the ECU: its silence leaves the next
+            # whole set's wait as it was (a busy host's ECU thread took over the half tick).
             wait = self.answer_wait_s if self._heard else 0.5 * TICK_S
             arrived += self._wait_answer(tick, started + wait)
             self._answered = self._newest is not None and self._newest[1] == tick
-            self._heard = self._on_bus == tick
+            if _unchanged(sent, frames):
+                self._heard = self._on_bus == tick
             self.stats.unanswered_ticks += not self._answered
             self._check_pairing(arrived)
         self._tick += 1
@@ -310,6 +314,14 @@ class CanLink:
             if remaining <= 0:
                 self.stats.answer_timeouts += 1
                 return arrived
+
+
+def _unchanged(sent: Sequence[can.Message], frames: Sequence[can.Message]) -> bool:
+    """The sensor set went out as encoded (no injected fault dropped or altered a frame)."""
+    return len(sent) == len(frames) and all(
+        a.arbitration_id == b.arbitration_id and bytes(a.data) == bytes(b.data)
+        for a, b in zip(sent, frames, strict=True)
+    )
 
 
 @dataclass
