@@ -131,10 +131,13 @@ def test_on_can_every_window_allows_one_tick_of_ecu_latency() -> None:
     from hstv_hil.verify.acceptance.expect import Expectation
     from hstv_hil.verify.acceptance.runner import CAN_LATENCY_S, allow_latency
 
-    within = Expectation(check="mode == straight", kind="within", from_s=1.0, within_s=0.02)
+    within = Expectation(
+        check="mode == straight", kind="within", from_s=1.0, within_s=0.02, hold_s=0.5
+    )
     always = Expectation(check="mode == straight", from_s=1.01, to_s=2.0)
     whole = Expectation(check="mode == straight")
     assert allow_latency(within, "sil") is within and allow_latency(always, "in-process") is always
-    assert allow_latency(within, "can").within_s == 0.02 + CAN_LATENCY_S
+    on_can = allow_latency(within, "can")
+    assert on_can.within_s == 0.02 + CAN_LATENCY_S and on_can.hold_s == 0.5 - CAN_LATENCY_S
     assert allow_latency(always, "can").from_s == 1.01 + CAN_LATENCY_S
-    assert allow_latency(whole, "can").from_s == CAN_LATENCY_S  # the first answer may be late
+    assert allow_latency(whole, "can").from_s == 2 * CAN_LATENCY_S  # the first row's may be late

@@ -146,7 +146,7 @@ def run_case(
             bus=link.bus,
             lockstep=True,
             inject=case.faults,
-            policy=link.policy,
+            policy=can_policy(link.policy) if link.kind == "can" else link.policy,
         )
         source = opened.source
     try:
@@ -192,19 +192,31 @@ def run_case(
 
 #: ``can``: an ECU on its own clock answers 0-10 ms after a set, as the contract allows; an
 #: answer after the tick's cutoff takes effect a tick later. Every window there starts (or
-#: ends, for ``within``) this much later; the simulated-clock links are judged exactly.
+#: ends, for ``within``) this much later, and the link counts a command stale a tick later
+#: (``can_policy``); the simulated-clock links are judged exactly.
 CAN_LATENCY_S = 0.01
+
+
+def can_policy(policy: LinkPolicy) -> LinkPolicy:
+    """The link policy the suite runs ``can`` with: the contract's ages (stale at 2 ticks,
+    h = 0 at 3) counted from the tick the ECU may answer in, one later than lock-step's."""
+    return dataclasses.replace(
+        policy, stale_ticks=policy.stale_ticks + 1, zero_after_ticks=policy.zero_after_ticks + 1
+    )
 
 
 def allow_latency(exp: Expectation, link_kind: str) -> Expectation:
     """The expectation as judged on this link (``CAN_LATENCY_S`` of slack on ``can``)."""
     if link_kind != "can":
         return exp
-    if exp.kind == "within":
-        return dataclasses.replace(exp, within_s=exp.within_s + CAN_LATENCY_S)
-    # from the start too: the first row holds the answer to the first set, which may be late
-    if exp.to_s is None or exp.to_s > exp.from_s + CAN_LATENCY_S:
-        return dataclasses.replace(exp, from_s=exp.from_s + CAN_LATENCY_S)
+    if exp.kind == "within":  # true up to a tick later, and then held to the same end
+        hold = max(exp.hold_s - CAN_LATENCY_S, 0.0) if exp.hold_s else 0.0
+        return dataclasses.replace(exp, within_s=exp.within_s + CAN_LATENCY_S, hold_s=hold)
+    # from the start too: the first row (one tick in) holds the answer to the first set,
+    # which may come a tick late
+    start = max(exp.from_s, CAN_LATENCY_S) + CAN_LATENCY_S
+    if exp.to_s is None or exp.to_s > start:
+        return dataclasses.replace(exp, from_s=start)
     return exp
 
 
