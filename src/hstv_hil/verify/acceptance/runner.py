@@ -146,7 +146,7 @@ def run_case(
             bus=link.bus,
             lockstep=True,
             inject=case.faults,
-            policy=can_policy(link.policy) if link.kind == "can" else link.policy,
+            policy=link.policy,
         )
         source = opened.source
     try:
@@ -192,17 +192,10 @@ def run_case(
 
 #: ``can``: an ECU on its own clock answers 0-10 ms after a set, as the contract allows; an
 #: answer after the tick's cutoff takes effect a tick later. Every window there starts (or
-#: ends, for ``within``) this much later, and the link counts a command stale a tick later
-#: (``can_policy``); the simulated-clock links are judged exactly.
+#: ends, for ``within``) this much later; the simulated-clock links are judged exactly. The
+#: link's ages are not shifted: counting staleness a tick later hid the unanswered sets the
+#: frame cases look for (the C ECU failed them).
 CAN_LATENCY_S = 0.01
-
-
-def can_policy(policy: LinkPolicy) -> LinkPolicy:
-    """The link policy the suite runs ``can`` with: the contract's ages (stale at 2 ticks,
-    h = 0 at 3) counted from the tick the ECU may answer in, one later than lock-step's."""
-    return dataclasses.replace(
-        policy, stale_ticks=policy.stale_ticks + 1, zero_after_ticks=policy.zero_after_ticks + 1
-    )
 
 
 def allow_latency(exp: Expectation, link_kind: str) -> Expectation:
