@@ -209,8 +209,8 @@ def test_lockstep_keeps_an_ecu_that_drops_answers_fed(bus_url: str) -> None:
 
 
 def test_a_50_ms_late_ecu_fails_lockstep_with_the_reason(bus_url: str) -> None:
-    """Lock-step hides lateness from the command ages (every answer arrives before the
-    next set); the answer latency does not: p99 ~50 ms against the 10 ms limit."""
+    """Each tick waits one period at most, so the answers come a few ticks late; the
+    verdict names the answer latency too: p99 ~50 ms against the 10 ms limit."""
     code, out, _ = lockstep_run(bus_url, "--answer-delay-ms", "50")
     assert code == 1 and out["verdict"] == "FAIL"
     line = str(out["verdict_line"])

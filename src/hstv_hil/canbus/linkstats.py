@@ -22,8 +22,8 @@ FALLBACKS = ("hold", "zero")
 #: and the sets stay on their 10 ms grid whatever the ECU does, as free-running. Waiting
 #: longer starved it: 20 ms for an unanswered set, then 5 ms, put 35 ms between good sets
 #: (its 30 ms timeout, reported as its fault); 10 ms from the set's sending still shifted the
-#: grid by the plant's step at each unanswered tick (C ECU, 1 in 19 runs of a case with two
-#: lost sets). With an ECU whose clock the simulator drives
+#: grid by the plant's step at each unanswered tick (the C ECU timed out once in a case with
+#: two lost sets, beside a CPU hog). With an ECU whose clock the simulator drives
 #: (in-process ``virtual-ecu`` / ``sil``) waiting cannot time it out: a busy host may then
 #: take up to SIMULATED_CLOCK_WAIT_S without changing the run.
 PLANT_MARGIN_S = 0.001

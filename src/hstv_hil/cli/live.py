@@ -89,7 +89,8 @@ def link_limits(args: argparse.Namespace) -> LinkLimits:
     from hstv_hil.canbus.limits import LinkLimits, limit_flag
     from hstv_hil.config import build
 
-    fields = {f.name: getattr(args, f"max_{f.name.removesuffix('_pct')}") for f in
+    # each field from its flag (--max-link-loss: args.max_link_loss)
+    fields = {f.name: getattr(args, limit_flag(f.name)[2:].replace("-", "_")) for f in
               dataclasses.fields(LinkLimits)}  # fmt: skip
     try:
         return build(LinkLimits, fields, "link limits")
@@ -114,7 +115,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
             f"scenario {scenario.name!r} scripts the pump (pump_h): run it with "
             "`hstv-hil simulate`, or give it a steering_deg channel"
         )
-    link_limits(args)  # bad limits fail now, not after the run
+    limits = link_limits(args)  # bad limits fail now, not after the run
     controller = load_controller_checked(args, vehicle)
     bus = bus_from_args(args)
     policy = link_policy(args)
@@ -165,7 +166,8 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
         stopped_by = _drive(session, quiet=args.json)
     finally:
         link.close()
-    report = RunReport(scenario.name, session, link, realtime, pacing, int(script.t_s.shape[0]))
+    ticks = int(script.t_s.shape[0])
+    report = RunReport(scenario.name, session, link, realtime, pacing, ticks, limits)
     return report.finish(args, stopped_by)
 
 
@@ -207,6 +209,7 @@ class RunReport:
     realtime: bool
     pacing: PacingConfig
     ticks_expected: int
+    limits: LinkLimits
 
     def finish(self, args: argparse.Namespace, stopped_by: str | None) -> int:
         events = self.session.drain_events()
@@ -214,7 +217,7 @@ class RunReport:
         can_link = self.link.can_link
         verdict = None
         if can_link is not None:
-            verdict = can_link.stats.verdict(link_limits(args), own_clock=self.link.ecu is None)
+            verdict = can_link.stats.verdict(self.limits, own_clock=self.link.ecu is None)
         elif errors:
             verdict = (False, f"FAIL: {errors[0].message}")
         if args.json:

@@ -119,55 +119,41 @@ def run_sweep(
 ) -> SweepRun:
     cases = spec.cases()
     with locked(out):
-        return _run(spec, out, cases, workers, scheduler, compare_serial, progress,
-                    allow_code_change)  # fmt: skip
+        open_output(out, spec, cases, allow_code_change)
+        done = done_indices(out)
+        pending = [(i, c) for i, c in enumerate(cases) if i not in done]
+        run = SweepRun(cases=len(cases), skipped=len(done))
+        writer = ResultWriter(out, spec)
+        progress = progress or Progress(len(pending))
+        t0 = time.perf_counter()
 
+        def keep(outcome: parallel.Outcome) -> None:
+            writer.add(cases[outcome.index], outcome)
+            if outcome.ok:
+                run.ok += 1
+            else:
+                run.failed += 1
+            progress.update(run)
 
-def _run(
-    spec: SweepSpec,
-    out: Path,
-    cases: list[dict[str, Any]],
-    workers: int,
-    scheduler: str | None,
-    compare_serial: int,
-    progress: Progress | None,
-    allow_code_change: bool,
-) -> SweepRun:
-    open_output(out, spec, cases, allow_code_change)
-    signal_back = _sigterm_as_interrupt()
-    done = done_indices(out)
-    pending = [(i, c) for i, c in enumerate(cases) if i not in done]
-    run = SweepRun(cases=len(cases), skipped=len(done))
-    writer = ResultWriter(out, spec)
-    progress = progress or Progress(len(pending))
-    t0 = time.perf_counter()
-
-    def keep(outcome: parallel.Outcome) -> None:
-        writer.add(cases[outcome.index], outcome)
-        if outcome.ok:
-            run.ok += 1
-        else:
-            run.failed += 1
-        progress.update(run)
-
-    try:
-        serial, rest = pending[:compare_serial], pending[compare_serial:]
-        for outcome in parallel.Executor().run(run_case, serial):
-            keep(outcome)
-        run.serial_runs, run.serial_wall_s = len(serial), time.perf_counter() - t0
-        t1 = time.perf_counter()
-        if rest:
-            with parallel.executor(workers, scheduler) as ex:
-                run.where, run.workers = ex.where, ex.workers
-                for outcome in ex.run(run_case, rest):
-                    keep(outcome)
-        run.parallel_runs, run.parallel_wall_s = len(rest), time.perf_counter() - t1
-    except KeyboardInterrupt as exc:
-        run.interrupted = True
-        run.stopped_by = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
-    finally:
-        signal_back()
-        writer.flush()
-        run.wall_s = time.perf_counter() - t0
-        progress.update(run, final=True)
-    return run
+        signal_back = _sigterm_as_interrupt()
+        try:
+            serial, rest = pending[:compare_serial], pending[compare_serial:]
+            for outcome in parallel.Executor().run(run_case, serial):
+                keep(outcome)
+            run.serial_runs, run.serial_wall_s = len(serial), time.perf_counter() - t0
+            t1 = time.perf_counter()
+            if rest:
+                with parallel.executor(workers, scheduler) as ex:
+                    run.where, run.workers = ex.where, ex.workers
+                    for outcome in ex.run(run_case, rest):
+                        keep(outcome)
+            run.parallel_runs, run.parallel_wall_s = len(rest), time.perf_counter() - t1
+        except KeyboardInterrupt as exc:
+            run.interrupted = True
+            run.stopped_by = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+        finally:
+            signal_back()
+            writer.flush()
+            run.wall_s = time.perf_counter() - t0
+            progress.update(run, final=True)
+        return run

@@ -216,41 +216,27 @@ def _pressure(row: dict[str, Any]) -> float:
     return max(float(row[f"{n}_rel_err"]) for n, _ in PRESSURES)
 
 
-#: The targets (issues 12, 24): name -> (the summary's figure shown, the row's test, the text).
-TARGETS: dict[str, tuple[str, Callable[[dict[str, Any]], bool], str]] = {
-    "worst_rel_err": (
-        "worst_rel_err",
-        lambda r: _motion(r) <= MOTION_TARGET,
-        f"<= {MOTION_TARGET:g}",
-    ),
+#: The targets (issues 12, 24): the summary's figure of that name -> (the row's test, the text).
+TARGETS: dict[str, tuple[Callable[[dict[str, Any]], bool], str]] = {
+    "worst_rel_err": (lambda r: _motion(r) <= MOTION_TARGET, f"<= {MOTION_TARGET:g}"),
     "worst_pressure_rel_err": (
-        "worst_pressure_rel_err",
         lambda r: _pressure(r) <= PRESSURE_TARGET,
         f"<= {PRESSURE_TARGET:g}",
     ),
-    "pressure_min_pa": ("pressure_min_pa", lambda r: r["pressure_min_pa"] >= 0.0, ">= 0"),
+    "pressure_min_pa": (lambda r: r["pressure_min_pa"] >= 0.0, ">= 0"),
     "pressure_over_relief_max_pa": (
-        "pressure_over_relief_max_pa",
         lambda r: r["pressure_over_relief_pa"] <= r["relief_override_pa"],
         "<= the vehicle's relief override",
     ),
-    "mirror_max_rel_diff": (
-        "mirror_max_rel_diff",
-        lambda r: r["mirror_rel_diff"] <= 1e-9,
-        "<= 1e-9",
-    ),
-    "convergence_monotone": (
-        "convergence_monotone",
-        lambda r: bool(r["convergence_monotone"]),
-        "true",
-    ),
-    "cap_hit_ticks": ("cap_hit_ticks", lambda r: r["cap_hit_ticks"] == 0, "0"),
+    "mirror_max_rel_diff": (lambda r: r["mirror_rel_diff"] <= 1e-9, "<= 1e-9"),
+    "convergence_monotone": (lambda r: bool(r["convergence_monotone"]), "true"),
+    "cap_hit_ticks": (lambda r: r["cap_hit_ticks"] == 0, "0"),
 }
 
 
 def row_targets(row: dict[str, Any]) -> dict[str, bool]:
     """Which targets one scenario's row meets."""
-    return {name: test(row) for name, (_, test, _) in TARGETS.items()}
+    return {name: test(row) for name, (test, _) in TARGETS.items()}
 
 
 def worst_row(rows: Sequence[dict[str, Any]]) -> int:
@@ -299,8 +285,8 @@ def targets(summary: dict[str, Any]) -> dict[str, tuple[object, bool, str]]:
     each case is judged against its own vehicle (its relief override)."""
     rows = summary["scenarios"]
     out: dict[str, tuple[object, bool, str]] = {}
-    for name, (key, _, text) in TARGETS.items():
-        value = summary[key]
+    for name, (_, text) in TARGETS.items():
+        value = summary[name]
         shown = f"{value:.3g}" if isinstance(value, float) else value
         out[name] = (shown, all(r["targets_met"][name] for r in rows), text)
     return out

@@ -9,8 +9,8 @@ bus answers on its own clock, so there the cases are paced on the wall clock at 
 ``hil --lockstep``): an ECU polling in its 10 ms task, with its timers and debounces on its
 own clock, then sees one set per period and answers within it (0-10 ms), as the contract
 has it, and every expectation's window allows it one tick of that latency
-(``CAN_LATENCY_S``). Faults are injected on the simulator's side, as ``--inject`` does. Each case's
-record (every telemetry channel) is judged against its expectations.
+(``CAN_LATENCY_S``). Faults are injected on the simulator's side, as ``--inject`` does.
+Each case's record (every telemetry channel) is judged against its expectations.
 """
 
 from __future__ import annotations
@@ -203,7 +203,7 @@ def allow_latency(exp: Expectation, link_kind: str) -> Expectation:
     if link_kind != "can":
         return exp
     if exp.kind == "within":  # true up to a tick later, and then held to the same end
-        hold = max(exp.hold_s - CAN_LATENCY_S, 0.0) if exp.hold_s else 0.0
+        hold = max(exp.hold_s - CAN_LATENCY_S, 0.0)
         return dataclasses.replace(exp, within_s=exp.within_s + CAN_LATENCY_S, hold_s=hold)
     # from the start too: the first row (one tick in) holds the answer to the first set,
     # which may come a tick late
