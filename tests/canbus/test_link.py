@@ -193,3 +193,42 @@ def test_a_bad_policy_is_refused() -> None:
         LinkPolicy(fallback="drop")
     with pytest.raises(ConfigError, match="zero_after_ticks = 1: must be >= stale_ticks"):
         LinkPolicy(stale_ticks=2, zero_after_ticks=1)
+
+
+def answer_by_hand(ecu_bus: can.BusABC, codec: Codec) -> None:
+    """Answer the set on the bus now, after the link's wait for it has run out."""
+    gyro = codec.frame_id("SIM_Gyro")
+    while (frame := ecu_bus.recv(1.0)) is not None:
+        if frame.arbitration_id == gyro:
+            echo = frame.data[6] >> 4
+            ecu_bus.send(codec.encode_command(Command(pump_h=0.1), echo, echo))
+            return
+
+
+@pytest.mark.parametrize("delay_ticks", [0, 1])
+def test_an_injected_delay_counts_from_the_set_an_answer_answers(delay_ticks: int) -> None:
+    """Lock-step, every answer comes after its tick's wait (the ECU's own latency: late, age
+    1). A one-tick delay fault holds an answer one tick from its set, not from when it came:
+    still age 1, not 2 (a compliant ECU near the end of its period is not made stale)."""
+    from hstv_hil.canbus.inject import parse_rule
+
+    channel = f"late-{next(_channels)}"
+    ecu_bus = can.Bus(interface="virtual", channel=channel)
+    rules = [parse_rule(f"delay:message=ECU_Command,ticks={delay_ticks}")] if delay_ticks else []
+    link = CanLink(
+        can.Bus(interface="virtual", channel=channel),
+        lockstep=True,
+        policy=LinkPolicy(answer_timeout_s=0.001),
+        inject=rules,
+    )
+    ages = []
+    try:
+        for i in range(20):
+            link.step(Measurements(), i * 0.01)
+            ages.append(link.link_state.age_ticks)
+            answer_by_hand(ecu_bus, link.codec)
+    finally:
+        link.bus.shutdown()
+        ecu_bus.shutdown()
+    assert ages[2:] == [1] * 18
+    assert link.stats.stale_ticks == 0 and link.stats.late_ticks == 19

@@ -129,7 +129,15 @@ def test_a_broken_controller_config_fails_the_cases_that_check_it(
 @pytest.mark.parametrize(
     ("change", "failing"),
     [
-        ("k_max_1_m = 0.12", {"law-curvature-request", "law-dead-zone", "law-k-max-at-full-lock"}),
+        (
+            "k_max_1_m = 0.12",
+            {
+                "law-curvature-request",
+                "law-dead-zone",
+                "law-k-max-at-full-lock",
+                "law-pump-makes-the-required-speed-difference",
+            },
+        ),
         ("dead_zone_deg = 3.0", {"law-curvature-request", "law-dead-zone"}),
     ],
 )
@@ -150,6 +158,8 @@ def test_a_wrong_law_fails_the_law_cases_with_expected_and_seen(
     if "k_max" in change:
         k_max = next(r for r in out["results"] if r["name"] == "law-k-max-at-full-lock")
         assert "(compared: k_req = 0.12; k_max = 0.1)" in k_max["message"]
+        pump = next(r for r in out["results"] if r["name"].startswith("law-pump"))
+        assert "dw_law_rad_s = 5.6" in pump["message"]  # Eq. 14 at the plant's speed
 
 
 def test_an_ecu_with_a_slower_sensor_timeout_fails_the_timeout_cases(

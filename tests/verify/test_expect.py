@@ -24,6 +24,8 @@ def signals(**overrides: np.ndarray) -> dict[str, np.ndarray]:
         "pressure_pr_pa": zeros + 2e6,
         "pressure_ret_pa": zeros + 1.5e6,
         "speed_m_s": zeros,
+        "drive_wheel_left_rad_s": zeros,
+        "drive_wheel_right_rad_s": zeros,
         "steering_angle_deg": zeros,
         "mode": zeros,
         "fault": zeros,

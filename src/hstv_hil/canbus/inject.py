@@ -3,7 +3,8 @@
 Each rule acts on one message (or a sensor) over a time window [start_s, end_s):
 
 - ``drop``: the frame is not sent (SIM_*) or not delivered (ECU_Command);
-- ``delay``: the frame is held back ``ticks`` ticks;
+- ``delay``: the frame is held back ``ticks`` ticks (an ECU_Command counted from the tick
+  of the set it answers: applied ``ticks`` old however late in its period it came);
 - ``corrupt``: ``what`` = ``checksum`` (byte 7 flipped), ``length`` (7 bytes), ``counter``
   (the alive counter repeated);
 - ``freeze``: the last frame before the window is sent again unchanged (payload and counter);
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 
 import can
 
-from hstv_hil.canbus.codec import COMMAND, SENSOR_MESSAGES, bus_load_pct, checksum
+from hstv_hil.canbus.codec import COMMAND, SENSOR_MESSAGES, TICK_S, bus_load_pct, checksum
 from hstv_hil.config import ConfigError, build, spec
 from hstv_hil.signals import Measurements, SensorOk
 
@@ -142,18 +143,27 @@ class Injector:
         return m
 
     def frames(
-        self, frames: list[can.Message], t: float, tick: int, outgoing: bool
+        self,
+        frames: list[can.Message],
+        tick: int,
+        outgoing: bool,
+        due: Sequence[int] | None = None,
     ) -> list[can.Message]:
-        """The frames to put on the bus this tick (outgoing) or to deliver (incoming)."""
+        """The frames to put on the bus this tick (outgoing) or to deliver (incoming).
+        ``due``: the tick each incoming frame belongs to, where that is not this one: an
+        answer counts from the set it answers (the tick it is on time for), so that an
+        ECU's own latency within its period neither moves it into a fault's window nor
+        adds to a delay."""
         out: list[can.Message] = []
-        for frame in frames:
-            out.extend(self._one(frame, t, tick, outgoing))
+        for i, frame in enumerate(frames):
+            own = tick if due is None else due[i]
+            out.extend(self._one(frame, own * TICK_S, own, outgoing))
         held = self._held[outgoing]
         out.extend(f for release, f in held if release <= tick)
         self._held[outgoing] = [(r, f) for r, f in held if r > tick]
         if outgoing:
             for r in self.rules:
-                if r.kind == "garbage" and r.active(t):
+                if r.kind == "garbage" and r.active(tick * TICK_S):
                     out.extend(self._garbage(r.count))
         return out
 

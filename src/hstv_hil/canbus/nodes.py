@@ -89,7 +89,10 @@ class CanLink:
         self._answered = True  # the last tick's own set was answered (lock-step waits long)
         self._on_bus = -1  # the tick of the newest answer seen on the bus, as it came
         self._bus_rx = RxCounters()  # the bus as it came, before any injected fault
-        self._heard = True  # the last tick's answer reached the bus (the ECU is there)
+        self._heard = True  # the last set's answer reached the bus (the ECU is there)
+        # The last set went out as encoded: an injected fault that broke it leaves _heard as
+        # it was (the ECU's silence after it says nothing of the ECU).
+        self._set_intact = False
         self._sent_at = [0.0] * 16  # when each of the last 16 sets went out (by counter)
         self._timed = -1  # the newest set whose answer latency is recorded
         self._echo_run = 0  # free-running: answers in a row that echoed the same counter
@@ -112,13 +115,19 @@ class CanLink:
         if self.ecu_clock is not None:
             self.ecu_clock()  # before the set: a timeout's safe command is seen this tick
         arrived = self._take(self._poll(0.0))  # what came since the last tick
+        if self._set_intact:
+            # The ECU is there when the last set's answer reached the bus by now, whether or
+            # not within that tick's wait: an answer a little past the cutoff (late, counted
+            # so) must not shorten the next wait and make every answer after it late.
+            self._heard = self._on_bus >= tick - 1
         m = self.injector.sensors(m, t)
         frames = self.codec.encode_measurements(m, tick & 0xF)
-        sent = list(self.injector.frames(frames, t, tick, outgoing=True))
+        sent = list(self.injector.frames(frames, tick, outgoing=True))
         for frame in sent:
             self._send(frame)
         self._sent_at[tick & 0xF] = time.monotonic()
         self._sent_tick = tick
+        self._set_intact = _unchanged(sent, frames)
         if self.lockstep:
             # While the ECU is silent, wait half a tick only: a silent ECU must not stall
             # simulated time, and the answer of an ECU that is back is seen at once. An
@@ -126,11 +135,9 @@ class CanLink:
             # drops or holds it: the wait is for the ECU, not for the fault. Likewise a set
             # an injected fault broke says nothing of the ECU: its silence leaves the next
             # whole set's wait as it was (a busy host's ECU thread took over the half tick).
-            wait = self.answer_wait_s if self._heard else 0.5 * TICK_S
+            wait = self.answer_wait_s if self._heard else min(self.answer_wait_s, 0.5 * TICK_S)
             arrived += self._wait_answer(tick, started + wait)
             self._answered = self._newest is not None and self._newest[1] == tick
-            if _unchanged(sent, frames):
-                self._heard = self._on_bus == tick
             self.stats.unanswered_ticks += not self._answered
             self._check_pairing(arrived)
         self._tick += 1
@@ -276,18 +283,21 @@ class CanLink:
         return self.codec.command(values), int(values["SensorCounter"])
 
     def _poll(self, timeout: float) -> list[tuple[Command, int]]:
-        frames = []
+        frames, due = [], []
         while (frame := self.bus.recv(timeout)) is not None:
             frames.append(frame)
+            due.append(self._tick)
             if self.log is not None:
                 self.log.on_message_received(frame)
             heard = self.codec.check(frame, self._bus_rx)
             if heard is not None and heard[0] == COMMAND and self._sent_tick >= 0:
                 self._on_bus = self._set_tick(int(heard[1]["SensorCounter"]))
                 self._time_answer(self._on_bus)
+                if not self._by_arrival:
+                    due[-1] = self._on_bus + self.best_age
             timeout = 0.0
         out = []
-        for frame in self.injector.frames(frames, self._tick * TICK_S, self._tick, outgoing=False):
+        for frame in self.injector.frames(frames, self._tick, outgoing=False, due=due):
             accepted = self._accept(frame)
             if accepted is not None:
                 out.append(accepted)

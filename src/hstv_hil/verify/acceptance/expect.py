@@ -37,6 +37,7 @@ EPS_S = 1e-6  # window bounds on the 10 ms grid: float times compared with this 
 ALIASES: dict[str, Callable[[Mapping[str, Array]], Array]] = {
     "t": lambda c: c["t_s"],
     "h": lambda c: c["pump_h_cmd"],
+    "dw_rad_s": lambda c: c["drive_wheel_right_rad_s"] - c["drive_wheel_left_rad_s"],
     "k_req": lambda c: c["curvature_req_1_m"],
     "k_actual": lambda c: c["curvature_actual_1_m"],
     "k_theoretical": lambda c: c["curvature_theoretical_1_m"],

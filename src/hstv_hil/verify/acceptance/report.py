@@ -86,7 +86,7 @@ class SuiteRun:
             tag = {"fail": "failure", "error": "error", "skip": "skipped"}.get(r.verdict)
             if tag is not None:
                 node = ET.SubElement(case, tag, message=r.message)
-                node.text = "\n".join(r.failures) or r.message
+                node.text = "\n".join([*r.failures, r.link_line()]).strip() or r.message
         path.parent.mkdir(parents=True, exist_ok=True)
         ET.ElementTree(suites).write(path, encoding="utf-8", xml_declaration=True)
 
@@ -96,4 +96,6 @@ def result_line(r: CaseResult) -> str:
     if r.verdict == "pass":
         return f"{head} ({r.simulated_s:.1f} s simulated, {r.wall_s:.1f} s)"
     lines = [f"{head}: {r.message}"] + [f"        {m}" for m in r.failures[1:]]
+    if r.verdict == "fail" and r.link:
+        lines.append(f"        {r.link_line()}")
     return "\n".join(lines)

@@ -28,9 +28,9 @@ from hstv_hil.canbus.linkstats import LinkPolicy
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
-from hstv_hil.control.laws import SteeringLaw
+from hstv_hil.control.laws import SteeringLaw, speed_difference_required
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.realtime.links import open_link
+from hstv_hil.realtime.links import Link, open_link
 from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import CHANNELS
 from hstv_hil.signals import Command, CommandSource, Measurements
@@ -52,8 +52,38 @@ CONSTANTS: dict[str, Callable[[VehicleParams, Calibration, SteeringLaw], float]]
 _CHANNEL_NAMES = {c.name for c in CHANNELS}
 
 
+#: Signals of what the specified law asks for, tick by tick, from the plant's own signals
+#: (never the ECU's reports): the pump command is judged by what it makes the tracks do.
+LAW_SIGNALS = ("dw_law_rad_s",)
+
+
 def known_name(name: str) -> bool:
-    return name in ALIASES or name in LABELS or name in _CHANNEL_NAMES or name in CONSTANTS
+    return (
+        name in ALIASES
+        or name in LABELS
+        or name in _CHANNEL_NAMES
+        or name in CONSTANTS
+        or name in LAW_SIGNALS
+    )
+
+
+def law_signals(
+    columns: Mapping[str, Array], cal: Calibration, law: SteeringLaw
+) -> dict[str, Array]:
+    """``dw_law_rad_s``: Eq. 14's drive-wheel speed difference for the curvature Eq. 12 asks
+    at the wheel's angle (the calibration's slip map applied, no gyro correction), at the
+    plant's drive-wheel speeds: what the pump must make the tracks do in a steady turn."""
+    left, right = columns["drive_wheel_left_rad_s"], columns["drive_wheel_right_rad_s"]
+    dw = np.empty_like(left)
+    for i, (alpha, wl, wr, g) in enumerate(
+        zip(columns["steering_angle_deg"], left, right, columns["gear"], strict=True)
+    ):
+        speed = 0.5 * (wl + wr) * cal.drive_wheel_radius_m
+        k_req = law.required_curvature(float(alpha), abs(speed))
+        gear = "R" if g < 0 else "N" if g == 0 else str(int(g))
+        k_cmd = k_req * cal.slip_factor(gear, speed, k_req)
+        dw[i] = speed_difference_required(k_cmd, float(wl), float(wr), cal)
+    return {"dw_law_rad_s": dw}
 
 
 def constants(vehicle: VehicleParams, cal: Calibration, law: SteeringLaw) -> dict[str, float]:
@@ -69,6 +99,19 @@ class CaseResult:
     simulated_s: float = 0.0
     wall_s: float = 0.0
     record: dict[str, Array] | None = None  # every channel, when asked for (``keep``)
+    link: dict[str, float | int | None] = field(default_factory=dict)  # the link's figures
+
+    def link_line(self) -> str:
+        """The ECU's timing in the case, so a failure can be told from a late ECU."""
+        if not self.link:
+            return ""
+        lk = self.link
+        return (
+            f"link: answer latency p50 {lk['answer_latency_ms_p50']} / p99 "
+            f"{lk['answer_latency_ms_p99']} / max {lk['answer_latency_ms_max']} ms, late "
+            f"{lk['late_ticks']}, stale {lk['stale_ticks']}, unanswered {lk['unanswered_ticks']} "
+            f"of {lk['ticks']} ticks"
+        )
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -78,6 +121,7 @@ class CaseResult:
             "failures": self.failures,
             "simulated_s": round(self.simulated_s, 2),
             "wall_s": round(self.wall_s, 3),
+            **({"link": self.link} if self.link else {}),
         }
 
 
@@ -163,6 +207,7 @@ def run_case(
         session.stop()
     finally:
         opened.close()
+    link_figures = link_figures_of(opened)
     errors = [e.message for e in session.drain_events() if e.kind == "error"]
     batch = session.read_since(0)
     wall = time.perf_counter() - t0
@@ -172,7 +217,9 @@ def run_case(
             case.name, "error", why if len(batch.rows) else "no ticks ran", wall_s=wall
         )
     columns = {c.name: batch.rows[:, i] for i, c in enumerate(CHANNELS)}
-    values = signal_values(columns, constants(vehicle, cal, law or config.law))
+    spec_law = law or config.law
+    values = signal_values(columns, constants(vehicle, cal, spec_law))
+    values.update(law_signals(columns, cal, spec_law))
     t = columns["t_s"]
     failures = [
         f"expect[{i}] {msg}"
@@ -187,7 +234,28 @@ def run_case(
         simulated_s=float(t[-1]),
         wall_s=wall,
         record=columns if keep else None,
+        link=link_figures,
     )
+
+
+def link_figures_of(opened: Link) -> dict[str, float | int | None]:
+    """The simulator side's timing figures of a CAN link (none in-process)."""
+    if opened.can_link is None:
+        return {}
+    summary = opened.can_link.stats.summary(opened.bitrate)
+    return {k: summary[k] for k in LINK_KEYS}
+
+
+LINK_KEYS = (
+    "ticks",
+    "answer_latency_ms_p50",
+    "answer_latency_ms_p99",
+    "answer_latency_ms_max",
+    "late_ticks",
+    "stale_ticks",
+    "unanswered_ticks",
+    "max_command_age_ticks",
+)
 
 
 #: ``can``: an ECU on its own clock answers 0-10 ms after a set, as the contract allows; an
