@@ -251,8 +251,15 @@ def test_gui_without_a_display_runs_headless(
         monkeypatch.delenv(var, raising=False)
     monkeypatch.chdir(tmp_path)
     assert main(["gui"]) == 0
-    assert "no display here: running headless" in capsys.readouterr().err
-    assert (tmp_path / "run.csv").stat().st_size > 100_000 and (tmp_path / "run.png").exists()
+    err = capsys.readouterr().err
+    assert "no window here: no display (DISPLAY unset)" in err and "next:\n  hstv-hil doctor" in err
+    (first,) = tmp_path.glob("hstv-run-*")
+    assert (first / "run.csv").stat().st_size > 100_000 and (first / "run.png").exists()
+    assert "controller     modes:" in (first / "summary.txt").read_text()
+    assert main(["gui"]) == 0  # a second run: a folder of its own, the first one untouched
+    assert len(list(tmp_path.glob("hstv-run-*"))) == 2
+    assert main(["gui", "--out", str(first)]) == 2
+    assert "not empty (the headless run never overwrites)" in capsys.readouterr().err
 
 
 def test_gui_campaign_without_a_display_says_how_to_race_headless(

@@ -244,3 +244,22 @@ def test_hil_needs_an_interface_another_process_can_join(
     assert "hil needs the bus the ECU is on" in capsys.readouterr().err
     assert main(["hil", "step-steer-wheel", "--interface", "virtual"]) == 2
     assert "no other process can join it" in capsys.readouterr().err
+
+
+def test_probe_reports_an_answering_ecu_and_names_a_silent_bus(bus_url: str) -> None:
+    """`hil --probe` before a full run: with the ECU on the bus, its answers timed and the
+    verdict PASS; without one, exit 1 and what to check. The verdict needs the answers in
+    time, which a loaded machine may miss: the test asserts the report, the exit code only
+    where the answers were in."""
+    silent = subprocess.run(hil(bus_url, "--probe"), capture_output=True, text=True, timeout=60)
+    assert silent.returncode == 1 and "no ECU answered in 2 s" in silent.stdout
+    assert "bitrate (500000 bit/s on both ends)" in silent.stdout
+    ecu = start_ecu(bus_url, "--sil")
+    try:
+        done = subprocess.run(hil(bus_url, "--probe"), capture_output=True, text=True, timeout=60)
+    finally:
+        stop(ecu)
+    head, timing, verdict = done.stdout.strip().splitlines()
+    assert head.startswith("ECU answered after") and "answers to 100 sets in 1 s" in head
+    assert "the ECU says mode straight, fault none" in timing
+    assert done.returncode == (0 if verdict.startswith("PASS") else 1), done.stdout

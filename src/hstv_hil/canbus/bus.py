@@ -12,23 +12,10 @@ from dataclasses import dataclass
 
 import can
 
+from hstv_hil.canbus.backends import BACKENDS
 from hstv_hil.config import ConfigError, build, read_toml, resolve, spec
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
-# What to install or check per interface, for the error line.
-_HINTS = {
-    "socketcan": "a SocketCAN interface (`ip link set can0 up type can bitrate 500000`)",
-    "pcan": "PEAK's PCAN-Basic driver (libpcanbasic)",
-    "kvaser": "Kvaser CANlib (kvaser drivers + canlib)",
-    "vector": "Vector XL Driver Library and a configured application channel",
-    "ixxat": "the IXXAT VCI driver",
-    "gs_usb": "pyusb and libusb (pip install gs_usb)",
-    "slcan": "pyserial and the adapter's serial port (e.g. /dev/ttyACM0)",
-    "remote": "a python-can-remote server at that address: `hstv-hil bus serve` (loopback; "
-    "docs/bench.md, no authentication)",
-    "virtual": "nothing (python-can's in-process virtual bus)",
-    "socketcand": "a socketcand daemon; channel as CHANNEL@HOST:PORT (default localhost:29536)",
-}
 SOCKETCAND_PORT = 29536
 
 
@@ -93,7 +80,7 @@ def _check_reachable(config: BusConfig, host: str, port: int) -> None:
     except OSError as exc:
         raise ConfigError(
             f"CAN interface 'socketcand', channel {config.channel!r}: nothing answers on "
-            f"{host}:{port} ({exc.strerror or exc}); needs {_HINTS['socketcand']}"
+            f"{host}:{port} ({exc.strerror or exc}); needs {BACKENDS['socketcand'].needs}"
         ) from None
 
 
@@ -119,8 +106,10 @@ def open_bus(config: BusConfig) -> can.BusABC:
             # (python-can's kvaser raises NameError without canlib, others TypeError or OSError)
             problem = f"{type(exc).__name__}: {exc}"
         gc.collect()  # the half-built bus's __del__ complains: here, quietly
-    hint = _HINTS.get(config.interface, "the adapter's python-can backend and driver")
+    backend = BACKENDS.get(config.interface)
+    hint = backend.needs if backend else "the adapter's python-can backend and driver"
+    where = f" ({backend.get})" if backend and backend.get else ""
     raise ConfigError(
         f"CAN interface {config.interface!r}, channel {config.channel!r}: cannot open "
-        f"({problem}); needs {hint}"
+        f"({problem}); needs {hint}{where}; `hstv-hil doctor` lists every backend"
     )

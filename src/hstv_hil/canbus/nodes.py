@@ -105,6 +105,11 @@ class CanLink:
         self._since_fresh = 0
         self.link_state = LinkState(ok=False, age_ticks=math.nan, origin=CommandOrigin.FALLBACK)
 
+    @property
+    def received(self) -> Command:
+        """The last valid command to arrive, whatever set it answered (its mode and fault)."""
+        return self._received
+
     def _event(self, kind: str, message: str) -> None:
         if self.on_event is not None:
             self.on_event(kind, message)

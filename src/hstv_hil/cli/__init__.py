@@ -32,6 +32,10 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "export": firmware.cmd_export,
             "footprint": firmware.cmd_footprint,
         }[args.firmware_command]
+    if args.command == "doctor":
+        from hstv_hil.cli.doctor import cmd_doctor
+
+        return cmd_doctor
     if args.command == "test":
         from hstv_hil.cli.acceptance import cmd_test
 

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import math
-import os
 import signal
 import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,8 +50,28 @@ def bus_from_args(args: argparse.Namespace) -> BusConfig:
 def cmd_run(args: argparse.Namespace) -> int:
     if args.command == "hil":
         _check_hil_bus(args)
+        if args.probe:
+            return _probe(args)
+        if args.scenario is None:
+            raise ConfigError("hil: which scenario? (or --probe to check the ECU answers)")
         return _run_session(args, "can", realtime=True, lockstep=args.lockstep)
     return _run_session(args, args.controller, realtime=args.realtime, lockstep=not args.realtime)
+
+
+def _probe(args: argparse.Namespace) -> int:
+    from hstv_hil.cli.probe import idle_rad_s, probe
+
+    if args.scenario is not None:
+        raise ConfigError(f"hil --probe drives nothing: leave out {args.scenario!r}")
+    vehicle = load_vehicle(args.vehicle)
+    ok, lines = probe(
+        bus_from_args(args),
+        link_policy(args),
+        link_limits(args),
+        idle_rad_s(vehicle.engine.idle_rpm),
+    )
+    print("\n".join(lines))
+    return 0 if ok else 1
 
 
 def _check_hil_bus(args: argparse.Namespace) -> None:
@@ -565,11 +587,67 @@ def _replay_bus_log(args: argparse.Namespace) -> int:
     return 0
 
 
-def _no_display() -> bool:
-    """No screen to open a window on (and no Qt platform chosen by the user)."""
-    if os.environ.get("QT_QPA_PLATFORM") or sys.platform in ("win32", "darwin"):
-        return False
-    return not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+def _window_refused() -> str | None:
+    """Why no window can open here (Qt asked without starting it), or None. A platform the
+    user chose (QT_QPA_PLATFORM=offscreen, say) is theirs to run."""
+    from hstv_hil.gui.platform import qt_platform
+
+    qt = qt_platform()
+    if qt.can_open_window or qt.platform in ("offscreen", "minimal"):
+        return None
+    return f"{qt.detail}{f' ({qt.fix})' if qt.fix else ''}"
+
+
+def _headless_folder(out: Path | None) -> Path:
+    """A new folder for the headless run: never one that holds an earlier run."""
+    if out is not None:
+        if out.exists() and any(out.iterdir()):
+            raise ConfigError(f"--out {out}: not empty (the headless run never overwrites)")
+        out.mkdir(parents=True, exist_ok=True)
+        return out
+    stem = Path(f"hstv-run-{time.strftime('%Y%m%d-%H%M%S')}")
+    folder, n = stem, 1
+    while folder.exists():
+        n += 1
+        folder = Path(f"{stem}-{n}")
+    folder.mkdir()
+    return folder
+
+
+NEXT_STEPS = """next:
+  hstv-hil doctor                                  what this machine has, and what to install
+  hstv-hil simulate step-steer-wheel --controller in-process --plot step.png
+  hstv-hil race run --course slalom --laws linear,hard-link --laps 2   automatic driver
+  hstv-hil test ecu-acceptance --controller sil     the ECU acceptance suite on the C core
+  hstv-hil gui --screenshot shot.png --drive s-manoeuvre-steering   the window, drawn offscreen"""
+
+
+def _run_headless(args: argparse.Namespace, why: str) -> int:
+    folder = _headless_folder(args.out)
+    print(
+        f"hstv-hil: no window here: {why}.\nRunning headless instead: the steered "
+        f"S-manoeuvre into {folder}/ (run.csv, run.png, summary.txt)",
+        file=sys.stderr,
+    )
+    headless = build_parser().parse_args(
+        [
+            "simulate",
+            "s-manoeuvre-steering",
+            "--controller",
+            "in-process",
+            "--out",
+            str(folder / "run.csv"),
+            "--plot",
+            str(folder / "run.png"),
+        ]
+    )
+    summary = io.StringIO()
+    with contextlib.redirect_stdout(summary):
+        code = cmd_simulate(headless)
+    (folder / "summary.txt").write_text(summary.getvalue())
+    print(summary.getvalue(), end="")
+    print(NEXT_STEPS, file=sys.stderr)
+    return code
 
 
 def cmd_gui(args: argparse.Namespace) -> int:
@@ -580,30 +658,14 @@ def cmd_gui(args: argparse.Namespace) -> int:
             f"driver drives it headless (race run --campaign F); to watch the automatic driver: "
             "gui --course C --drive auto"
         )
-    if args.campaign is not None and not args.screenshot and _no_display():
+    why = None if args.screenshot or args.bench else _window_refused()
+    if args.campaign is not None and why is not None:
         raise ConfigError(
-            "no display here: people drive a campaign in the window; headless, the automatic "
-            f"driver drives it: hstv-hil race run --campaign {args.campaign}"
+            f"no window here ({why}): people drive a campaign in the window; headless, the "
+            f"automatic driver drives it: hstv-hil race run --campaign {args.campaign}"
         )
-    if not (args.screenshot or args.bench) and _no_display():
-        print(
-            "hstv-hil: no display here: running headless instead (the steered S-manoeuvre, "
-            "summary, run.csv, run.png); `hstv-hil gui --screenshot F --drive S` draws offscreen",
-            file=sys.stderr,
-        )
-        headless = build_parser().parse_args(
-            [
-                "simulate",
-                "s-manoeuvre-steering",
-                "--controller",
-                "in-process",
-                "--out",
-                "run.csv",
-                "--plot",
-                "run.png",
-            ]
-        )
-        return cmd_simulate(headless)
+    if why is not None:
+        return _run_headless(args, why)
     if args.screenshot and not args.drive:
         raise ConfigError("--screenshot needs --drive SCENARIO (what to drive before the shot)")
     try:

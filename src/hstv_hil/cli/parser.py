@@ -153,7 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
     hil = sub.add_parser(
         "hil", help="run a scenario against the ECU on a CAN bus (real-time, free-running)"
     )
-    hil.add_argument("scenario")
+    hil.add_argument("scenario", nargs="?", help="what to drive (not with --probe)")
+    hil.add_argument(
+        "--probe",
+        action="store_true",
+        help="only check that the ECU answers: neutral sets until its first answer (2 s at "
+        "most), then 1 s of them timed; latency, echo, mode and fault, the link's verdict",
+    )
     hil.add_argument("--vehicle", default="hstv-18t")
     hil.add_argument(
         "--lockstep",
@@ -320,8 +326,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     gui.add_argument("--json", action="store_true", help="--bench: print one JSON object")
+    gui.add_argument(
+        "--out",
+        type=Path,
+        help="where the headless run writes when no window can open (a new folder; default "
+        "./hstv-run-<date>-<time>/)",
+    )
 
     race_parser(sub)
+
+    doctor = sub.add_parser(
+        "doctor",
+        help="what this machine has for each use (packages, kernel cache, window, joystick, "
+        "CAN adapters, C compiler, sweeps), one line each with the fix; exit 1 when something "
+        "every command needs is missing",
+    )
+    doctor.add_argument("--json", action="store_true", help="one JSON object")
 
     tst = sub.add_parser(
         "test",

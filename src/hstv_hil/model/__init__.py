@@ -17,7 +17,8 @@ import numba
 _JITTED_SOURCES = ("_kernels.py", "_integrator.py", "state.py", "params.py")
 
 
-def _cache_dir() -> str:
+def kernel_cache_dir() -> str:
+    """Where numba keeps the compiled kernels of these sources (``hstv-hil doctor``)."""
     here = Path(__file__).resolve().parent
     digest = hashlib.sha256(b"".join((here / f).read_bytes() for f in _JITTED_SOURCES))
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
@@ -26,4 +27,4 @@ def _cache_dir() -> str:
     return os.path.join(base, f"kernels-{digest.hexdigest()[:16]}")
 
 
-numba.config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]  # read at each @njit
+numba.config.CACHE_DIR = kernel_cache_dir()  # type: ignore[attr-defined]  # read at each @njit
