@@ -126,7 +126,10 @@ def test_a_bad_spec_is_refused_before_anything_runs(
 
 
 def test_an_unknown_top_level_key_names_what_is_allowed() -> None:
-    with pytest.raises(ConfigError, match="allowed: description, case, design, vary, metrics"):
+    with pytest.raises(
+        ConfigError,
+        match="allowed: description, case, design, vary, cross, derive, constraint, metrics",
+    ):
         parse_spec({"case": {"kind": "lap"}, "cases": 3}, "", "x")
 
 

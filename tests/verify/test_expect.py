@@ -17,6 +17,8 @@ def signals(**overrides: np.ndarray) -> dict[str, np.ndarray]:
     zeros = np.zeros_like(T)
     cols = {
         "t_s": T,
+        "tick": np.arange(1, len(T) + 1, dtype=float),
+        "command_age_ticks": zeros,
         "pump_h_cmd": zeros,
         "curvature_req_1_m": zeros,
         "curvature_actual_1_m": zeros,
@@ -143,3 +145,17 @@ def test_on_can_every_window_allows_one_tick_of_ecu_latency() -> None:
     assert on_can.within_s == 0.02 + CAN_LATENCY_S and on_can.hold_s == 0.5 - CAN_LATENCY_S
     assert allow_latency(always, "can").from_s == 1.01 + CAN_LATENCY_S
     assert allow_latency(whole, "can").from_s == 2 * CAN_LATENCY_S  # the first row's may be late
+
+
+def test_the_h_rate_counts_the_ecus_own_steps() -> None:
+    """A late answer held for a tick (age 1), then the next on time: the applied h moves two
+    of the ECU's rate-limited steps in one tick, which is the ECU's rate, not twice it."""
+    h = np.arange(len(T)) * 0.003  # the ECU at a 0.3 /s rate limit, a step each tick
+    age = np.zeros_like(T)
+    held = h.copy()
+    held[100], age[100] = h[99], 1.0  # the answer to set 100 late: set 99's command applied
+    values = signals(pump_h_cmd=held, command_age_ticks=age)
+    check = "abs(h_rate_per_s) <= 0.3 + 1e-6"
+    assert verdict(check, values, kind="always") is None
+    values = signals(pump_h_cmd=held)  # the same h with no age to explain the hold: too fast
+    assert "h_rate_per_s = 0.6" in str(verdict(check, values, kind="always"))

@@ -44,16 +44,14 @@ def test_a_draw_is_a_function_of_its_seed(tmp_path: Path) -> None:
 
 
 @given(seed=st.integers(0, 2**31 - 1))
-@settings(
-    max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
-)
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_random_drives_on_random_vehicles_meet_the_plant_targets(seed: int) -> None:
     """The fast CI profile of ``verify stage1 --random``: 3 drives of 6 s on vehicles nobody
-    here chose (hypothesis draws the seeds), the plant against Radau with the real-time
-    settings. Derandomized, so every run draws the same three: while some generated drives
-    still miss a target (docs/model.md, issue 24's note), fresh draws would make CI fail by
-    chance rather than by regression; ``verify stage1 --random N`` is where new draws are
-    explored. The ladder has two rungs to keep it short."""
+    here chose, fresh seeds on every run (hypothesis draws them), the plant against Radau
+    with the real-time settings: a regression on an input nobody tried fails CI. Fresh draws
+    can do so because all 200 of ``verify stage1 --random 200 --random-vehicles 20`` met
+    these targets (docs/model.md; its one miss is the tolerance ladder, not checked here).
+    The ladder has two rungs to keep it short."""
     row = run_case(RandomCase(seed, seed, None, "paper", 6.0), ladder=(1e-2, 1e-3)).row()
     assert row["cap_hit_ticks"] == 0, row
     assert max(row["vx_rel_err"], row["vy_rel_err"], row["wz_rel_err"]) <= 0.01, row

@@ -157,8 +157,8 @@ def make_server(
             "network. Give --insecure-listen to do it anyway, or use an SSH tunnel to a "
             "loopback server (docs/bench.md, 'Security')"
         )
-    if not 0 < port < 65536:
-        raise ConfigError(f"--port {port}: must be 1 .. 65535")
+    if not 0 <= port < 65536:
+        raise ConfigError(f"--port {port}: must be 1 .. 65535 (or 0: any free port)")
     if len(token) < 16 or not all(c.isalnum() or c in "-_" for c in token):
         raise ConfigError("--token: at least 16 characters of letters, digits, - and _")
     open_bus(bus).shutdown()

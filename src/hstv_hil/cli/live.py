@@ -595,7 +595,7 @@ def _window_refused() -> str | None:
     qt = qt_platform()
     if qt.can_open_window or qt.platform in ("offscreen", "minimal"):
         return None
-    return f"{qt.detail}{f' ({qt.fix})' if qt.fix else ''}"
+    return f"{qt.detail}; {qt.fix}" if qt.fix else qt.detail
 
 
 def _headless_folder(out: Path | None) -> Path:
@@ -661,8 +661,9 @@ def cmd_gui(args: argparse.Namespace) -> int:
     why = None if args.screenshot or args.bench else _window_refused()
     if args.campaign is not None and why is not None:
         raise ConfigError(
-            f"no window here ({why}): people drive a campaign in the window; headless, the "
-            f"automatic driver drives it: hstv-hil race run --campaign {args.campaign}"
+            f"people drive a campaign in the window, and no window can open here: {why}. "
+            f"Headless, the automatic driver drives it: hstv-hil race run --campaign "
+            f"{args.campaign}"
         )
     if why is not None:
         return _run_headless(args, why)

@@ -252,7 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ORIGIN",
         help="a browser origin allowed to connect (none by default; tools send no Origin)",
     )
-    serve.add_argument("--port", type=int, default=54701, help="TCP port (54701)")
+    serve.add_argument(
+        "--port", type=int, default=54701, help="TCP port (54701; 0: any free one, as printed)"
+    )
     serve.add_argument("--cert", type=Path, help="TLS: the server certificate (PEM)")
     serve.add_argument("--key", type=Path, help="TLS: its private key (PEM), if not in --cert")
     serve.add_argument("--seconds", type=seconds, help="stop after this long (default: Ctrl-C)")
@@ -469,10 +471,14 @@ def sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-
         help="many closed-loop runs on dask (a spec's design); `sweep report DIR` to look",
         description="hstv-hil sweep SPEC [--workers N | --scheduler tcp://HOST:PORT] [--out DIR]"
         " [--json] [--compare-serial K] [--case I];  hstv-hil sweep report DIR [--out F.html]"
-        " [--metric M ...] [--x INPUT] [--y INPUT]. docs/sweeps.md",
+        " [--metric M ...] [--x INPUT] [--y INPUT];  hstv-hil sweep case DIR I [--plot F.png]"
+        " [--csv F.csv]. docs/sweeps.md",
     )
-    sw.add_argument("spec", help="a spec name (configs/sweeps) or .toml path; or: report")
-    sw.add_argument("dir", nargs="?", type=Path, help="report: the sweep's output directory")
+    sw.add_argument("spec", help="a spec name (configs/sweeps) or .toml path; or: report, case")
+    sw.add_argument("dir", nargs="?", type=Path, help="report, case: the sweep's output directory")
+    sw.add_argument("index", nargs="?", type=int, help="case: the case's index (its row's index)")
+    sw.add_argument("--plot", type=Path, help="case: draw its run (scenario cases) as PNG")
+    sw.add_argument("--csv", type=Path, help="case: its run's time series as CSV (scenario cases)")
     workers_option(sw, default=os.cpu_count() or 1)
     sw.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
     sw.add_argument(

@@ -17,6 +17,10 @@ if TYPE_CHECKING:
 def cmd_sweep(args: argparse.Namespace) -> int:
     if args.spec == "report":
         return _report(args)
+    if args.spec == "case":
+        from hstv_hil.cli.sweep_case import cmd_sweep_case
+
+        return cmd_sweep_case(args)
     from hstv_hil.sweep.spec import load_spec
 
     spec = load_spec(args.spec)
@@ -27,7 +31,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = args.out or Path("sweeps") / spec.name
     if args.compare_serial < 0:
         raise ConfigError(f"--compare-serial {args.compare_serial}: must be >= 0")
-    print(f"sweep {spec.name}: {spec.n_cases} cases ({spec.design}) -> {out}", file=sys.stderr)
+    cases, _, dropped = spec.layout
+    print(
+        f"sweep {spec.name}: {len(cases)} cases ({spec.n_cases} {spec.design} points"
+        + (f" x {(len(cases) + dropped) // spec.n_cases} crossed" if spec.crossed else "")
+        + (f"; {dropped} dropped by the constraints" if dropped else "")
+        + f") -> {out}",
+        file=sys.stderr,
+    )
     if not 0.0 <= args.allow_failures <= 1.0:
         raise ConfigError(f"--allow-failures {args.allow_failures:g}: a fraction, 0 .. 1")
     run = run_sweep(

@@ -20,6 +20,13 @@ from hstv_hil.config import ConfigError, spec
 from hstv_hil.control.calibration import Calibration
 
 LAW_NAMES = ("linear", "progressive", "speed-limited", "hard-link")
+#: Parameters only one law reads (the others ignore them): a sweep refuses to vary one for
+#: a law that would ignore it (identical cases under different inputs).
+LAW_ONLY = {
+    "centre_to_lock_ratio": "progressive",
+    "lateral_accel_max_m_s2": "speed-limited",
+    "hard_link_h_at_lock": "hard-link",
+}
 
 
 @dataclass(frozen=True)

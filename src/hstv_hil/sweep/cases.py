@@ -33,10 +33,11 @@ from typing import Any
 
 import numpy as np
 
-from hstv_hil.closedloop import calibration_for, run_scenario
+from hstv_hil.closedloop import ClosedLoopRun, calibration_for, run_scenario
 from hstv_hil.config import ConfigError, build, read_toml, resolve
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.control.laws import LAW_ONLY
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.state import A, S
 from hstv_hil.race.driver import load_driver
@@ -163,6 +164,47 @@ def _scenario_of(case: dict[str, Any]) -> Scenario:
     return scenario
 
 
+def field_value(case: dict[str, Any], name: str, where: str) -> Any:
+    """A field of the case as a case reads it: set in the case, else its kind's default, else
+    (a ``vehicle.`` / ``soil.`` / ``controller.`` name) from the case's file with the case's
+    overrides applied: the vehicle's own mass where the mass is not varied."""
+    if name in case:
+        return case[name]
+    kind = FIELDS[case["kind"]]
+    if name in kind:
+        return kind[name]
+    full = {**kind, **case}
+    if name.startswith(("vehicle.", "soil.")):
+        file, dotted = "vehicle", name if name.startswith("vehicle.") else "vehicle." + name
+        overrides = _split(full, "vehicle.") | {
+            "vehicle." + k: v for k, v in full.items() if k.startswith("soil.")
+        }
+    elif name.startswith("controller."):
+        file, dotted, overrides = "controller", name, _split(full, "controller.")
+    else:
+        raise ConfigError(
+            f"{where}: {name}: not a field of a {case['kind']} case nor a dotted name"
+        )
+    value: Any = _overridden(_table(file, full[file]), overrides, where)
+    for key in dotted.split(".")[1:]:
+        if not isinstance(value, dict) or key not in value:
+            raise ConfigError(f"{where}: {name}: the {file} file {full[file]!r} has no such field")
+        value = value[key]
+    return value
+
+
+def check_law_fields(case: dict[str, Any], where: str) -> None:
+    """A law parameter the case's law ignores would give identical cases: refused."""
+    law = field_value(case, "controller.law.name", where)
+    for name in case:
+        param = name.removeprefix("controller.law.")
+        if param in LAW_ONLY and LAW_ONLY[param] != law:
+            raise ConfigError(
+                f"{where}: {name}: only the {LAW_ONLY[param]} law reads it, and this case's "
+                f'law is {law} (give it only with that law: when = "...")'
+            )
+
+
 def check_case(case: dict[str, Any], metrics: tuple[str, ...], where: str) -> None:
     """Before any case runs: the kind's fields known, the metrics its own, the files built."""
     kind = case["kind"]
@@ -247,10 +289,16 @@ def required_path_deviation(states: np.ndarray, k_req: np.ndarray, dt: float) ->
     return float(np.hypot(states[:, S.X] - x, states[:, S.Y] - y).max())
 
 
-def _scenario(case: dict[str, Any]) -> dict[str, Any]:
+def scenario_run(case: dict[str, Any]) -> ClosedLoopRun:
+    """A ``scenario`` case's closed-loop run, as the sweep runs it (``sweep case`` draws it)."""
+    case = {**FIELDS["scenario"], **case}
     vehicle, config, cal = _setup(case)
     scenario = _scenario_of(case)
-    run = run_scenario(vehicle, Controller(config, cal), scenario, gyro=bool(case["gyro"]))
+    return run_scenario(vehicle, Controller(config, cal), scenario, gyro=bool(case["gyro"]))
+
+
+def _scenario(case: dict[str, Any]) -> dict[str, Any]:
+    run = scenario_run(case)
     traj, ch = run.trajectory, run.channels
     st, dt = traj.states, float(traj.t_s[1] - traj.t_s[0])
     k_actual = traj.curvature_actual()[1:]

@@ -37,6 +37,7 @@ from hstv_hil.sweep.spec import SweepSpec, case_key
 
 FIXED = [
     ("index", pa.int64()),
+    ("point", pa.int64()),  # the design point: cases crossed with a factor share theirs
     ("key", pa.string()),
     ("status", pa.string()),
     ("error", pa.string()),
@@ -67,15 +68,16 @@ def metric_names(spec: SweepSpec) -> tuple[str, ...]:
 
 def schema(spec: SweepSpec) -> pa.Schema:
     fields = [pa.field(n, t) for n, t in FIXED]
-    for f in spec.factors:
-        kinds = {type(v) for v in f.values}
-        if not f.values or kinds <= {float, int}:
+    cases = spec.cases()
+    for name in spec.inputs:
+        kinds = {type(c[name]) for c in cases if c.get(name) is not None}
+        if kinds <= {float, int}:
             tp = pa.float64()
         elif kinds == {bool}:
             tp = pa.bool_()
         else:
             tp = pa.string()
-        fields.append(pa.field(f"in.{f.name}", tp))
+        fields.append(pa.field(f"in.{name}", tp))
     for m in metric_names(spec):
         fields.append(pa.field(m, pa.bool_() if m in BOOL_METRICS else pa.float64()))
     meta = {
@@ -104,17 +106,17 @@ class ResultWriter:
     def add(self, case: dict[str, Any], outcome: Outcome) -> None:
         row: dict[str, Any] = {
             "index": outcome.index,
+            "point": self.spec.points()[outcome.index],
             "key": case_key(case),
             "status": outcome.status,
             "error": outcome.error,
             "wall_s": outcome.wall_s,
             "worker": outcome.worker,
         }
-        for f in self.spec.factors:
-            value = case[f.name]
-            row[f"in.{f.name}"] = (
-                str(value) if self.schema.field(f"in.{f.name}").type == pa.string() else value
-            )
+        for name in self.spec.inputs:
+            value = case.get(name)  # None: a when left it unset in this case
+            text = self.schema.field(f"in.{name}").type == pa.string()
+            row[f"in.{name}"] = str(value) if text and value is not None else value
         for m in metric_names(self.spec):
             value = (outcome.result or {}).get(m)
             row[m] = None if value is None else (bool(value) if m in BOOL_METRICS else float(value))

@@ -44,9 +44,22 @@ ALIASES: dict[str, Callable[[Mapping[str, Array]], Array]] = {
     "line_pressure_pa": lambda c: np.maximum(c["pressure_pr_pa"], c["pressure_ret_pa"]),
     "speed_kmh": lambda c: c["speed_m_s"] * 3.6,
     "steering_deg": lambda c: c["steering_angle_deg"],
-    # the change of h over each tick (0 at the first), per second
-    "h_rate_per_s": lambda c: np.diff(c["pump_h_cmd"], prepend=c["pump_h_cmd"][0]) / 0.01,
+    "h_rate_per_s": lambda c: _h_rate_per_s(c),
 }
+
+
+def _h_rate_per_s(c: Mapping[str, Array]) -> Array:
+    """The change of h per second of the ECU's own steps (0 at the first row): over the sets
+    the applied commands answer (tick - command age), so that where a late answer was held a
+    tick, the next command, two of the ECU's steps on, is not read as one too fast. Every
+    step on the simulated-clock links, where each command answers its own tick's set."""
+    h = c["pump_h_cmd"]
+    answered = c["tick"] - np.nan_to_num(c["command_age_ticks"], nan=0.0)
+    steps = np.diff(answered, prepend=answered[0])
+    dh = np.diff(h, prepend=h[0])
+    return np.asarray(dh / (np.maximum(steps, 1.0) * 0.01))
+
+
 #: Names of modes and faults: ``mode == trn_b2``, ``fault == wheel_left_stuck``.
 LABELS: dict[str, float] = {
     **{m.label: float(m) for m in Mode},

@@ -1,0 +1,145 @@
+"""The sweep spec's language: crossed factors (paired by design point), derived fields,
+conditional factors, distributions, constraints, and what is refused, on the specs'
+cases alone (no case runs here)."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hstv_hil.config import ConfigError
+from hstv_hil.sweep.spec import load_spec, parse_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def spec(**tables: Any) -> Any:
+    base = {"case": {"kind": "steady-turn", "gear": "2", "speed_kmh": 15.0, "steering_deg": 20.0}}
+    return parse_spec({**base, **tables}, "", "t")
+
+
+def test_laws_crossed_with_an_lhs_are_paired_by_point() -> None:
+    s = load_spec("laws-paired")
+    cases, points = s.cases(), s.points()
+    assert len(cases) == 12 * 4 and sorted(set(points)) == list(range(12))
+    design = ("vehicle.body.mass_kg", "soil.mu_y_max", "scenario.initial.speed_kmh")
+    for p in range(12):
+        same = [c for c, q in zip(cases, points, strict=True) if q == p]
+        assert sorted(c["controller"] for c in same) == sorted(
+            ["paper", "progressive", "speed-limited", "hard-link"]
+        )
+        assert len({tuple(c[k] for k in design) for c in same}) == 1  # one point, four laws
+
+
+def test_the_derived_yaw_inertia_and_the_held_speed() -> None:
+    """From each case's mass and the vehicle file's own hull (read here from the TOML)."""
+    body = tomllib.loads((ROOT / "configs/vehicle/hstv-18t.toml").read_text())["body"]
+    width = body["track_gauge_m"] + body["track_width_m"]
+    for case in load_spec("laws-paired").cases():
+        m = case["vehicle.body.mass_kg"]
+        assert case["vehicle.body.yaw_inertia_kg_m2"] == pytest.approx(
+            m * (body["hull_length_m"] ** 2 + width**2) / 12, rel=1e-12
+        )
+        assert case["scenario.channels.speed_kmh.value"] == [case["scenario.initial.speed_kmh"]]
+
+
+def test_a_laws_own_parameter_only_with_that_law() -> None:
+    cases = load_spec("laws-paired").cases()
+    ratio = "controller.law.centre_to_lock_ratio"
+    assert all((ratio in c) == (c["controller"] == "progressive") for c in cases)
+    cross = [{"name": "controller", "values": ["paper", "progressive"]}]
+    vary = [{"name": ratio, "low": 1.5, "high": 3.0}]
+    with pytest.raises(
+        ConfigError, match="only the progressive law reads it, and this case's law is linear"
+    ):
+        spec(cross=cross, vary=vary, design={"kind": "random", "cases": 3})
+
+
+def test_distributions_have_their_moments() -> None:
+    s = spec(
+        design={"kind": "lhs", "cases": 2000, "seed": 3},
+        vary=[
+            {"name": "vehicle.body.mass_kg", "dist": "normal", "mean": 18000.0, "sd": 1000.0},
+            {"name": "soil.mu_y_max", "dist": "log-uniform", "low": 0.4, "high": 0.8},
+            {"name": "vehicle.body.road_wheels_per_side", "dist": "integer", "low": 4, "high": 8},
+            {"name": "gear", "values": ["1", "2"], "weights": [3.0, 1.0]},
+        ],
+    )
+    cases = s.cases()
+    mass = np.array([c["vehicle.body.mass_kg"] for c in cases])
+    assert abs(mass.mean() - 18000) < 30 and abs(mass.std() - 1000) < 30
+    mu = np.array([c["soil.mu_y_max"] for c in cases])
+    assert mu.min() >= 0.4 and mu.max() <= 0.8 and abs(np.median(mu) - math.sqrt(0.32)) < 0.01
+    wheels = [c["vehicle.body.road_wheels_per_side"] for c in cases]
+    assert set(wheels) == {4, 5, 6, 7, 8} and all(isinstance(w, int) for w in wheels)
+    share = sum(c["gear"] == "1" for c in cases) / len(cases)
+    assert abs(share - 0.75) < 0.01
+
+
+def test_a_constraint_drops_points_and_dropping_all_is_refused() -> None:
+    vary = [{"name": "soil.mu_y_max", "low": 0.4, "high": 1.0}]  # mu_x_max is 0.8 in the file
+    s = spec(vary=vary, design={"kind": "random", "cases": 200, "seed": 1},
+             constraint=[{"expr": "soil.mu_y_max <= soil.mu_x_max"}])  # fmt: skip
+    cases, _, dropped = s.layout
+    assert all(c["soil.mu_y_max"] <= 0.8 for c in cases) and len(cases) + dropped == 200
+    assert 50 < dropped < 85  # a third of [0.4, 1.0] lies above 0.8
+    with pytest.raises(ConfigError, match="the constraints drop every one of the 200 cases"):
+        spec(vary=vary, design={"kind": "random", "cases": 200},
+             constraint=[{"expr": "soil.mu_y_max > 2"}])  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("expr", "message"),
+    [
+        ("__import__('os')", "is not allowed"),
+        ("vehicle.body.mass_kg.real", "has no such field"),
+        ("mass +", "not an expression"),
+        ("[x for x in gear]", "is not allowed"),
+    ],
+)
+def test_what_an_expression_may_not_do(expr: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        spec(
+            vary=[{"name": "engine_rpm", "low": 1300.0, "high": 1800.0, "steps": 2}],
+            derive=[{"name": "vehicle.body.yaw_inertia_kg_m2", "expr": expr}],
+        )
+
+
+def test_a_grid_of_a_normal_is_refused() -> None:
+    with pytest.raises(ConfigError, match="a normal has no grid"):
+        spec(vary=[{"name": "soil.mu_y_max", "dist": "normal", "mean": 0.6, "sd": 0.05}])
+
+
+def test_sweep_case_reruns_a_case_as_the_sweep_did_and_draws_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two laws crossed with two speeds, run serially; one case run again from the stored
+    spec: its metrics equal the dataset's row, its run drawn and written out."""
+    from hstv_hil.cli import main
+
+    spec_file = tmp_path / "two-laws.toml"
+    spec_file.write_text(
+        'metrics = ["yaw_rate_max_rad_s", "path_deviation_max_m"]\n'
+        '[case]\nkind = "scenario"\nscenario = "step-steer-wheel"\n'
+        '[design]\nkind = "grid"\n'
+        '[[cross]]\nname = "controller"\nvalues = ["paper", "progressive"]\n'
+        '[[vary]]\nname = "scenario.initial.speed_kmh"\nlow = 15.0\nhigh = 20.0\nsteps = 2\n'
+        '[[derive]]\nname = "scenario.channels.speed_kmh.value"\n'
+        'expr = "[scenario.initial.speed_kmh]"\n'
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec_file), "--workers", "1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    png, csv = tmp_path / "case.png", tmp_path / "case.csv"
+    assert main(["sweep", "case", str(out), "3", "--plot", str(png), "--csv", str(csv)]) == 0
+    text = capsys.readouterr().out
+    assert "case 3 of two-laws (design point 1)" in text and "controller" in text
+    assert "the same as the sweep's row" in text
+    assert (
+        png.stat().st_size > 20_000 and len(csv.read_text().splitlines()) == 402
+    )  # header, 401 rows (4 s)
