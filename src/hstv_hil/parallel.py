@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import sys
 import time
 import traceback
 import uuid
@@ -36,14 +37,39 @@ class Outcome:
     error: str = ""
     wall_s: float = 0.0
     worker: str = ""
+    versions: dict[str, str] | None = None  # the worker's, with its first outcome only
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
 
 
+def versions() -> dict[str, str]:
+    """What the numbers depend on besides the inputs: this process's code and libraries."""
+    import platform
+    from importlib.metadata import version
+
+    from hstv_hil import __version__
+
+    out = {"hstv_hil": __version__, "python": platform.python_version()}
+    for name in ("numpy", "scipy", "numba", "python-can", "dask", "pyarrow"):
+        out[name] = version(name)
+    out["platform"] = platform.platform()
+    return out
+
+
+_REPORTED: list[bool] = []  # this process has sent its versions with an outcome
+
+
 def _worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _first_versions() -> dict[str, str] | None:
+    if _REPORTED:
+        return None
+    _REPORTED.append(True)
+    return versions()
 
 
 def call(fn: CaseFunction, index: int, case: Any) -> Outcome:
@@ -56,8 +82,14 @@ def call(fn: CaseFunction, index: int, case: Any) -> Outcome:
         where = f" ({os.path.basename(last.filename)}:{last.lineno})"
         error = f"{type(exc).__name__}: {exc}{where}"
         wall_s = time.perf_counter() - t0
-        return Outcome(index, "failed", error=error, wall_s=wall_s, worker=_worker_name())
-    return Outcome(index, "ok", result, wall_s=time.perf_counter() - t0, worker=_worker_name())
+        return Outcome(
+            index, "failed", error=error, wall_s=wall_s, worker=_worker_name(),
+            versions=_first_versions(),
+        )  # fmt: skip
+    return Outcome(
+        index, "ok", result, wall_s=time.perf_counter() - t0, worker=_worker_name(),
+        versions=_first_versions(),
+    )  # fmt: skip
 
 
 class Executor:
@@ -97,6 +129,7 @@ QUIET_WORKERS = {
 #: Cases submitted ahead per worker: enough to keep each busy between results, few enough
 #: that a worker's death costs little.
 IN_FLIGHT_PER_WORKER = 2
+WAIT_NOTE_S = 5.0  # a scheduler with no worker: said this often
 
 
 class DaskExecutor(Executor):
@@ -113,6 +146,7 @@ class DaskExecutor(Executor):
                 raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from exc
             self._cluster = None
             self.where = f"scheduler {scheduler}"
+            self._wait_for_workers(scheduler)
         else:
             self._cluster = LocalCluster(
                 n_workers=workers,
@@ -125,6 +159,20 @@ class DaskExecutor(Executor):
             self._client = Client(self._cluster)
             self.where = f"LocalCluster of {workers} processes"
         self.workers = max(1, len(self._client.scheduler_info()["workers"]))
+
+    def _wait_for_workers(self, scheduler: str) -> None:
+        """A scheduler without workers would take the cases and never run them: say so
+        every WAIT_NOTE_S until one connects."""
+        while not self._client.scheduler_info()["workers"]:
+            try:
+                self._client.wait_for_workers(1, timeout=WAIT_NOTE_S)
+            except TimeoutError:
+                print(
+                    f"hstv-hil: waiting for workers (0 connected to {scheduler}): start one "
+                    f"with `dask worker {scheduler}`; Ctrl-C stops",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
     def run(self, fn: CaseFunction, cases: Sequence[tuple[int, Any]]) -> Iterator[Outcome]:
         """Outcomes as they complete. At most IN_FLIGHT_PER_WORKER cases a worker are

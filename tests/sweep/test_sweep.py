@@ -203,6 +203,20 @@ def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path: Path) -> Non
     assert all(r["k_rel_err"] is None for r in failed)
 
 
+def test_retry_failed_runs_the_failed_cases_again_in_their_place(tmp_path: Path) -> None:
+    text = SMALL.replace("values = [0.005, 0.012]", "values = [0.005, 0.5]")  # beyond lock
+    text = text.replace('values = ["1", "2"]', 'values = ["1"]')
+    text = text.replace("values = [0.5, 0.7]", "values = [0.7]")
+    spec, out = load_spec(str(spec_file(tmp_path, text))), tmp_path / "out"
+    assert (run_sweep(spec, out, workers=1).failed, run_sweep(spec, out, workers=1).skipped) == (
+        2,
+        4,
+    )
+    again = run_sweep(spec, out, workers=1, retry_failed=True)
+    assert (again.retried, again.skipped, again.failed) == (2, 2, 2)  # they fail again: the law
+    assert sorted(read_results(out).column("index").to_pylist()) == [0, 1, 2, 3]  # once each
+
+
 def test_failed_cases_fail_the_command_unless_allowed(tmp_path: Path) -> None:
     text = SMALL.replace("values = [0.005, 0.012]", "values = [0.005, 0.5]")  # beyond lock
     text = text.replace('values = ["1", "2"]', 'values = ["1"]').replace("steps = 2", "steps = 1")
@@ -336,9 +350,32 @@ def test_a_local_cluster_gives_the_serial_results(
     assert len(workers) == 2  # both processes ran cases
 
 
+def dask_worker(address: str, name: str, log: Any, env: dict[str, str]) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [
+            str(BIN / "dask"),
+            "worker",
+            address,
+            "--nthreads",
+            "1",
+            "--no-nanny",
+            "--no-dashboard",
+            "--name",
+            name,
+            "--host",
+            "127.0.0.1",
+        ],
+        stdout=log,
+        stderr=log,
+        env=env,
+    )
+
+
 @contextlib.contextmanager
-def dask_cluster(tmp: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
-    """`dask scheduler` and two `dask worker` processes on 127.0.0.1, as a user starts them."""
+def dask_cluster(
+    tmp: Path, workers: int = 2
+) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
+    """`dask scheduler` and `dask worker` processes on 127.0.0.1, as a user starts them."""
     info = tmp / "scheduler.json"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
     log = open(tmp / "dask.log", "wb")  # noqa: SIM115
@@ -366,31 +403,12 @@ def dask_cluster(tmp: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]
             assert procs[0].poll() is None and time.monotonic() < deadline, "no scheduler"
             time.sleep(0.1)
         address = json.loads(info.read_text())["address"]
-        for n in range(2):
-            procs.append(
-                subprocess.Popen(
-                    [
-                        str(BIN / "dask"),
-                        "worker",
-                        address,
-                        "--nthreads",
-                        "1",
-                        "--no-nanny",
-                        "--no-dashboard",
-                        "--name",
-                        f"w{n}",
-                        "--host",
-                        "127.0.0.1",
-                    ],
-                    stdout=log,
-                    stderr=log,
-                    env=env,
-                )
-            )
+        procs += [dask_worker(address, f"w{n}", log, env) for n in range(workers)]
         from dask.distributed import Client
 
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=120)
+        if workers:
+            with Client(address, timeout="60s") as client:
+                client.wait_for_workers(workers, timeout=120)
         yield address, procs
     finally:
         for p in procs[::-1]:
@@ -430,7 +448,32 @@ def test_a_real_scheduler_with_two_workers_gives_the_same_results(
         assert out["executor"] == f"scheduler {address}" and out["workers"] == 2
         assert (out["ok"], out["failed"]) == (16, 0)
         assert rows_by_index(tmp_path / "out") == rows
+        # each worker's versions recorded; the same installation: no warning
+        held = json.loads((tmp_path / "out" / "sweep.json").read_text())
+        assert len(held["workers"]) == 2 and "warning: worker" not in done.stderr
+        assert all(v["numba"] == held["versions"]["numba"] for v in held["workers"].values())
     assert all(p.poll() is not None for p in procs)  # stopped after
+
+
+def test_a_scheduler_without_workers_says_so_until_one_comes(
+    reference: tuple[Path, Any], tmp_path: Path
+) -> None:
+    spec_path, rows = reference
+    with dask_cluster(tmp_path, workers=0) as (address, procs):
+        sweep = subprocess.Popen(
+            [str(BIN / "hstv-hil"), "sweep", str(spec_path), "--scheduler", address,
+             "--out", str(tmp_path / "out"), "--json"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        assert sweep.stderr is not None
+        for line in sweep.stderr:  # the wait is said before any worker exists
+            if "waiting for workers (0 connected" in line:
+                break
+        with open(tmp_path / "worker.log", "wb") as log:
+            procs.append(dask_worker(address, "late", log, dict(os.environ)))
+            out, _ = sweep.communicate(timeout=600)
+        assert sweep.returncode == 0 and json.loads(out)["ok"] == 16
+        assert rows_by_index(tmp_path / "out") == rows
 
 
 def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(

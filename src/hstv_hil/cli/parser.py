@@ -501,6 +501,11 @@ def sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-
         help="exit 0 while at most this fraction of the cases run failed (0: any failure: 1)",
     )
     sw.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="resume: run the cases that failed again (their failed rows are replaced)",
+    )
+    sw.add_argument(
         "--allow-code-change",
         action="store_true",
         help="resume although the code differs from the sweep's (recorded in sweep.json)",

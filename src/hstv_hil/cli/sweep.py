@@ -48,6 +48,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         args.scheduler,
         args.compare_serial,
         allow_code_change=args.allow_code_change,
+        retry_failed=args.retry_failed,
     )
     result = {"spec": spec.name, "out": str(out), **run.to_json()}
     if args.json:

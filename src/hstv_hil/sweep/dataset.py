@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import platform
 import socket
 import time
 from collections.abc import Iterator
@@ -26,11 +25,11 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from hstv_hil import __version__
 from hstv_hil.config import ConfigError
-from hstv_hil.parallel import Outcome
+from hstv_hil.parallel import Outcome, versions
 from hstv_hil.sweep import provenance
 from hstv_hil.sweep.cases import BOOL_METRICS, METRICS
 from hstv_hil.sweep.spec import SweepSpec, case_key
@@ -44,22 +43,6 @@ FIXED = [
     ("wall_s", pa.float64()),
     ("worker", pa.string()),
 ]
-
-
-def versions() -> dict[str, str]:
-    from importlib.metadata import version
-
-    return {
-        "hstv_hil": __version__,
-        "python": platform.python_version(),
-        "numpy": version("numpy"),
-        "scipy": version("scipy"),
-        "numba": version("numba"),
-        "python-can": version("python-can"),
-        "dask": version("dask"),
-        "pyarrow": pa.__version__,
-        "platform": platform.platform(),
-    }
 
 
 def metric_names(spec: SweepSpec) -> tuple[str, ...]:
@@ -223,6 +206,38 @@ def _alive(pid: int) -> bool:
 
 def _parts(out: Path) -> list[Path]:
     return sorted((out / "results").glob("part-*.parquet"))
+
+
+def record_workers(out: Path, workers: dict[str, dict[str, str]]) -> list[str]:
+    """Each worker's versions into sweep.json (``workers``, kept over resumes); the lines
+    that say where a worker's differ from this client's."""
+    info = out / "sweep.json"
+    held = json.loads(info.read_text(encoding="utf-8"))
+    held.setdefault("workers", {}).update(workers)
+    info.write_text(json.dumps(held, indent=1), encoding="utf-8")
+    mine = versions()
+    return [
+        f"worker {name}: {key} {theirs[key]} (this client: {mine.get(key)})"
+        for name, theirs in workers.items()
+        for key in theirs
+        if key != "platform" and theirs[key] != mine.get(key)
+    ]
+
+
+def drop_failed(out: Path) -> int:
+    """Take the failed rows out of the dataset, so that they run again (``--retry-failed``);
+    each part rewritten aside and renamed into place. How many rows went."""
+    dropped = 0
+    for part in _parts(out):
+        table = pq.read_table(part)
+        failed = pc.equal(table.column("status"), "failed")
+        n = pc.sum(failed).as_py() or 0
+        if n:
+            aside = out / f".{part.name}.tmp"
+            pq.write_table(table.filter(pc.invert(failed)), aside)
+            os.replace(aside, part)
+            dropped += n
+    return dropped
 
 
 def read_results(out: Path) -> pa.Table:

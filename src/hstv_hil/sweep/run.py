@@ -19,7 +19,14 @@ from typing import Any, TextIO
 
 from hstv_hil import parallel
 from hstv_hil.sweep.cases import run_case
-from hstv_hil.sweep.dataset import ResultWriter, done_indices, locked, open_output
+from hstv_hil.sweep.dataset import (
+    ResultWriter,
+    done_indices,
+    drop_failed,
+    locked,
+    open_output,
+    record_workers,
+)
 from hstv_hil.sweep.spec import SweepSpec
 
 
@@ -27,6 +34,7 @@ from hstv_hil.sweep.spec import SweepSpec
 class SweepRun:
     cases: int
     skipped: int  # done before (resumed)
+    retried: int = 0  # failed rows taken out to run again (--retry-failed)
     ok: int = 0
     failed: int = 0
     wall_s: float = 0.0
@@ -44,6 +52,7 @@ class SweepRun:
         out: dict[str, Any] = {
             "cases": self.cases,
             "skipped": self.skipped,
+            "retried": self.retried,
             "ok": self.ok,
             "failed": self.failed,
             "wall_s": round(self.wall_s, 3),
@@ -116,18 +125,23 @@ def run_sweep(
     compare_serial: int = 0,
     progress: Progress | None = None,
     allow_code_change: bool = False,
+    retry_failed: bool = False,
 ) -> SweepRun:
     cases = spec.cases()
     with locked(out):
         open_output(out, spec, cases, allow_code_change)
+        retried = drop_failed(out) if retry_failed else 0
         done = done_indices(out)
         pending = [(i, c) for i, c in enumerate(cases) if i not in done]
-        run = SweepRun(cases=len(cases), skipped=len(done))
+        run = SweepRun(cases=len(cases), skipped=len(done), retried=retried)
         writer = ResultWriter(out, spec)
         progress = progress or Progress(len(pending))
         t0 = time.perf_counter()
+        seen: dict[str, dict[str, str]] = {}  # each worker's versions, from its first row
 
         def keep(outcome: parallel.Outcome) -> None:
+            if outcome.versions is not None:
+                seen[outcome.worker] = outcome.versions
             writer.add(cases[outcome.index], outcome)
             if outcome.ok:
                 run.ok += 1
@@ -154,6 +168,8 @@ def run_sweep(
         finally:
             signal_back()
             writer.flush()
+            for line in record_workers(out, seen):
+                print(f"hstv-hil: warning: {line}", file=sys.stderr)
             run.wall_s = time.perf_counter() - t0
             progress.update(run, final=True)
         return run
