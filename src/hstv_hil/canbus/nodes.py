@@ -53,6 +53,10 @@ from hstv_hil.signals import (
 UNPAIRED_TICKS = 3  # lock-step: ticks of answers that echo no set sent before it is named
 
 
+#: Lock-step with a software ECU: how often a wait asks whether it has handled every frame.
+HANDLED_POLL_S = 0.001
+
+
 class CanLink:
     """The simulator's end: Measurements out as frames, Command back, judged by its age."""
 
@@ -67,10 +71,14 @@ class CanLink:
         on_event: Callable[[str, str], None] | None = None,
         log: can.Listener | None = None,
         ecu_clock: Callable[[], None] | None = None,
+        ecu_handled: Callable[[], int] | None = None,
     ) -> None:
         self.bus = bus
         self.log = log
         self.ecu_clock = ecu_clock  # lock-step with a software ECU: its period, once a tick
+        # ... and how many frames it has handled (answers sent): once it has every frame sent,
+        # a tick need not wait on for an answer it will not give (a set a fault broke)
+        self.ecu_handled = ecu_handled
         self.codec = codec or Codec()
         self.lockstep = lockstep
         self.policy = policy or LinkPolicy()
@@ -320,12 +328,16 @@ class CanLink:
         has at least reached the bus (an injected fault may drop or hold it); the number of
         commands that arrived."""
         arrived = 0
+        # a software ECU's progress is asked between short waits; a real one is only waited for
+        slice_s = HANDLED_POLL_S if self.ecu_handled is not None else math.inf
         while True:
             remaining = deadline - time.monotonic()
-            arrived += self._take(self._poll(max(remaining, 0.0)))
+            arrived += self._take(self._poll(min(max(remaining, 0.0), slice_s)))
             answered = self._newest is not None and self._newest[1] == tick
             if answered or self._on_bus == tick:
                 return arrived
+            if self.ecu_handled is not None and self.ecu_handled() >= self.stats.sent:
+                return arrived + self._take(self._poll(0.0))  # all it sent is in by now
             if remaining <= 0:
                 self.stats.answer_timeouts += 1
                 return arrived
@@ -380,6 +392,7 @@ class EcuLike(Protocol):
     def run(self) -> None: ...
     def stop(self) -> None: ...
     def clock_tick(self) -> None: ...
+    def handled(self) -> int: ...
 
 
 class EcuNode:
@@ -445,6 +458,11 @@ class EcuNode:
         """One 10 ms period of the simulated clock (``simulated_clock``)."""
         with self._lock:
             self._period(time.monotonic())
+
+    def handled(self) -> int:
+        """Frames received and dealt with, their answers sent (read under the poll's lock)."""
+        with self._lock:
+            return self.stats.received
 
     def _period(self, now: float) -> None:
         """One of the ECU's own 10 ms periods: the sensor timeout counts these, as the C

@@ -145,6 +145,11 @@ class SilEcuNode(_Compiled):
                 self._next_period = max(self._next_period + TICK_S, now)
                 self._period()
 
+    def handled(self) -> int:
+        """Frames received and dealt with, their answers sent (read under the poll's lock)."""
+        with self._lock:
+            return self.stats.received
+
     def clock_tick(self) -> None:
         """One 10 ms period of the simulated clock (``simulated_clock``)."""
         with self._lock:

@@ -114,6 +114,7 @@ def open_link(
         log=listener,
         policy=policy,
         ecu_clock=ecu.clock_tick if ecu is not None and lockstep else None,
+        ecu_handled=ecu.handled if ecu is not None and lockstep else None,
     )
     return Link(
         source=link,
