@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import itertools
 import json
 import math
 import signal
@@ -605,13 +606,15 @@ def _headless_folder(out: Path | None) -> Path:
             raise ConfigError(f"--out {out}: not empty (the headless run never overwrites)")
         out.mkdir(parents=True, exist_ok=True)
         return out
-    stem = Path(f"hstv-run-{time.strftime('%Y%m%d-%H%M%S')}")
-    folder, n = stem, 1
-    while folder.exists():
-        n += 1
-        folder = Path(f"{stem}-{n}")
-    folder.mkdir()
-    return folder
+    stem = f"hstv-run-{time.strftime('%Y%m%d-%H%M%S')}"
+    for n in itertools.count(1):
+        folder = Path(stem if n == 1 else f"{stem}-{n}")
+        try:
+            folder.mkdir()  # atomic: two runs in one second get a folder each
+        except FileExistsError:
+            continue
+        return folder
+    raise AssertionError("unreachable")
 
 
 NEXT_STEPS = """next:
