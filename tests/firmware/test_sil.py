@@ -111,3 +111,20 @@ def test_without_a_compiler_the_build_says_what_to_install(
     assert main(["firmware", "build"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no C compiler found" in err[0] and "build-essential" in err[0]
+
+
+def test_two_processes_building_at_once_both_load(tmp_path: Path) -> None:
+    """A cold cache with two test workers: each builds in a folder of its own and renames
+    its library into place whole (they shared one work folder: 'file too short')."""
+    import os
+    import sys
+
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
+    code = "from hstv_hil.firmware import build; assert build.load().lib.hstv_task_rx"
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
+    errors = [p.communicate(timeout=300)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], errors
+    assert not list(tmp_path.glob("hstv-hil/firmware-*/work-*"))  # cleaned up

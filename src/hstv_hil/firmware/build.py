@@ -13,6 +13,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -107,8 +108,9 @@ def _build(out_dir: Path) -> Path:
 
     cc = compiler()  # the core's strict build; cffi's wrapper uses Python's own compiler setup
     out_dir.mkdir(parents=True, exist_ok=True)
-    work = out_dir / "work"
-    work.mkdir(exist_ok=True)
+    # a folder of this build's own: two processes building at once (test workers on a cold
+    # cache) each link their own library, and each rename into place is whole
+    work = Path(tempfile.mkdtemp(prefix="work-", dir=out_dir))
     objects = compile_strict(work, cc)
     ffi = cffi.FFI()
     ffi.cdef(cdef())
@@ -125,6 +127,7 @@ def _build(out_dir: Path) -> Path:
         raise ConfigError(f"the cffi wrapper did not build ({type(exc).__name__}: {exc})") from None
     target = out_dir / built.name
     built.replace(target)
+    shutil.rmtree(work, ignore_errors=True)
     return target
 
 
