@@ -103,8 +103,7 @@ def chosen_platform() -> str:
         return "windows"
     if sys.platform == "darwin":
         return "cocoa"
-    wayland = os.environ.get("WAYLAND_DISPLAY") or os.environ.get("XDG_SESSION_TYPE") == "wayland"
-    return "wayland" if wayland and os.environ.get("WAYLAND_DISPLAY") else "xcb"
+    return "wayland" if os.environ.get("WAYLAND_DISPLAY") else "xcb"
 
 
 def qt_platform() -> QtPlatform:
