@@ -2,7 +2,8 @@ from __future__ import annotations
 
 import pytest
 
-from hstv_hil.closedloop import run_open_loop
+from hstv_hil.closedloop import batch_controller, controller_on, run_open_loop, run_timeline
+from hstv_hil.config import ConfigError
 from hstv_hil.model.params import VehicleParams, load_vehicle
 from hstv_hil.model.plant import REAL_TIME, IntegratorSettings, Trajectory
 from hstv_hil.scenarios.timetable import Scenario, load_scenario
@@ -15,7 +16,15 @@ def pytest_configure(config: pytest.Config) -> None:
     run beside that (cold-cache CI: remote tests saw answers 25 ms late)."""
     if hasattr(config, "workerinput"):  # a worker: the controller has compiled them
         return
-    run_open_loop(load_vehicle("hstv-18t"), load_scenario("step-steer"), REAL_TIME)
+    vehicle = load_vehicle("hstv-18t")
+    run_open_loop(vehicle, load_scenario("step-steer"), REAL_TIME)
+    try:  # the C core and the compiled closed loop (model.coupled), where a compiler is
+        core = batch_controller(*controller_on(vehicle, "paper"), core="c")
+    except ConfigError:
+        return
+    scenario = load_scenario("s-manoeuvre-steering")
+    timeline = scenario.driver_timeline(vehicle).truncated(10)
+    run_timeline(vehicle, core, timeline, scenario.initial_state(vehicle))
 
 
 @pytest.fixture(scope="session")

@@ -14,17 +14,21 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
 
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration, load_calibration
-from hstv_hil.control.controller import ControllerConfig, load_controller_config
+from hstv_hil.control.controller import Controller, ControllerConfig, load_controller_config
+from hstv_hil.model import coupled
+from hstv_hil.model.coupled import D
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import (
     REAL_TIME,
     ActuatorCommand,
+    CoupledRun,
     DriverInput,
     InitialState,
     IntegratorSettings,
@@ -32,7 +36,12 @@ from hstv_hil.model.plant import (
     Trajectory,
 )
 from hstv_hil.model.state import N_INPUT, N_STATS, S
-from hstv_hil.scenarios.speed_keeper import SpeedKeeper
+from hstv_hil.scenarios.speed_keeper import (
+    INTEGRAL_LIMIT,
+    INTEGRAL_PER_M,
+    PROPORTIONAL_PER_M_S,
+    SpeedKeeper,
+)
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline, Scenario
 from hstv_hil.signals import (
     ALL_SENSORS,
@@ -364,3 +373,100 @@ def run_any(
             raise ConfigError(f"scenario {scenario.name!r} needs a controller")
         return run_scenario(vehicle, controller, scenario, integrator, gyro).trajectory
     return run_open_loop(vehicle, scenario, integrator)
+
+
+@runtime_checkable
+class CompiledController(Protocol):
+    """A controller a compiled loop can call (``firmware.sil.SilController``)."""
+
+    def reset(self) -> None: ...
+    def flat_entry(self) -> tuple[int, int]: ...  # the step function's and state's addresses
+    def gear_code(self, gear: str) -> int: ...
+
+
+def drive_table(
+    vehicle: VehicleParams, timeline: DriverTimeline, gear_code: Callable[[str], int]
+) -> FloatArray:
+    """A timeline as ``model.coupled``'s drive table (the keeper's feed-forward per tick)."""
+    n = timeline.t_s.shape[0]
+    table = np.zeros((n, coupled.N_DRIVE))
+    table[:, D.STEERING_DEG] = timeline.steering_deg
+    table[:, D.TURN_IN_PLACE] = timeline.turn_in_place
+    table[:, D.ACCELERATOR] = timeline.accelerator
+    table[:, D.BRAKE] = timeline.brake
+    table[:, D.TARGET_SPEED_M_S] = timeline.target_speed_m_s
+    keeper = SpeedKeeper(vehicle, CONTROL_TICK_S)
+    feeds: dict[tuple[float, str], float] = {}
+    for g in set(timeline.gear):
+        rows = np.fromiter((x == g for x in timeline.gear), dtype=bool, count=n)
+        table[rows, D.GEAR_CODE] = gear_code(g)
+        table[rows, D.GEAR_RATIO] = vehicle.gear_ratio(g)
+        for i in np.flatnonzero(rows & ~np.isnan(timeline.target_speed_m_s)):
+            key = (float(timeline.target_speed_m_s[i]), g)
+            if key not in feeds:
+                feeds[key] = keeper.feed(*key)
+            table[i, D.KEEPER_FEED] = feeds[key]
+    return table
+
+
+def run_timeline(
+    vehicle: VehicleParams,
+    controller: CommandSource | CompiledController,
+    timeline: DriverTimeline,
+    initial: InitialState,
+    integrator: IntegratorSettings = REAL_TIME,
+    gyro: bool = True,
+) -> CoupledRun:
+    """A timeline driven with the controller in the loop: a compiled controller in one
+    compiled loop (``model.coupled``, at about the plant's own cost per tick), any other
+    tick by tick through ``ClosedLoop``: the same run, bit for bit (tests/test_coupled.py).
+    The commands' columns are those of firmware/c/hstv_host.h."""
+    if isinstance(controller, CompiledController):
+        plant = Plant(vehicle, CONTROL_TICK_S, integrator)
+        plant.reset(initial)
+        controller.reset()
+        keeper = np.array([PROPORTIONAL_PER_M_S, INTEGRAL_PER_M, INTEGRAL_LIMIT, 0.0])
+        sensor_ok = ALL_SENSORS if gyro else SENSORS_WITHOUT_GYRO
+        table = drive_table(vehicle, timeline, controller.gear_code)
+        return plant.run_coupled(table, keeper, controller.flat_entry(), gyro, int(sensor_ok))
+    loop = ClosedLoop(vehicle, controller, integrator, gyro)
+    loop.reset(initial)
+    n = timeline.t_s.shape[0]
+    run = CoupledRun(
+        states=np.empty((n + 1, loop.plant.state.shape[0])),
+        aux=np.empty((n + 1, loop.plant.aux.shape[0])),
+        stats=np.empty((n, N_STATS)),
+        commands=np.full((n, coupled.N_OUT), math.nan),
+    )
+    run.states[0], run.aux[0] = loop.plant.state, loop.plant.aux
+    for i in range(n):
+        _, c = loop.tick(driver_at(timeline, i))
+        d = getattr(controller, "diagnostics", None)
+        run.commands[i, :5] = (c.pump_h, c.gearbox_brake, c.mode, c.fault, c.curvature_req_1_m)
+        if d is not None:
+            run.commands[i, 5:] = (d.correction, d.dw_req_rad_s, d.dw_meas_rad_s)
+        run.states[i + 1], run.aux[i + 1] = loop.plant.state, loop.plant.aux
+        run.stats[i] = loop.plant.tick_stats
+    return run
+
+
+CORES = ("auto", "c", "python")
+
+
+def batch_controller(
+    config: ControllerConfig, cal: Calibration, core: str = "auto"
+) -> CommandSource | CompiledController:
+    """The controller for a batch run: "c" the C core (for ``run_timeline``'s compiled loop),
+    "python" the Python controller, "auto" the C core where a C compiler builds it. The two
+    give the same commands bit for bit (tests/firmware/test_back_to_back.py)."""
+    if core not in CORES:
+        raise ConfigError(f"core {core!r}: one of {', '.join(CORES)}")
+    if core != "python":
+        from hstv_hil.firmware.sil import SilController
+
+        try:
+            return SilController(config, cal)
+        except ConfigError:
+            if core == "c":
+                raise
+    return Controller(config, cal)

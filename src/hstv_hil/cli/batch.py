@@ -443,9 +443,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if args.steps < 100:
             raise ConfigError(f"--steps {args.steps}: must be >= 100")
         from hstv_hil.race.bench import bench_race
+        from hstv_hil.sweep.bench import bench_sweep
 
-        result = bench_plant(vehicle, load_scenario("s-manoeuvre"), steps=args.steps)
-        result = {**result, **bench_race(vehicle)}
+        plant = bench_plant(vehicle, load_scenario("s-manoeuvre"), steps=args.steps)
+        tick_us = plant["plant_tick_us_median"]
+        assert isinstance(tick_us, float)
+        result = {**plant, **bench_race(vehicle), **bench_sweep(tick_us)}
     if args.json:
         print(json.dumps(result))
     else:

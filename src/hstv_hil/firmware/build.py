@@ -22,6 +22,7 @@ from hstv_hil.config import ConfigError
 
 CORE_SOURCES = ("hstv_controller.c", "hstv_task.c")
 CORE_HEADERS = ("hstv_controller.h", "hstv_task.h")
+HOST_SOURCE, HOST_HEADER = "hstv_host.c", "hstv_host.h"  # the SIL build's own, not the ECU's
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 MODULE = "_hstv_firmware"
 
@@ -31,7 +32,7 @@ _INT_DEFINE = re.compile(r"#define \w+ \d+\s*(/\*.*\*/)?$")
 def cdef() -> str:
     """The headers as cffi reads them: preprocessor lines out, integer constants kept."""
     lines = []
-    for name in CORE_HEADERS:
+    for name in (*CORE_HEADERS, HOST_HEADER):
         for line in (source_dir() / name).read_text().splitlines():
             if not line.startswith("#") or _INT_DEFINE.match(line):
                 lines.append(line)
@@ -58,7 +59,7 @@ def _digest() -> str:
     from hstv_hil.canbus.codec import dbc_text
 
     h = hashlib.sha256(dbc_text().encode())
-    for name in (*CORE_SOURCES, *CORE_HEADERS):
+    for name in (*CORE_SOURCES, *CORE_HEADERS, HOST_SOURCE, HOST_HEADER):
         h.update((source_dir() / name).read_bytes())
     h.update(" ".join(STRICT_FLAGS).encode() + sys.version.encode())
     return h.hexdigest()[:16]
@@ -116,7 +117,8 @@ def _build(out_dir: Path) -> Path:
     ffi.cdef(cdef())
     ffi.set_source(
         MODULE,
-        '#include "hstv_task.h"',
+        f'#include "hstv_task.h"\n#include "{HOST_HEADER}"\n'
+        + (source_dir() / HOST_SOURCE).read_text(),
         include_dirs=[str(source_dir())],
         extra_objects=[str(o) for o in objects],
         libraries=["m"] if os.name == "posix" else [],

@@ -66,6 +66,17 @@ class SilController(_Compiled):
     def reset(self) -> None:
         self.lib.hstv_controller_init(self._state, self.c_calibration, self.c_config)
 
+    def flat_entry(self) -> tuple[int, int]:
+        """The addresses of hstv_controller_step_flat and of this controller's state, for a
+        compiled loop (``closedloop.run_compiled``); valid while this object lives."""
+        ffi = self.ffi
+        step = ffi.addressof(self.lib, "hstv_controller_step_flat")
+        return int(ffi.cast("uintptr_t", step)), int(ffi.cast("uintptr_t", self._state))
+
+    @staticmethod
+    def gear_code(gear: str) -> int:
+        return _gear_code(gear)
+
     def step(self, m: Measurements, t: float) -> Command:
         c = self._m
         c.steering_angle_deg = m.steering_angle_deg

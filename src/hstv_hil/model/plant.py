@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hstv_hil.config import ConfigError
-from hstv_hil.model import _integrator, _kernels
+from hstv_hil.model import _integrator, _kernels, coupled
 from hstv_hil.model.params import VehicleParams, pack, to_kernel
 from hstv_hil.model.state import N_AUX, N_CFG, N_INPUT, N_STATE, N_STATS, A, C, M, S, T, U
 
@@ -156,6 +156,16 @@ def check_dt(dt_s: float) -> None:
         raise ConfigError(f"dt = {dt_s}: must be > 0 and <= {MAX_DT_S} s")
 
 
+@dataclass(frozen=True)
+class CoupledRun:
+    """A run with a compiled controller in the loop (:meth:`Plant.run_coupled`)."""
+
+    states: FloatArray  # n + 1 rows: the state at the start of each tick, and at the end
+    aux: FloatArray  # n + 1 rows, as states
+    stats: FloatArray  # n rows, indexed by T
+    commands: FloatArray  # n rows: the controller's flat output (model.coupled)
+
+
 class Plant:
     """The vehicle model, one tick of ``dt_s`` at a time (inputs held over the tick, the
     integrator's sub-steps inside it); ``step`` allocates nothing but its outputs."""
@@ -292,6 +302,34 @@ class Plant:
         self._x, self._x_next = self._x_next, self._x
         self._t += self.dt_s
 
+    def run_coupled(
+        self,
+        drive: FloatArray,
+        keeper: FloatArray,
+        controller: tuple[int, int],
+        gyro: bool,
+        sensor_ok: int,
+    ) -> CoupledRun:
+        """``len(drive)`` ticks with a compiled controller in the loop (``model.coupled``:
+        ``drive`` its table, ``keeper`` the speed keeper's gains and integral, ``controller``
+        the step function's and its state's addresses), from the plant's state as it is."""
+        n = drive.shape[0]
+        run = CoupledRun(
+            states=np.empty((n + 1, N_STATE)),
+            aux=np.empty((n + 1, N_AUX)),
+            stats=np.empty((n, N_STATS)),
+            commands=np.empty((n, coupled.N_OUT)),
+        )
+        coupled.run(
+            self._x, self._u, self._pv, self.dt_s, self._mats, self._vecs, self._piv,
+            self._mem, self._cfg, self._aux, np.ascontiguousarray(drive, dtype=np.float64),
+            keeper, controller[0], controller[1], float(sensor_ok), gyro,
+            run.states, run.aux, run.stats, run.commands,
+        )  # fmt: skip
+        self._x[:], self._aux[:], self._stats[:] = run.states[-1], run.aux[-1], run.stats[-1]
+        self._t += n * self.dt_s
+        return run
+
     def outputs(self) -> PlantOutputs:
         x, aux, kp = self._x.tolist(), self._aux.tolist(), self._kp
         nw = 2 * kp.wheel_x.shape[0]
@@ -330,7 +368,7 @@ class Plant:
         )
 
 
-def actual_curvature(vx: float, vy: float, wz: float, eps_v: float) -> float:
+def actual_curvature(vx: Number, vy: Number, wz: Number, eps_v: float) -> Number:
     """Curvature of the centre of mass's path in the body frame, yaw rate / speed signed by
     v_x: positive = the wheel's left, forwards and backwards (the sign Eq. 1 gives and the
     controller's car convention). Plain arithmetic: works element-wise on arrays too."""
@@ -351,7 +389,7 @@ class Trajectory:
 
     def curvature_actual(self) -> FloatArray:
         vx, vy, wz = (self.states[:, s] for s in (S.VX, S.VY, S.WZ))
-        return np.asarray(actual_curvature(vx, vy, wz, self.eps_v))  # type: ignore[arg-type]
+        return np.asarray(actual_curvature(vx, vy, wz, self.eps_v))
 
     def curvature_theoretical(self) -> FloatArray:
         wl, wr = self.aux[:, A.W_DW_L], self.aux[:, A.W_DW_R]

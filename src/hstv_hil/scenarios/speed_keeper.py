@@ -31,11 +31,15 @@ class SpeedKeeper:
     def reset(self) -> None:
         self.integral = 0.0
 
-    def pedal(self, target_m_s: float, speed_m_s: float, gear: str) -> float:
-        """Accelerator (0..1) for this tick; speeds signed (negative = backwards)."""
+    def feed(self, target_m_s: float, gear: str) -> float:
+        """The feed-forward pedal: the governor set speed for the target in this gear."""
         en = self.vehicle.engine
         idle, top = en.idle_rpm * RPM, (en.rated_rpm + en.governor_droop_rpm) * RPM
-        feed = (self.vehicle.engine_speed_at(target_m_s, gear) - idle) / (top - idle)
+        return (self.vehicle.engine_speed_at(target_m_s, gear) - idle) / (top - idle)
+
+    def pedal(self, target_m_s: float, speed_m_s: float, gear: str) -> float:
+        """Accelerator (0..1) for this tick; speeds signed (negative = backwards)."""
+        feed = self.feed(target_m_s, gear)
         error = abs(target_m_s) - abs(speed_m_s)
         self.integral = _clip(
             self.integral + INTEGRAL_PER_M * error * self.tick_s, -INTEGRAL_LIMIT, INTEGRAL_LIMIT

@@ -33,18 +33,26 @@ from typing import Any
 
 import numpy as np
 
-from hstv_hil.closedloop import ClosedLoopRun, calibration_for, run_scenario
+from hstv_hil.closedloop import (
+    ClosedLoopRun,
+    batch_controller,
+    calibration_for,
+    run_scenario,
+    run_timeline,
+)
 from hstv_hil.config import ConfigError, build, read_toml, resolve
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import LAW_ONLY
+from hstv_hil.model.coupled import F
 from hstv_hil.model.params import VehicleParams
+from hstv_hil.model.plant import actual_curvature
 from hstv_hil.model.state import A, S
 from hstv_hil.race.driver import load_driver
 from hstv_hil.race.limit import at_speed, is_clean
 from hstv_hil.race.runner import run_stint
 from hstv_hil.scenarios.course import load_course
-from hstv_hil.scenarios.timetable import Scenario
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario
 from hstv_hil.signals import Fault, Mode
 from hstv_hil.verify.curvature import TurnCase, gear_speed, steady_turn
 
@@ -59,8 +67,9 @@ FIELDS: dict[str, dict[str, Any]] = {
         "k_req_1_m": None,
         "steering_deg": None,
         "duration_s": 20.0,
+        "core": "auto",
     },
-    "scenario": {**_COMMON, "scenario": "s-manoeuvre-steering"},
+    "scenario": {**_COMMON, "scenario": "s-manoeuvre-steering", "core": "auto"},
     "lap": {
         **_COMMON,
         "course": "double-lane-change",
@@ -258,7 +267,15 @@ def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
         else law.inverse(float(case["k_req_1_m"]), speed)
     )
     turn = TurnCase(
-        vehicle, config, cal, gear, alpha, speed, bool(case["gyro"]), float(case["duration_s"])
+        vehicle,
+        config,
+        cal,
+        gear,
+        alpha,
+        speed,
+        bool(case["gyro"]),
+        float(case["duration_s"]),
+        str(case["core"]),
     )
     r = steady_turn(turn)
     k_req = law.required_curvature(alpha, r.speed_m_s)
@@ -298,21 +315,31 @@ def scenario_run(case: dict[str, Any]) -> ClosedLoopRun:
 
 
 def _scenario(case: dict[str, Any]) -> dict[str, Any]:
-    run = scenario_run(case)
-    traj, ch = run.trajectory, run.channels
-    st, dt = traj.states, float(traj.t_s[1] - traj.t_s[0])
-    k_actual = traj.curvature_actual()[1:]
+    vehicle, config, cal = _setup(case)
+    scenario = _scenario_of(case)
+    controller = batch_controller(config, cal, str(case["core"]))
+    run = run_timeline(
+        vehicle,
+        controller,
+        scenario.driver_timeline(vehicle),
+        scenario.initial_state(vehicle),
+        gyro=bool(case["gyro"]),
+    )
+    st, cmd = run.states, run.commands
+    k_req = cmd[:, F.CURVATURE_REQ_1_M]
+    eps_v = vehicle.smoothing.speed_m_s
+    k_actual = actual_curvature(st[1:, S.VX], st[1:, S.VY], st[1:, S.WZ], eps_v)
     moving = np.abs(st[1:, S.VX]) > 1.0
-    k_err = (k_actual - ch["curvature_req_1_m"])[moving]
+    k_err = (k_actual - k_req)[moving]
     return {
         "yaw_rate_max_rad_s": float(np.abs(st[:, S.WZ]).max()),
         "speed_final_kmh": float(3.6 * math.hypot(st[-1, S.VX], st[-1, S.VY])),
-        "path_deviation_max_m": required_path_deviation(st, ch["curvature_req_1_m"], dt),
+        "path_deviation_max_m": required_path_deviation(st, k_req, CONTROL_TICK_S),
         "curvature_rms_err_1_m": float(np.sqrt(np.mean(k_err**2))) if k_err.size else 0.0,
-        "h_abs_max": float(np.abs(ch["pump_h_cmd"]).max()),
-        "lateral_accel_max_m_s2": float(np.abs(traj.aux[:, A.AY]).max()),
+        "h_abs_max": float(np.abs(cmd[:, F.PUMP_H]).max()),
+        "lateral_accel_max_m_s2": float(np.abs(run.aux[:, A.AY]).max()),
         "pressure_max_pa": float(np.maximum(st[:, S.P_PR], st[:, S.P_RET]).max()),
-        **_run_figures(ch["mode"], ch["fault"]),
+        **_run_figures(cmd[:, F.MODE], cmd[:, F.FAULT]),
     }
 
 

@@ -23,7 +23,6 @@ flagged unsteady if yaw rate or speed still change by more than 0.5 % over its l
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,14 +31,15 @@ from typing import Any
 import numpy as np
 
 from hstv_hil import parallel
-from hstv_hil.closedloop import ClosedLoop, DriverControls
+from hstv_hil.closedloop import batch_controller, run_timeline
 from hstv_hil.control.calibration import Calibration
-from hstv_hil.control.controller import Controller, ControllerConfig
+from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.control.laws import SteeringLaw
+from hstv_hil.model.coupled import F
 from hstv_hil.model.params import GRAVITY_M_S2, RPM, VehicleParams
 from hstv_hil.model.plant import InitialState, theoretical_curvature
 from hstv_hil.model.state import A, S
-from hstv_hil.scenarios.timetable import CONTROL_TICK_S
+from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline
 from hstv_hil.signals import Fault, Mode
 
 #: paper+no-gyro: the feedback enabled without a gyro, i.e. the calibration's slip correction
@@ -119,6 +119,7 @@ class TurnCase:
     speed_m_s: float
     gyro: bool = True
     duration_s: float = DURATION_S
+    core: str = "python"  # closedloop.batch_controller: "c", "auto"
 
 
 @dataclass(frozen=True)
@@ -135,59 +136,56 @@ class TurnResult:
     fault_ticks: int
 
 
-def steady_turn(case: TurnCase) -> TurnResult:
-    """The end of a run at a fixed angle (ramped in from 0.5 s to 1.5 s): the last second's
-    mean, and whether yaw rate and speed had settled (module docstring)."""
-    controller = Controller(case.config, case.cal)
-    loop = ClosedLoop(case.vehicle, controller, gyro=case.gyro)
-    loop.reset(InitialState(speed_m_s=case.speed_m_s, gear=case.gear))
+def turn_timeline(case: TurnCase) -> DriverTimeline:
+    """The driver of a steady turn: the angle ramped in from 0.5 s to 1.5 s, then held; the
+    speed keeper on the case's speed in its gear."""
     n = round(case.duration_s / CONTROL_TICK_S)
+    t = np.arange(n, dtype=np.float64) * CONTROL_TICK_S
+    return DriverTimeline(
+        t_s=t,
+        accelerator=np.zeros(n),
+        brake=np.zeros(n),
+        steering_deg=np.clip((t - 0.5) / 1.0, 0.0, 1.0) * case.alpha_deg,
+        turn_in_place=np.zeros(n, dtype=bool),
+        gear=(case.gear,) * n,
+        target_speed_m_s=np.full(n, case.speed_m_s),
+    )
+
+
+def steady_turn(case: TurnCase) -> TurnResult:
+    """The end of a run at a fixed angle (:func:`turn_timeline`): the last second's mean, and
+    whether yaw rate and speed had settled (module docstring). ``case.core``: which controller
+    (``closedloop.batch_controller``; the C core runs in the compiled loop, several times
+    faster, bit-identical)."""
+    controller = batch_controller(case.config, case.cal, case.core)
+    initial = InitialState(speed_m_s=case.speed_m_s, gear=case.gear)
+    run = run_timeline(case.vehicle, controller, turn_timeline(case), initial, gyro=case.gyro)
+    x, aux, cmd = run.states[1:], run.aux[1:], run.commands
     n_avg = round(AVERAGE_S / CONTROL_TICK_S)
-    n_window = min(round(STEADY_WINDOW_S / CONTROL_TICK_S), n)
-    log = np.zeros((n, 6))  # speed, yaw rate, w_left, w_right, |a_y|, line pressure
-    modes = dict.fromkeys((m.name.lower() for m in Mode), 0)
-    fault_ticks, h = 0, 0.0
-    for i in range(n):
-        t = i * CONTROL_TICK_S
-        ramp = min(max((t - 0.5) / 1.0, 0.0), 1.0)
-        controls = DriverControls(
-            steering_angle_deg=ramp * case.alpha_deg,
-            gear=case.gear,
-            target_speed_m_s=case.speed_m_s,
-        )
-        _, cmd = loop.tick(controls)
-        modes[cmd.mode.name.lower()] += 1
-        fault_ticks += cmd.fault is not Fault.NONE
-        h = cmd.pump_h
-        x, aux = loop.plant.state, loop.plant.aux
-        line = max(x[S.P_PR], x[S.P_RET])
-        log[i] = (
-            math.hypot(x[S.VX], x[S.VY]),
-            x[S.WZ],
-            aux[A.W_DW_L],
-            aux[A.W_DW_R],
-            abs(aux[A.AY]),
-            line,
-        )
+    n_window = min(round(STEADY_WINDOW_S / CONTROL_TICK_S), x.shape[0])
+    log = np.column_stack(  # speed, yaw rate, w_left, w_right
+        (np.hypot(x[:, S.VX], x[:, S.VY]), x[:, S.WZ], aux[:, A.W_DW_L], aux[:, A.W_DW_R])
+    )
     last = log[-n_avg:].mean(axis=0)
     start = log[-n_window]
     steady = bool(
         abs(log[-1, 0] - start[0]) <= STEADY_TOL * abs(last[0])
         and abs(log[-1, 1] - start[1]) <= STEADY_TOL * abs(last[1])
     )
-    speed, yaw_rate, w_left, w_right = (float(v) for v in last[:4])
+    speed, yaw_rate, w_left, w_right = (float(v) for v in last)
     half_gauge = 0.5 * case.vehicle.body.track_gauge_m
+    modes = cmd[:, F.MODE].astype(int)
     return TurnResult(
         speed_m_s=speed,
         k_theoretical=float(theoretical_curvature(w_left, w_right, half_gauge)),
         k_actual=yaw_rate / speed,
         steady=steady,
-        lateral_accel_max_m_s2=float(log[:, 4].max()),
-        pressure_max_pa=float(log[:, 5].max()),
-        h_final=h,
-        correction=controller.diagnostics.correction,
-        mode_ticks=modes,
-        fault_ticks=fault_ticks,
+        lateral_accel_max_m_s2=float(np.abs(aux[:, A.AY]).max()),
+        pressure_max_pa=float(np.maximum(x[:, S.P_PR], x[:, S.P_RET]).max()),
+        h_final=float(cmd[-1, F.PUMP_H]),
+        correction=float(cmd[-1, F.FACTOR]),
+        mode_ticks={m.name.lower(): int(np.count_nonzero(modes == m)) for m in Mode},
+        fault_ticks=int(np.count_nonzero(cmd[:, F.FAULT] != Fault.NONE)),
     )
 
 

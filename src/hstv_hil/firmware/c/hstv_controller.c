@@ -316,6 +316,9 @@ void hstv_controller_reset(hstv_controller_t *c)
                                  cfg->fb_correction_max)
                         : 1.0;
     c->pivot_correction = 1.0;
+    c->factor = c->correction;
+    c->dw_req_rad_s = 0.0;
+    c->dw_meas_rad_s = 0.0;
 }
 
 /* Controller.step */
@@ -333,7 +336,7 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
     double dw_meas = m->wheel_right_rad_s - m->wheel_left_rad_s;
     double h_ff, dw_req = 0.0, k_req = 0.0;
     int closed = 0, k_est_known;
-    double k_est = 0.0;
+    double k_est = 0.0, factor = c->correction; /* k_cmd / k_req; other modes: as held */
     hstv_command_t out;
 
     if (mode != HSTV_TRN_EMERGENCY) c->fault = HSTV_FAULT_NONE;
@@ -360,7 +363,8 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
     } else { /* Controller._curvature */
         double k_cmd;
         k_req = required_curvature(cfg, m->steering_angle_deg, fabs(speed));
-        k_cmd = k_req * (slip_factor(cal, m->gear, speed, k_req) * c->correction);
+        factor = slip_factor(cal, m->gear, speed, k_req) * c->correction;
+        k_cmd = k_req * factor;
         dw_req = k_cmd * 0.5 * (m->wheel_left_rad_s + m->wheel_right_rad_s) * cal->track_base_m;
         if (m->gear == 0) h_ff = dw_req / loop_gain(c, m->engine_rad_s);
         else h_ff = pump_feedforward(cal, k_cmd, m->gear);
@@ -375,6 +379,9 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
         c->integral_rad_s = 0.0;
         limit_h(c, h_ff);
     }
+    c->factor = factor;
+    c->dw_req_rad_s = dw_req;
+    c->dw_meas_rad_s = dw_meas;
     out.pump_h = c->h;
     out.gearbox_brake = mode == HSTV_TRN_B2;
     out.mode = mode;
