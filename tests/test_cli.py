@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from hstv_hil.cli import main
+from hstv_hil.model.state import S
 
 
 def test_simulate_writes_csv_and_summary(
@@ -77,6 +78,34 @@ def test_simulate_with_the_controller_in_process(
     np.testing.assert_allclose(data["pump_h"][:-1], data["pump_h_cmd"][:-1])
 
 
+def test_simulate_takes_the_sweeps_dotted_overrides(tmp_path: Path) -> None:
+    """--set changes the files as a sweep case's dotted names do: the run equals the one
+    built from the overridden files through the API, and differs from the plain one."""
+    from hstv_hil.closedloop import controller_on, run_scenario
+    from hstv_hil.control.controller import Controller
+    from hstv_hil.model.params import load_vehicle
+    from hstv_hil.scenarios.timetable import load_scenario
+
+    sets = {
+        "vehicle.body.mass_kg": 21000,
+        "soil.mu_y_max": 0.5,
+        "controller.law.k_max_1_m": 0.05,
+        "scenario.initial.speed_kmh": 20.0,
+    }
+    out, plain = tmp_path / "set.csv", tmp_path / "plain.csv"
+    argv = ["simulate", "s-manoeuvre-steering", "--controller", "in-process"]
+    assert main([*argv, "--out", str(plain)]) == 0
+    flags = [f for k, v in sets.items() for f in ("--set", f"{k}={v}")]
+    assert main([*argv, *flags, "--out", str(out)]) == 0
+    vehicle = load_vehicle("hstv-18t", {"body.mass_kg": 21000, "soil.mu_y_max": 0.5})
+    config, cal = controller_on(vehicle, "paper", overrides={"law.k_max_1_m": 0.05})
+    scenario = load_scenario("s-manoeuvre-steering", {"initial.speed_kmh": 20.0})
+    run = run_scenario(vehicle, Controller(config, cal), scenario)
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    np.testing.assert_allclose(data["x_m"], run.trajectory.states[:, S.X], rtol=1e-8, atol=1e-9)
+    assert abs(data["x_m"][-1] - np.genfromtxt(plain, delimiter=",", names=True)["x_m"][-1]) > 1
+
+
 def test_simulate_warns_about_a_mismatched_calibration(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -110,6 +139,12 @@ def test_simulate_warns_about_a_mismatched_calibration(
         (["bench", "--steps", "3"], "--steps 3"),
         (["simulate", "s-manoeuvre", "--controller", "in-process"], "scripts the pump"),
         (["simulate", "s-manoeuvre-steering"], "run it with a controller"),
+        (["simulate", "s-manoeuvre", "--set", "mass=3"], "--set mass=3: NAME=VALUE"),
+        (
+            ["simulate", "s-manoeuvre", "--set", "vehicle.body.mas_kg=3"],
+            "body.mas_kg: unknown key",
+        ),
+        (["simulate", "s-manoeuvre", "--set", "controller.law.k_max_1_m=1"], "only with"),
         (
             [
                 "simulate",

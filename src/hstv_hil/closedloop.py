@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
@@ -171,11 +171,14 @@ def calibration_for(
 
 
 def controller_on(
-    vehicle: VehicleParams, controller: str, calibration: str | None = None
+    vehicle: VehicleParams,
+    controller: str,
+    calibration: str | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> tuple[ControllerConfig, Calibration]:
-    """A controller config and the calibration it runs with on this vehicle
-    (:func:`calibration_for`; ``calibration`` is the --calibration override)."""
-    config = load_controller_config(controller)
+    """A controller config (fields overridden by dotted name) and the calibration it runs
+    with on this vehicle (:func:`calibration_for`; ``calibration``: --calibration)."""
+    config = load_controller_config(controller, overrides)
     return config, calibration_for(vehicle, config.calibration, calibration)
 
 
@@ -298,9 +301,22 @@ def run_scenario(
     progress: Callable[[int, int], None] | None = None,
 ) -> ClosedLoopRun:
     """Drive a steering-angle scenario with the controller in the loop, recording every tick."""
+    timeline, initial = scenario.driver_timeline(vehicle), scenario.initial_state(vehicle)
+    return run_driven(vehicle, controller, timeline, initial, integrator, gyro, progress)
+
+
+def run_driven(
+    vehicle: VehicleParams,
+    controller: CommandSource,
+    timeline: DriverTimeline,
+    initial: InitialState,
+    integrator: IntegratorSettings = REAL_TIME,
+    gyro: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> ClosedLoopRun:
+    """A driver's timeline with the controller in the loop, every tick and channel recorded."""
     loop = ClosedLoop(vehicle, controller, integrator, gyro)
-    loop.reset(scenario.initial_state(vehicle))
-    timeline = scenario.driver_timeline(vehicle)
+    loop.reset(initial)
     n_ticks = timeline.t_s.shape[0]
     rec = _Recorder(loop.plant, n_ticks)
     channels = {name: np.zeros(n_ticks) for name in CONTROLLER_CHANNELS}

@@ -8,6 +8,7 @@ allowed: a user mistake never reaches the user as a traceback.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import operator
@@ -204,7 +205,26 @@ def resolve(kind: str, name_or_path: str) -> Path:
     )
 
 
-def load(cls: type[T], kind: str, name_or_path: str) -> T:
-    """Resolve, read and build one config file."""
+def with_overrides(
+    table: dict[str, Any], overrides: Mapping[str, Any], where: str
+) -> dict[str, Any]:
+    """A copy of a config table with fields set by dotted name (``body.mass_kg``), tables
+    made where missing: the file's own checks then apply to the result."""
+    out = copy.deepcopy(table)
+    for dotted, value in overrides.items():
+        *path, leaf = dotted.split(".")
+        target = out
+        for key in path:
+            target = target.setdefault(key, {})
+            if not isinstance(target, dict):
+                raise ConfigError(f"{where}: {dotted}: {key} is not a table")
+        target[leaf] = value
+    return out
+
+
+def load(
+    cls: type[T], kind: str, name_or_path: str, overrides: Mapping[str, Any] | None = None
+) -> T:
+    """Resolve, read and build one config file (with fields overridden by dotted name)."""
     path = resolve(kind, name_or_path)
-    return build(cls, read_toml(path), str(path))
+    return build(cls, with_overrides(read_toml(path), overrides or {}, str(path)), str(path))

@@ -1,6 +1,6 @@
 """The sweep spec's language: crossed factors (paired by design point), derived fields,
 conditional factors, distributions, constraints, and what is refused, on the specs'
-cases alone (no case runs here)."""
+cases alone; and ``sweep case``, which runs one case again and draws and records it."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from hstv_hil.config import ConfigError
+from hstv_hil.record.reader import read_recording
 from hstv_hil.sweep.spec import load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -135,11 +136,51 @@ def test_sweep_case_reruns_a_case_as_the_sweep_did_and_draws_it(
     out = tmp_path / "out"
     assert main(["sweep", str(spec_file), "--workers", "1", "--out", str(out)]) == 0
     capsys.readouterr()
-    png, csv = tmp_path / "case.png", tmp_path / "case.csv"
-    assert main(["sweep", "case", str(out), "3", "--plot", str(png), "--csv", str(csv)]) == 0
+    png, mf4 = tmp_path / "case.png", tmp_path / "case.mf4"
+    assert main(["sweep", "case", str(out), "3", "--plot", str(png), "--record", str(mf4)]) == 0
     text = capsys.readouterr().out
     assert "case 3 of two-laws (design point 1)" in text and "controller" in text
     assert "the same as the sweep's row" in text
-    assert (
-        png.stat().st_size > 20_000 and len(csv.read_text().splitlines()) == 402
-    )  # header, 401 rows (4 s)
+    recording = read_recording(mf4)  # asammdf reads it back
+    assert png.stat().st_size > 20_000 and recording.rows == 401  # 4 s, both ends
+    yaw = recording.columns["yaw_rate_rad_s"]
+    assert abs(yaw).max() == pytest.approx(rows_of(out)[3]["yaw_rate_max_rad_s"], rel=1e-6)
+
+
+def test_sweep_case_draws_and_records_a_steady_turn_and_draws_a_lap(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hstv_hil.cli import main
+
+    turns, laps = tmp_path / "turns.toml", tmp_path / "laps.toml"
+    turns.write_text(
+        'metrics = ["k_actual_1_m", "speed_m_s"]\n'
+        '[case]\nkind = "steady-turn"\ngyro = false\nduration_s = 4.0\nengine_rpm = 1700.0\n'
+        '[[vary]]\nname = "k_req_1_m"\nvalues = [0.008]\n'
+    )
+    laps.write_text(
+        'metrics = ["lap_time_s"]\n[case]\nkind = "lap"\ncourse = "slalom"\n'
+        '[[vary]]\nname = "speed_kmh"\nvalues = [25.0]\n'
+    )
+    for spec_file in (turns, laps):
+        out = tmp_path / spec_file.stem
+        assert main(["sweep", str(spec_file), "--workers", "1", "--out", str(out)]) == 0
+    png, csv = tmp_path / "turn.png", tmp_path / "turn.csv"
+    args = ["sweep", "case", str(tmp_path / "turns"), "0", "--plot", str(png), "--record", str(csv)]
+    assert main(args) == 0
+    recording = read_recording(csv)
+    row = rows_of(tmp_path / "turns")[0]
+    speed = np.hypot(recording.columns["vx_m_s"], recording.columns["vy_m_s"])[-100:]
+    assert speed.mean() == pytest.approx(row["speed_m_s"], rel=1e-9)  # the row's last second
+    lap_png = tmp_path / "lap.png"
+    assert main(["sweep", "case", str(tmp_path / "laps"), "0", "--plot", str(lap_png)]) == 0
+    assert png.stat().st_size > 20_000 and lap_png.stat().st_size > 10_000
+    capsys.readouterr()
+    assert main(["sweep", "case", str(tmp_path / "laps"), "0", "--record", str(csv)]) == 2
+    assert "a lap case keeps its lap's path only" in capsys.readouterr().err
+
+
+def rows_of(out: Path) -> dict[int, dict[str, Any]]:
+    from hstv_hil.sweep.dataset import read_results
+
+    return {r["index"]: r for r in read_results(out).to_pylist()}

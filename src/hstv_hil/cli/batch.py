@@ -8,8 +8,10 @@ import json
 import math
 import sys
 import time
+import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -137,13 +139,43 @@ def summary(
     return "\n".join(lines)
 
 
+SET_FILES = ("vehicle", "soil", "controller", "scenario")
+
+
+def parse_sets(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``--set NAME=VALUE`` by the sweeps' dotted names, per file (soil.* is the vehicle's
+    soil table); VALUE read as a TOML value, else as a string."""
+    out: dict[str, dict[str, Any]] = {"vehicle": {}, "controller": {}, "scenario": {}}
+    for item in items:
+        name, sep, text = item.partition("=")
+        file, _, dotted = name.strip().partition(".")
+        if not sep or file not in SET_FILES or not dotted:
+            raise ConfigError(
+                f"--set {item}: NAME=VALUE, NAME one of vehicle.<table>.<field>, soil.<field>, "
+                "controller.<table>.<field>, scenario.<...>"
+            )
+        if file == "soil":
+            file, dotted = "vehicle", f"soil.{dotted}"
+        try:
+            value: Any = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[file][dotted] = value
+    return out
+
+
 def controller_for(
-    args: argparse.Namespace, vehicle: VehicleParams, strict: bool = False
+    args: argparse.Namespace,
+    vehicle: VehicleParams,
+    strict: bool = False,
+    overrides: Mapping[str, Any] | None = None,
 ) -> tuple[ControllerConfig, Calibration]:
     """The controller config and the calibration it runs with on this vehicle (--calibration,
     else the vehicle's own, else the config's). A calibration that does not fit the vehicle is
     refused where ``strict`` (verification), else reported in one warning line."""
-    config, cal = controller_on(vehicle, args.controller_config, getattr(args, "calibration", None))
+    config, cal = controller_on(
+        vehicle, args.controller_config, getattr(args, "calibration", None), overrides
+    )
     line = mismatch_line(vehicle, cal)
     if line is not None:
         if strict:
@@ -152,8 +184,10 @@ def controller_for(
     return config, cal
 
 
-def load_controller_checked(args: argparse.Namespace, vehicle: VehicleParams) -> Controller:
-    return Controller(*controller_for(args, vehicle))
+def load_controller_checked(
+    args: argparse.Namespace, vehicle: VehicleParams, overrides: Mapping[str, Any] | None = None
+) -> Controller:
+    return Controller(*controller_for(args, vehicle, overrides=overrides))
 
 
 def controller_summary(channels: Mapping[str, np.ndarray]) -> list[str]:
@@ -186,8 +220,13 @@ def percent_printer(what: str) -> Callable[[int, int], None]:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    vehicle = load_vehicle(args.vehicle)
-    scenario = load_scenario(args.scenario)
+    sets = parse_sets(args.set)
+    vehicle = load_vehicle(args.vehicle, sets["vehicle"])
+    scenario = load_scenario(args.scenario, sets["scenario"])
+    if sets["controller"] and args.controller != "in-process":
+        raise ConfigError(
+            "--set controller.*: the controller runs only with --controller in-process"
+        )
     integrator = integrator_from(args)
     per_tick: dict[str, np.ndarray] | None = None
     t0 = time.perf_counter()
@@ -197,7 +236,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 f"scenario {scenario.name!r} scripts the pump (pump_h): run it without "
                 "--controller, or give it a steering_deg channel"
             )
-        controller = load_controller_checked(args, vehicle)
+        controller = load_controller_checked(args, vehicle, sets["controller"])
         progress = percent_printer("closed loop") if scenario.duration_s >= 60.0 else None
         run = run_scenario(
             vehicle, controller, scenario, integrator, gyro=not args.no_gyro, progress=progress

@@ -47,6 +47,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     controller_options(sim)
     sim.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
+    sim.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a field of the vehicle, soil, controller or scenario file by the sweeps' dotted "
+        "name (vehicle.body.mass_kg=20000, soil.mu_y_max=0.5, controller.law.k_max_1_m=0.04, "
+        "scenario.initial.speed_kmh=20); VALUE as in TOML; repeatable",
+    )
 
     ver = sub.add_parser("verify", help="verification against references (paper stage 1)")
     ver_sub = ver.add_subparsers(dest="stage", required=True, metavar="STAGE")
@@ -472,13 +481,18 @@ def sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-
         description="hstv-hil sweep SPEC [--workers N | --scheduler tcp://HOST:PORT] [--out DIR]"
         " [--json] [--compare-serial K] [--case I];  hstv-hil sweep report DIR [--out F.html]"
         " [--metric M ...] [--x INPUT] [--y INPUT];  hstv-hil sweep case DIR I [--plot F.png]"
-        " [--csv F.csv]. docs/sweeps.md",
+        " [--record F.mf4|F.csv]. docs/sweeps.md",
     )
     sw.add_argument("spec", help="a spec name (configs/sweeps) or .toml path; or: report, case")
     sw.add_argument("dir", nargs="?", type=Path, help="report, case: the sweep's output directory")
     sw.add_argument("index", nargs="?", type=int, help="case: the case's index (its row's index)")
-    sw.add_argument("--plot", type=Path, help="case: draw its run (scenario cases) as PNG")
-    sw.add_argument("--csv", type=Path, help="case: its run's time series as CSV (scenario cases)")
+    sw.add_argument("--plot", type=Path, help="case: draw its run as PNG")
+    sw.add_argument(
+        "--record",
+        "--csv",
+        type=Path,
+        help="case: its run's every channel as .mf4 or .csv (steady-turn and scenario cases)",
+    )
     workers_option(sw, default=os.cpu_count() or 1)
     sw.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
     sw.add_argument(

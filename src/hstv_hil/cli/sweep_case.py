@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 import tomllib
+from pathlib import Path
 from typing import Any
 
 from hstv_hil.config import ConfigError
@@ -29,7 +30,7 @@ def _same(a: Any, b: Any) -> bool:
 
 def cmd_sweep_case(args: argparse.Namespace) -> int:
     from hstv_hil.parallel import call
-    from hstv_hil.sweep.cases import run_case, scenario_run
+    from hstv_hil.sweep.cases import run_case
     from hstv_hil.sweep.dataset import metric_names, read_results
     from hstv_hil.sweep.spec import parse_spec
 
@@ -66,24 +67,52 @@ def cmd_sweep_case(args: argparse.Namespace) -> int:
         else f"differs from the sweep's row in {', '.join(differ)}: the code or its inputs "
         "changed since (sweep.json records the sweep's commit)"
     )
-    if args.plot or args.csv:
-        if case["kind"] != "scenario":
-            raise ConfigError(
-                f"--plot / --csv: a {case['kind']} case has no drawing here yet (scenario cases "
-                "only); its metrics are above"
-            )
-        from hstv_hil.cli.batch import run_columns, write_csv
-        from hstv_hil.verify.plots import plot_run
-
-        run = scenario_run(case)
-        columns = run_columns(run.trajectory, run.channels)
-        if args.csv:
-            write_csv(columns, args.csv)
-            print(f"wrote {args.csv}")
-        if args.plot:
-            title = (
-                f"{name} case {args.index}: {case['scenario']}, {case.get('controller', 'paper')}"
-            )
-            plot_run(title, columns, args.plot)
-            print(f"wrote {args.plot}")
+    if args.plot or args.record:
+        _draw(case, f"{name} case {args.index}", args.plot, args.record)
     return 0 if outcome.ok and not differ else 1
+
+
+def _draw(case: dict[str, Any], title: str, plot: Path | None, record: Path | None) -> None:
+    """The case's run again with every channel: drawn, recorded (a lap: its course and path)."""
+    from hstv_hil.sweep.cases import lap_run, scenario_run, turn_run
+
+    kind = case["kind"]
+    if kind == "lap":
+        if record is not None:
+            raise ConfigError(
+                "--record: a lap case keeps its lap's path only (drawn with --plot); record a "
+                "lap with hstv-hil race run"
+            )
+        from hstv_hil.race.plots import lap_figure
+
+        assert plot is not None
+        lap_figure(*lap_run(case), f"{title}: {case.get('course', 'double-lane-change')}", plot)
+        print(f"wrote {plot}")
+        return
+    from hstv_hil.cli.batch import run_columns
+    from hstv_hil.verify.plots import plot_run
+
+    run = scenario_run(case) if kind == "scenario" else turn_run(case)
+    columns = run_columns(run.trajectory, run.channels)
+    what = case.get("scenario", "steady turn") if kind == "scenario" else "steady turn"
+    if record is not None:
+        write_columns(columns, record, {"case": title})
+        print(f"wrote {record}")
+    if plot is not None:
+        plot_run(f"{title}: {what}, {case.get('controller', 'paper')}", columns, plot)
+        print(f"wrote {plot}")
+
+
+def write_columns(columns: dict[str, Any], path: Path, metadata: dict[str, str]) -> None:
+    """Named columns of equal length (``t_s`` first) as a recording: .mf4 or .csv."""
+    import numpy as np
+
+    from hstv_hil import __version__
+    from hstv_hil.record import ChannelSpec, open_writer
+
+    names = list(columns)
+    writer = open_writer(
+        path, [ChannelSpec(n) for n in names], {**metadata, "version": __version__}
+    )
+    writer.append(np.column_stack([np.asarray(columns[n], dtype=np.float64) for n in names]))
+    writer.close()

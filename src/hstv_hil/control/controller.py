@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
-from hstv_hil.config import build, read_toml, resolve, spec
+from hstv_hil.config import load, spec
 from hstv_hil.control.calibration import Calibration, load_calibration
 from hstv_hil.control.estimate import (
     CurvatureFeedback,
@@ -80,9 +82,11 @@ class ControllerConfig:
 DEFAULT_CALIBRATION = "hstv-18t"
 
 
-def load_controller_config(name_or_path: str) -> ControllerConfig:
-    path = resolve("controller", name_or_path)
-    return build(ControllerConfig, read_toml(path), str(path))
+def load_controller_config(
+    name_or_path: str, overrides: Mapping[str, Any] | None = None
+) -> ControllerConfig:
+    """A shipped file by name or a path; ``overrides``: fields set by dotted name."""
+    return load(ControllerConfig, "controller", name_or_path, overrides)
 
 
 def load_controller(name_or_path: str) -> tuple[ControllerConfig, Calibration]:

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from hstv_hil.config import ConfigError, build, read_toml, resolve, spec
+from hstv_hil.config import ConfigError, load, spec
 
 GRAVITY_M_S2 = 9.80665
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
@@ -246,9 +247,11 @@ class VehicleParams:
         return ok[-1] if ok else "1"
 
 
-def load_vehicle(name_or_path: str = "hstv-18t") -> VehicleParams:
-    path = resolve("vehicle", name_or_path)
-    return build(VehicleParams, read_toml(path), str(path))
+def load_vehicle(
+    name_or_path: str = "hstv-18t", overrides: Mapping[str, Any] | None = None
+) -> VehicleParams:
+    """A shipped vehicle by name or a path; ``overrides``: fields set by dotted name."""
+    return load(VehicleParams, "vehicle", name_or_path, overrides)
 
 
 class KernelParams(NamedTuple):

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import Course
 from hstv_hil.verify.plots import _pyplot
 
@@ -55,6 +56,29 @@ def course_figure(course: Course, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(width, height))
     draw_course(ax, course)
     ax.set_title(f"{course.name}: {course.config.description}", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def lap_figure(course: Course, lap: LapResult, title: str, path: Path) -> None:
+    """One lap's path over its course, with its result."""
+    plt = _pyplot()
+    span = np.ptp(course.xy, axis=0)
+    height = float(np.clip(11.0 * (span[1] + 20) / (span[0] + 20), 3.5, 11.0))
+    fig, ax = plt.subplots(figsize=(11.0, height))
+    draw_course(ax, course)
+    ax.plot(lap.path_x_m, lap.path_y_m, color="#1f77b4", lw=1.2, label="path")
+    result = (
+        f"lap {lap.lap_time_s:.2f} s + penalties {lap.penalty_s:.1f} s = {lap.total_s:.2f} s; "
+        f"cones {lap.cones_hit}, gates missed {lap.gates_missed}, "
+        f"off course {lap.off_course_s:.1f} s"
+        if lap.finished
+        else f"did not finish (given {lap.lap_time_s:.0f} s)"
+    )
+    ax.set_title(f"{title}\n{result}", fontsize=9)
+    ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")

@@ -25,12 +25,14 @@ would be: every integration step inside a tick sees the same inputs.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from hstv_hil.config import ConfigError, build, read_toml, resolve, spec
+from hstv_hil.config import ConfigError, load, spec
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import InitialState
 from hstv_hil.model.state import N_INPUT, U
@@ -255,6 +257,6 @@ class Scenario:
         return u
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    path = resolve("scenarios", name_or_path)
-    return build(Scenario, read_toml(path), str(path))
+def load_scenario(name_or_path: str, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """A shipped file by name or a path; ``overrides``: fields set by dotted name."""
+    return load(Scenario, "scenarios", name_or_path, overrides)

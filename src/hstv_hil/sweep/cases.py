@@ -24,7 +24,6 @@ Kinds:
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import functools
 import math
@@ -37,24 +36,26 @@ from hstv_hil.closedloop import (
     ClosedLoopRun,
     batch_controller,
     calibration_for,
+    run_driven,
     run_scenario,
     run_timeline,
 )
-from hstv_hil.config import ConfigError, build, read_toml, resolve
+from hstv_hil.config import ConfigError, build, read_toml, resolve, with_overrides
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import LAW_ONLY
 from hstv_hil.model.coupled import F
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.model.plant import actual_curvature
+from hstv_hil.model.plant import InitialState, actual_curvature
 from hstv_hil.model.state import A, S
 from hstv_hil.race.driver import load_driver
 from hstv_hil.race.limit import at_speed, is_clean
 from hstv_hil.race.runner import run_stint
-from hstv_hil.scenarios.course import load_course
+from hstv_hil.race.timing import LapResult
+from hstv_hil.scenarios.course import Course, load_course
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario
 from hstv_hil.signals import Fault, Mode
-from hstv_hil.verify.curvature import TurnCase, gear_speed, steady_turn
+from hstv_hil.verify.curvature import TurnCase, gear_speed, steady_turn, turn_timeline
 
 MODES = tuple(m.name.lower() for m in Mode)
 _COMMON = {"kind": "", "vehicle": "hstv-18t", "controller": "paper", "gyro": True}
@@ -133,16 +134,8 @@ def _table(kind: str, name: str) -> dict[str, Any]:
 
 
 def _overridden(table: dict[str, Any], overrides: dict[str, Any], where: str) -> dict[str, Any]:
-    out = copy.deepcopy(table)
-    for dotted, value in overrides.items():
-        _, *path, leaf = dotted.split(".")  # the first part names the file: vehicle., ...
-        target = out
-        for key in path:
-            target = target.setdefault(key, {})
-            if not isinstance(target, dict):
-                raise ConfigError(f"{where}: {dotted}: {key} is not a table")
-        target[leaf] = value
-    return out
+    """``with_overrides`` for a case's dotted names (the first part names the file)."""
+    return with_overrides(table, {k.split(".", 1)[1]: v for k, v in overrides.items()}, where)
 
 
 def _split(case: dict[str, Any], prefix: str) -> dict[str, Any]:
@@ -246,7 +239,9 @@ def _setup(case: dict[str, Any]) -> tuple[VehicleParams, ControllerConfig, Calib
     return vehicle, config, calibration_for(vehicle, config.calibration)
 
 
-def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
+def turn_of(case: dict[str, Any]) -> TurnCase:
+    """A ``steady-turn`` case as ``verify curvature``'s turn."""
+    case = {**FIELDS["steady-turn"], **case}
     vehicle, config, cal = _setup(case)
     gear = str(case["gear"])
     if gear not in vehicle.forward_gears:
@@ -260,13 +255,12 @@ def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
         if case["engine_rpm"] is not None
         else float(case["speed_kmh"]) / 3.6
     )
-    law = config.law
     alpha = (
         float(case["steering_deg"])
         if case["steering_deg"] is not None
-        else law.inverse(float(case["k_req_1_m"]), speed)
+        else config.law.inverse(float(case["k_req_1_m"]), speed)
     )
-    turn = TurnCase(
+    return TurnCase(
         vehicle,
         config,
         cal,
@@ -277,8 +271,21 @@ def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
         float(case["duration_s"]),
         str(case["core"]),
     )
+
+
+def turn_run(case: dict[str, Any]) -> ClosedLoopRun:
+    """A ``steady-turn`` case's run with every channel (``sweep case`` draws it)."""
+    turn = turn_of(case)
+    initial = InitialState(speed_m_s=turn.speed_m_s, gear=turn.gear)
+    controller = Controller(turn.config, turn.cal)
+    return run_driven(turn.vehicle, controller, turn_timeline(turn), initial, gyro=turn.gyro)
+
+
+def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
+    turn = turn_of(case)
+    law = turn.config.law
     r = steady_turn(turn)
-    k_req = law.required_curvature(alpha, r.speed_m_s)
+    k_req = law.required_curvature(turn.alpha_deg, r.speed_m_s)
     return {
         "k_req_1_m": k_req,
         "k_cmd_1_m": k_req * r.correction,
@@ -343,7 +350,9 @@ def _scenario(case: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _lap(case: dict[str, Any]) -> dict[str, Any]:
+def lap_run(case: dict[str, Any]) -> tuple[Course, LapResult]:
+    """A ``lap`` case's course (at the case's speed) and lap (``sweep case`` draws it)."""
+    case = {**FIELDS["lap"], **case}
     vehicle, config, cal = _setup(case)
     course = at_speed(load_course(case["course"]), vehicle, float(case["speed_kmh"]))
     driver = load_driver(case["driver"])
@@ -358,6 +367,11 @@ def _lap(case: dict[str, Any]) -> dict[str, Any]:
         gyro=bool(case["gyro"]),
         seed=int(case["seed"]),
     )[0]
+    return course, lap
+
+
+def _lap(case: dict[str, Any]) -> dict[str, Any]:
+    _, lap = lap_run(case)
     return {
         "finished": lap.finished,
         "clean": is_clean(lap),

@@ -77,10 +77,10 @@ class Progress:
     """done / failed / rate / ETA on one line (redrawn on a terminal, else at the first
     result and every 5 s)."""
 
-    def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
-        self.total, self.stream = total, stream
+    def __init__(self, total: int, stream: TextIO | None = None) -> None:
+        self.total, self.stream = total, stream or sys.stderr  # stderr as it is now
         self.t0 = self._last = time.monotonic()
-        self.tty = stream.isatty()
+        self.tty = self.stream.isatty()
 
     def update(self, run: SweepRun, final: bool = False) -> None:
         now = time.monotonic()
