@@ -54,6 +54,12 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
     assert out["sil_over_python_step_ratio"] == pytest.approx(
         out["sil_controller_step_us_median"] / out["controller_step_us_median"], rel=0.01
     )
+    assert out["batch_over_plant_tick_ratio"] == pytest.approx(
+        out["batch_tick_us_median"] / out["plant_tick_us_median"], rel=0.01
+    )
+    assert out["batch_speedup_c_over_python"] == pytest.approx(
+        out["batch_runs_per_s_c"] / out["batch_runs_per_s_python"], rel=0.01
+    )
     assert out["can_tick_over_raw_ratio"] == pytest.approx(
         out["can_tick_us_median"] / out["can_raw_roundtrip_us_median"], rel=0.01
     )

@@ -73,3 +73,26 @@ def test_auto_picks_the_c_core_here_and_an_unknown_core_is_refused() -> None:
     assert isinstance(batch_controller(config, cal, "python"), Controller)
     with pytest.raises(Exception, match="core 'fortran': one of auto, c, python"):
         batch_controller(config, cal, "fortran")
+
+
+def test_a_checked_run_in_chunks_is_the_same_run_and_a_check_can_stop_it() -> None:
+    vehicle = load_vehicle("hstv-18t")
+    config, cal = controller_on(vehicle, "curvature-feedback")
+    scenario = load_scenario("s-manoeuvre-steering")
+    timeline, initial = scenario.driver_timeline(vehicle), scenario.initial_state(vehicle)
+    whole = run_timeline(vehicle, SilController(config, cal), timeline, initial)
+    seen: list[float] = []
+    chunked = run_timeline(
+        vehicle, SilController(config, cal), timeline, initial, check=seen.append
+    )
+    assert np.array_equal(whole.states, chunked.states)
+    assert np.array_equal(whole.commands, chunked.commands)
+    assert seen == pytest.approx(list(np.arange(1, len(seen) + 1) * 1.0))  # every 1 s
+
+    def stop(t: float) -> None:
+        if t >= 3.0:
+            raise TimeoutError("stop")
+
+    for controller in (SilController(config, cal), Controller(config, cal)):
+        with pytest.raises(TimeoutError):
+            run_timeline(vehicle, controller, timeline, initial, check=stop)

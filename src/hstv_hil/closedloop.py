@@ -26,6 +26,7 @@ from hstv_hil.model import coupled
 from hstv_hil.model.coupled import D
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.model.plant import (
+    CHECK_EVERY,
     REAL_TIME,
     ActuatorCommand,
     CoupledRun,
@@ -432,11 +433,13 @@ def run_timeline(
     initial: InitialState,
     integrator: IntegratorSettings = REAL_TIME,
     gyro: bool = True,
+    check: Callable[[float], None] | None = None,
 ) -> CoupledRun:
     """A timeline driven with the controller in the loop: a compiled controller in one
     compiled loop (``model.coupled``, at about the plant's own cost per tick), any other
     tick by tick through ``ClosedLoop``: the same run, bit for bit (tests/test_coupled.py).
-    The commands' columns are those of firmware/c/hstv_host.h."""
+    The commands' columns are those of firmware/c/hstv_host.h. ``check(t)`` every
+    ``CHECK_EVERY`` ticks may raise to stop the run (a sweep's timeout)."""
     if isinstance(controller, CompiledController):
         plant = Plant(vehicle, CONTROL_TICK_S, integrator)
         plant.reset(initial)
@@ -444,7 +447,8 @@ def run_timeline(
         keeper = np.array([PROPORTIONAL_PER_M_S, INTEGRAL_PER_M, INTEGRAL_LIMIT, 0.0])
         sensor_ok = ALL_SENSORS if gyro else SENSORS_WITHOUT_GYRO
         table = drive_table(vehicle, timeline, controller.gear_code)
-        return plant.run_coupled(table, keeper, controller.flat_entry(), gyro, int(sensor_ok))
+        entry = controller.flat_entry()
+        return plant.run_coupled(table, keeper, entry, gyro, int(sensor_ok), check)
     loop = ClosedLoop(vehicle, controller, integrator, gyro)
     loop.reset(initial)
     n = timeline.t_s.shape[0]
@@ -463,6 +467,8 @@ def run_timeline(
             run.commands[i, 5:] = (d.correction, d.dw_req_rad_s, d.dw_meas_rad_s)
         run.states[i + 1], run.aux[i + 1] = loop.plant.state, loop.plant.aux
         run.stats[i] = loop.plant.tick_stats
+        if check is not None and (i + 1) % CHECK_EVERY == 0:
+            check(loop.t_s)
     return run
 
 

@@ -86,7 +86,7 @@ def test_a_constraint_drops_points_and_dropping_all_is_refused() -> None:
     vary = [{"name": "soil.mu_y_max", "low": 0.4, "high": 1.0}]  # mu_x_max is 0.8 in the file
     s = spec(vary=vary, design={"kind": "random", "cases": 200, "seed": 1},
              constraint=[{"expr": "soil.mu_y_max <= soil.mu_x_max"}])  # fmt: skip
-    cases, _, dropped = s.layout
+    cases, dropped = s.layout.cases, s.layout.dropped
     assert all(c["soil.mu_y_max"] <= 0.8 for c in cases) and len(cases) + dropped == 200
     assert 50 < dropped < 85  # a third of [0.4, 1.0] lies above 0.8
     with pytest.raises(ConfigError, match="the constraints drop every one of the 200 cases"):
@@ -184,3 +184,50 @@ def rows_of(out: Path) -> dict[int, dict[str, Any]]:
     from hstv_hil.sweep.dataset import read_results
 
     return {r["index"]: r for r in read_results(out).to_pylist()}
+
+
+def test_replicates_repeat_each_case_with_the_next_seeds() -> None:
+    lap = {"kind": "lap", "course": "slalom", "seed": 7}
+    s = parse_spec(
+        {
+            "case": lap,
+            "design": {"replicates": 3},
+            "cross": [{"name": "controller", "values": ["paper", "progressive"]}],
+            "vary": [{"name": "speed_kmh", "values": [20.0, 25.0]}],
+        },
+        "",
+        "r",
+    )
+    cases, layout = s.cases(), s.layout
+    assert len(cases) == 12 and "seed" in s.inputs
+    assert [c["seed"] for c in cases[:3]] == [7, 8, 9] and layout.replicates[:4] == [0, 1, 2, 0]
+    assert layout.points == [0] * 6 + [1] * 6  # replicates and crossed cases share a point
+    assert cases[0]["controller"] == cases[2]["controller"] != cases[3]["controller"]
+
+
+@pytest.mark.parametrize(
+    ("tables", "message"),
+    [
+        ({"design": {"replicates": 2}}, "a steady-turn case is deterministic"),
+        ({"design": {"replicates": 0}}, "design.replicates = 0"),
+        ({"timeout_s": -1}, "timeout_s = -1: seconds > 0"),
+    ],
+)
+def test_replicates_and_timeouts_that_mean_nothing_are_refused(
+    tables: dict[str, Any], message: str
+) -> None:
+    with pytest.raises(ConfigError, match=message):
+        spec(vary=[{"name": "engine_rpm", "values": [1500.0]}], **tables)
+
+
+def test_replicates_refuse_a_seed_the_design_sets() -> None:
+    with pytest.raises(ConfigError, match="replicates sets seed"):
+        parse_spec(
+            {
+                "case": {"kind": "lap"},
+                "design": {"replicates": 2},
+                "vary": [{"name": "seed", "values": [1, 2]}],
+            },
+            "",
+            "r",
+        )

@@ -31,11 +31,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = args.out or Path("sweeps") / spec.name
     if args.compare_serial < 0:
         raise ConfigError(f"--compare-serial {args.compare_serial}: must be >= 0")
-    cases, _, dropped = spec.layout
+    layout, reps = spec.layout, spec.replicates
+    combos = (len(layout.cases) // reps + layout.dropped) // spec.n_cases
     print(
-        f"sweep {spec.name}: {len(cases)} cases ({spec.n_cases} {spec.design} points"
-        + (f" x {(len(cases) + dropped) // spec.n_cases} crossed" if spec.crossed else "")
-        + (f"; {dropped} dropped by the constraints" if dropped else "")
+        f"sweep {spec.name}: {len(layout.cases)} cases ({spec.n_cases} {spec.design} points"
+        + (f" x {combos} crossed" if spec.crossed else "")
+        + (f" x {reps} replicates" if reps > 1 else "")
+        + (f"; {layout.dropped} dropped by the constraints" if layout.dropped else "")
+        + (f"; each stopped after {spec.timeout_s:g} s" if spec.timeout_s else "")
         + f") -> {out}",
         file=sys.stderr,
     )

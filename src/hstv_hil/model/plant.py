@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
@@ -148,6 +149,7 @@ def theoretical_curvature(w_left: Number, w_right: Number, half_gauge: float) ->
     return (w_right - w_left) * s / (half_gauge * (s * s + 1e-6))
 
 
+CHECK_EVERY = 100  # ticks between a long run's checks (Plant.run_coupled's check)
 MAX_DT_S = 0.05  # a longer tick would hold the driver's and ECU's inputs too long
 
 
@@ -309,10 +311,12 @@ class Plant:
         controller: tuple[int, int],
         gyro: bool,
         sensor_ok: int,
+        check: Callable[[float], None] | None = None,
     ) -> CoupledRun:
         """``len(drive)`` ticks with a compiled controller in the loop (``model.coupled``:
         ``drive`` its table, ``keeper`` the speed keeper's gains and integral, ``controller``
-        the step function's and its state's addresses), from the plant's state as it is."""
+        the step function's and its state's addresses), from the plant's state as it is;
+        ``check(t)`` after each CHECK_EVERY ticks (it may raise to stop the run)."""
         n = drive.shape[0]
         run = CoupledRun(
             states=np.empty((n + 1, N_STATE)),
@@ -320,14 +324,23 @@ class Plant:
             stats=np.empty((n, N_STATS)),
             commands=np.empty((n, coupled.N_OUT)),
         )
-        coupled.run(
-            self._x, self._u, self._pv, self.dt_s, self._mats, self._vecs, self._piv,
-            self._mem, self._cfg, self._aux, np.ascontiguousarray(drive, dtype=np.float64),
-            keeper, controller[0], controller[1], float(sensor_ok), gyro,
-            run.states, run.aux, run.stats, run.commands,
-        )  # fmt: skip
-        self._x[:], self._aux[:], self._stats[:] = run.states[-1], run.aux[-1], run.stats[-1]
-        self._t += n * self.dt_s
+        run.states[0], run.aux[0] = self._x, self._aux
+        drive = np.ascontiguousarray(drive, dtype=np.float64)
+        chunk = CHECK_EVERY if check is not None else max(n, 1)
+        for k0 in range(0, n, chunk):
+            k1 = min(k0 + chunk, n)
+            coupled.run(
+                run.states[k0].copy(), self._u, self._pv, self.dt_s, self._mats, self._vecs,
+                self._piv, self._mem, self._cfg, run.aux[k0].copy(), drive[k0:k1], keeper,
+                controller[0], controller[1], float(sensor_ok), gyro,
+                run.states[k0 : k1 + 1], run.aux[k0 : k1 + 1], run.stats[k0:k1],
+                run.commands[k0:k1],
+            )  # fmt: skip
+            if check is not None:
+                check(self._t + k1 * self.dt_s)
+        if n:
+            self._x[:], self._aux[:], self._stats[:] = run.states[-1], run.aux[-1], run.stats[-1]
+            self._t += n * self.dt_s
         return run
 
     def outputs(self) -> PlantOutputs:

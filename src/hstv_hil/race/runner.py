@@ -18,7 +18,7 @@ from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.model.plant import InitialState
+from hstv_hil.model.plant import CHECK_EVERY, InitialState
 from hstv_hil.model.state import A, S
 from hstv_hil.race.campaign import Campaign
 from hstv_hil.race.driver import AutoDriver, AutoDriverConfig
@@ -51,10 +51,12 @@ def run_stint(
     seed: int = 0,
     first_lap: int = 1,
     on_lap: Callable[[LapResult], None] | None = None,
+    check: Callable[[float], None] | None = None,
 ) -> list[LapResult]:
     """Drive laps ``first_lap`` .. ``laps`` (a stint resumed after a crash starts further
     on); each finished (or DNF) lap goes to ``on_lap`` as it ends. The driver's imprecision
-    is seeded by ``seed`` and the lap number, so a stint replays exactly."""
+    is seeded by ``seed`` and the lap number, so a stint replays exactly. ``check(t)`` every
+    CHECK_EVERY ticks may raise to stop the stint (a sweep's timeout)."""
     if course.config.gear not in vehicle.gear_names():
         raise ConfigError(f"course {course.name}: gear {course.config.gear!r} not in this vehicle")
     config = controller.with_law(law)
@@ -74,6 +76,8 @@ def run_stint(
         while len(timer.laps) < laps_this_run and loop.t_s < budget_s:
             controls = auto.step(st[S.X], st[S.Y], st[S.THETA], st[S.VX], st[S.WZ])
             loop.tick(controls)
+            if check is not None and round(loop.t_s / CONTROL_TICK_S) % CHECK_EVERY == 0:
+                check(loop.t_s)
             st, ay = loop.plant.state, loop.plant.aux[A.AY]
             pose = (st[S.X], st[S.Y], st[S.THETA])
             for event in timer.feed(loop.t_s, *pose, controls.steering_angle_deg, ay, st[S.VX]):

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -58,6 +59,7 @@ from hstv_hil.signals import Fault, Mode
 from hstv_hil.verify.curvature import TurnCase, gear_speed, steady_turn, turn_timeline
 
 MODES = tuple(m.name.lower() for m in Mode)
+Check = Callable[[float], None] | None  # called with the simulated time; raises to stop
 _COMMON = {"kind": "", "vehicle": "hstv-18t", "controller": "paper", "gyro": True}
 FIELDS: dict[str, dict[str, Any]] = {
     "steady-turn": {
@@ -281,10 +283,10 @@ def turn_run(case: dict[str, Any]) -> ClosedLoopRun:
     return run_driven(turn.vehicle, controller, turn_timeline(turn), initial, gyro=turn.gyro)
 
 
-def _steady_turn(case: dict[str, Any]) -> dict[str, Any]:
+def _steady_turn(case: dict[str, Any], check: Check) -> dict[str, Any]:
     turn = turn_of(case)
     law = turn.config.law
-    r = steady_turn(turn)
+    r = steady_turn(turn, check)
     k_req = law.required_curvature(turn.alpha_deg, r.speed_m_s)
     return {
         "k_req_1_m": k_req,
@@ -321,7 +323,7 @@ def scenario_run(case: dict[str, Any]) -> ClosedLoopRun:
     return run_scenario(vehicle, Controller(config, cal), scenario, gyro=bool(case["gyro"]))
 
 
-def _scenario(case: dict[str, Any]) -> dict[str, Any]:
+def _scenario(case: dict[str, Any], check: Check) -> dict[str, Any]:
     vehicle, config, cal = _setup(case)
     scenario = _scenario_of(case)
     controller = batch_controller(config, cal, str(case["core"]))
@@ -331,6 +333,7 @@ def _scenario(case: dict[str, Any]) -> dict[str, Any]:
         scenario.driver_timeline(vehicle),
         scenario.initial_state(vehicle),
         gyro=bool(case["gyro"]),
+        check=check,
     )
     st, cmd = run.states, run.commands
     k_req = cmd[:, F.CURVATURE_REQ_1_M]
@@ -350,7 +353,7 @@ def _scenario(case: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def lap_run(case: dict[str, Any]) -> tuple[Course, LapResult]:
+def lap_run(case: dict[str, Any], check: Check = None) -> tuple[Course, LapResult]:
     """A ``lap`` case's course (at the case's speed) and lap (``sweep case`` draws it)."""
     case = {**FIELDS["lap"], **case}
     vehicle, config, cal = _setup(case)
@@ -366,12 +369,13 @@ def lap_run(case: dict[str, Any]) -> tuple[Course, LapResult]:
         driver,
         gyro=bool(case["gyro"]),
         seed=int(case["seed"]),
+        check=check,
     )[0]
     return course, lap
 
 
-def _lap(case: dict[str, Any]) -> dict[str, Any]:
-    _, lap = lap_run(case)
+def _lap(case: dict[str, Any], check: Check) -> dict[str, Any]:
+    _, lap = lap_run(case, check)
     return {
         "finished": lap.finished,
         "clean": is_clean(lap),
@@ -385,14 +389,30 @@ def _lap(case: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-_RUNNERS: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
+_RUNNERS: dict[str, Callable[[dict[str, Any], Check], dict[str, Any]]] = {
     "steady-turn": _steady_turn,
     "scenario": _scenario,
     "lap": _lap,
 }
 
 
-def run_case(case: dict[str, Any]) -> dict[str, Any]:
-    """One case's metrics (all of its kind's; the sweep keeps those the spec names)."""
+def deadline(timeout_s: float | None) -> Check:
+    """A check that stops a case past ``timeout_s`` of wall time (None: never)."""
+    if timeout_s is None:
+        return None
+    end = time.monotonic() + timeout_s
+
+    def check(t_s: float) -> None:
+        if time.monotonic() > end:
+            raise TimeoutError(
+                f"timeout_s = {timeout_s:g}: stopped after {t_s:.1f} s of simulated time"
+            )
+
+    return check
+
+
+def run_case(case: dict[str, Any], timeout_s: float | None = None) -> dict[str, Any]:
+    """One case's metrics (all of its kind's; the sweep keeps those the spec names); past
+    ``timeout_s`` of wall time the case stops with TimeoutError (recorded as failed)."""
     full = {**FIELDS[case["kind"]], **case}
-    return _RUNNERS[case["kind"]](full)
+    return _RUNNERS[case["kind"]](full, deadline(timeout_s))

@@ -7,7 +7,8 @@
                                 (written beside results/ and renamed into it: a crash loses
                                 at most a batch and leaves nothing half-written in results/)
 
-A row: ``index``, ``key`` (digest of the case's inputs), ``status`` (ok | failed),
+A row: ``index``, ``point`` (its design point), ``replicate``, ``key`` (digest of the
+case's inputs), ``status`` (ok | failed),
 ``error``, ``wall_s``, ``worker``, one ``in.<factor>`` column per varied field, and the
 metrics (null where the case failed). The spec and versions are also in every file's schema
 metadata, so a part read alone still says where it came from.
@@ -37,6 +38,7 @@ from hstv_hil.sweep.spec import SweepSpec, case_key
 FIXED = [
     ("index", pa.int64()),
     ("point", pa.int64()),  # the design point: cases crossed with a factor share theirs
+    ("replicate", pa.int64()),  # 0 .. replicates - 1 (design.replicates)
     ("key", pa.string()),
     ("status", pa.string()),
     ("error", pa.string()),
@@ -90,6 +92,7 @@ class ResultWriter:
         row: dict[str, Any] = {
             "index": outcome.index,
             "point": self.spec.points()[outcome.index],
+            "replicate": self.spec.layout.replicates[outcome.index],
             "key": case_key(case),
             "status": outcome.status,
             "error": outcome.error,
@@ -245,7 +248,8 @@ def read_results(out: Path) -> pa.Table:
     parts = _parts(out)
     if not parts:
         raise ConfigError(f"{out}: no results yet (results/part-*.parquet)")
-    return pa.concat_tables([pq.read_table(p) for p in parts])
+    # promote: parts written before a column was added (a resume with --allow-code-change)
+    return pa.concat_tables([pq.read_table(p) for p in parts], promote_options="default")
 
 
 def done_indices(out: Path) -> set[int]:

@@ -8,6 +8,7 @@ the executor's throughput over it, start-up of the cluster included.
 
 from __future__ import annotations
 
+import functools
 import signal
 import sys
 import threading
@@ -128,6 +129,7 @@ def run_sweep(
     retry_failed: bool = False,
 ) -> SweepRun:
     cases = spec.cases()
+    case_fn = functools.partial(run_case, timeout_s=spec.timeout_s)
     with locked(out):
         open_output(out, spec, cases, allow_code_change)
         retried = drop_failed(out) if retry_failed else 0
@@ -152,14 +154,14 @@ def run_sweep(
         signal_back = _sigterm_as_interrupt()
         try:
             serial, rest = pending[:compare_serial], pending[compare_serial:]
-            for outcome in parallel.Executor().run(run_case, serial):
+            for outcome in parallel.Executor().run(case_fn, serial):
                 keep(outcome)
             run.serial_runs, run.serial_wall_s = len(serial), time.perf_counter() - t0
             t1 = time.perf_counter()
             if rest:
                 with parallel.executor(workers, scheduler) as ex:
                     run.where, run.workers = ex.where, ex.workers
-                    for outcome in ex.run(run_case, rest):
+                    for outcome in ex.run(case_fn, rest):
                         keep(outcome)
             run.parallel_runs, run.parallel_wall_s = len(rest), time.perf_counter() - t1
         except KeyboardInterrupt as exc:

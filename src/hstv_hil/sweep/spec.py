@@ -5,10 +5,14 @@
     kind = "steady-turn"
     vehicle = "hstv-18t"
     ...
+    timeout_s = 300              # optional: a case still running after this (wall clock)
+                                 # is stopped and recorded failed (TimeoutError)
     [design]
     kind = "sobol"               # grid | random | sobol | lhs
     cases = 400                  # design points: random, sobol, lhs (grid: the product)
     seed = 1
+    replicates = 3               # optional: each case N times, seed = the case's seed + r
+                                 # (kinds with a seed: lap), the dataset's ``replicate``
     [[vary]]                     # a design factor, by its dotted name (see cases.py)
     name = "engine_rpm"
     low = 1300                   # a range: uniform (grid: steps = n points) ...
@@ -39,7 +43,8 @@
 A design draws every design factor in [0, 1) (grid: evenly, random: numpy's generator
 seeded, sobol / lhs: scipy.stats.qmc, scrambled and seeded), mapped by its distribution.
 Each design point then runs once per combination of the crossed values, so crossed cases
-share their point (the dataset's ``point``): compare laws on the same points. Expressions
+share their point (the dataset's ``point``): compare laws on the same points; replicates
+share their point and combination too. Expressions
 (``when``, ``derive``, ``constraint``) are those of sweep/expr.py over the case's fields; a
 name the case does not set reads the case's files. The same spec always gives the same
 cases, in order: a resumed sweep (same spec digest) skips the indices its dataset holds;
@@ -62,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from hstv_hil.config import ConfigError, read_toml, resolve
-from hstv_hil.sweep.cases import KINDS, check_case, check_law_fields, field_value
+from hstv_hil.sweep.cases import FIELDS, KINDS, check_case, check_law_fields, field_value
 from hstv_hil.sweep.expr import Expr
 
 DESIGNS = ("grid", "random", "sobol", "lhs")
@@ -121,6 +126,17 @@ class Derived:
     when: str = ""
 
 
+@dataclass
+class Layout:
+    """The cases, each one's design point and replicate, and how many the constraints
+    dropped (design point x crossed combinations)."""
+
+    cases: list[dict[str, Any]]
+    points: list[int]
+    replicates: list[int]
+    dropped: int
+
+
 @dataclass(frozen=True)
 class SweepSpec:
     name: str
@@ -136,6 +152,8 @@ class SweepSpec:
     crossed: tuple[Factor, ...] = ()
     derived: tuple[Derived, ...] = ()
     constraints: tuple[str, ...] = ()
+    replicates: int = 1
+    timeout_s: float | None = None  # not in the digest: a resume may give more time
 
     @property
     def digest(self) -> str:
@@ -152,6 +170,7 @@ class SweepSpec:
                 [f.__dict__ for f in self.crossed],
                 [d.__dict__ for d in self.derived],
                 self.constraints,
+                *([self.replicates] if self.replicates > 1 else []),  # older digests hold
             ],
             sort_keys=True,
             default=list,
@@ -162,19 +181,19 @@ class SweepSpec:
     def inputs(self) -> tuple[str, ...]:
         """Every field the spec sets per case, as the dataset's ``in.`` columns."""
         names = [f.name for f in (*self.crossed, *self.factors)] + [d.name for d in self.derived]
-        return tuple(dict.fromkeys(names))
+        return tuple(dict.fromkeys(names + (["seed"] if self.replicates > 1 else [])))
 
     def cases(self) -> list[dict[str, Any]]:
-        """Every case, in order: each design point with each crossed combination."""
-        return self.layout[0]
+        """Every case, in order: each design point with each crossed combination, each
+        replicate."""
+        return self.layout.cases
 
     def points(self) -> list[int]:
-        """The design point of each case (crossed cases share theirs)."""
-        return self.layout[1]
+        """The design point of each case (crossed cases and replicates share theirs)."""
+        return self.layout.points
 
     @functools.cached_property
-    def layout(self) -> tuple[list[dict[str, Any]], list[int], int]:
-        """The cases, their design points, and how many the constraints dropped."""
+    def layout(self) -> Layout:
         combos = list(itertools.product(*(f.grid() for f in self.crossed)))
         where = self.name
         when = {f.name: Expr(f.when, f"{where}: {f.name}: when") for f in self.factors if f.when}
@@ -183,9 +202,7 @@ class SweepSpec:
         )
         derive = {d.name: Expr(d.expr, f"{where}: {d.name}: expr") for d in self.derived}
         keep = [Expr(c, f"{where}: constraint") for c in self.constraints]
-        cases: list[dict[str, Any]] = []
-        points: list[int] = []
-        dropped = 0
+        out = Layout([], [], [], 0)
         for p, values in enumerate(self._points()):
             for combo in combos:
                 case = {
@@ -199,12 +216,15 @@ class SweepSpec:
                 for d in self.derived:
                     if d.name not in when or when[d.name](self._lookup(case)):
                         case[d.name] = derive[d.name](self._lookup(case))
-                if all(c(self._lookup(case)) for c in keep):
-                    cases.append(case)
-                    points.append(p)
-                else:
-                    dropped += 1
-        return cases, points, dropped
+                if not all(c(self._lookup(case)) for c in keep):
+                    out.dropped += 1
+                    continue
+                seed = int(field_value(case, "seed", where)) if self.replicates > 1 else 0
+                for r in range(self.replicates):
+                    out.cases.append({**case, "seed": seed + r} if self.replicates > 1 else case)
+                    out.points.append(p)
+                    out.replicates.append(r)
+        return out
 
     def _lookup(self, case: dict[str, Any]) -> Callable[[str], Any]:
         return lambda name: field_value(case, name, self.name)
@@ -319,7 +339,17 @@ def _constraint(table: Any, where: str) -> str:
 
 
 def parse_spec(table: dict[str, Any], text: str, name: str, source: str = "") -> SweepSpec:
-    allowed = ("description", "case", "design", "vary", "cross", "derive", "constraint", "metrics")
+    allowed = (
+        "description",
+        "case",
+        "design",
+        "vary",
+        "cross",
+        "derive",
+        "constraint",
+        "metrics",
+        "timeout_s",
+    )
     unknown = sorted(set(table) - set(allowed))
     if unknown:
         raise ConfigError(f"{name}: {unknown[0]}: unknown key; allowed: {', '.join(allowed)}")
@@ -327,9 +357,11 @@ def parse_spec(table: dict[str, Any], text: str, name: str, source: str = "") ->
     if not isinstance(base, dict) or base.get("kind") not in KINDS:
         raise ConfigError(f"{name}: [case] needs kind = one of {', '.join(KINDS)}")
     design = table.get("design", {})
-    extra = sorted(set(design) - {"kind", "cases", "seed"})
+    extra = sorted(set(design) - {"kind", "cases", "seed", "replicates"})
     if extra:
-        raise ConfigError(f"{name}: design.{extra[0]}: unknown key; allowed: kind, cases, seed")
+        raise ConfigError(
+            f"{name}: design.{extra[0]}: unknown key; allowed: kind, cases, seed, replicates"
+        )
     kind = design.get("kind", "grid")
     if kind not in DESIGNS:
         raise ConfigError(f"{name}: design.kind = {kind!r}: one of {', '.join(DESIGNS)}")
@@ -368,17 +400,33 @@ def parse_spec(table: dict[str, Any], text: str, name: str, source: str = "") ->
         kind = "grid"
     elif not isinstance(n, int) or n < 1:
         raise ConfigError(f"{name}: design.cases = {n!r}: the {kind} design needs cases = N >= 1")
-    total = n * math.prod(len(f.grid()) for f in crossed)
+    replicates = design.get("replicates", 1)
+    if not isinstance(replicates, int) or isinstance(replicates, bool) or replicates < 1:
+        raise ConfigError(f"{name}: design.replicates = {replicates!r}: a whole number >= 1")
+    if replicates > 1 and "seed" not in FIELDS[base["kind"]]:
+        raise ConfigError(
+            f"{name}: design.replicates: a {base['kind']} case is deterministic (no seed): "
+            "its replicates would be the same row again"
+        )
+    if replicates > 1 and "seed" in names:
+        raise ConfigError(f"{name}: design.replicates sets seed: do not vary, cross or derive it")
+    total = n * math.prod(len(f.grid()) for f in crossed) * replicates
     if total > MAX_CASES:
         raise ConfigError(f"{name}: {total} cases: more than {MAX_CASES}")
     seed = design.get("seed", 0)
     if not isinstance(seed, int):
         raise ConfigError(f"{name}: design.seed = {seed!r}: must be a whole number")
+    timeout = table.get("timeout_s")
+    if timeout is not None and (
+        isinstance(timeout, bool) or not isinstance(timeout, int | float) or not timeout > 0
+    ):
+        raise ConfigError(f"{name}: timeout_s = {timeout!r}: seconds > 0")
     metrics = tuple(table.get("metrics", ()))
     description = str(table.get("description", ""))
     spec = SweepSpec(
         name, description, base, factors, kind, n, seed, metrics, text, source or name,
-        crossed, derived, constraints,
+        crossed, derived, constraints, replicates,
+        None if timeout is None else float(timeout),
     )  # fmt: skip
     cases = spec.cases()
     if not cases:

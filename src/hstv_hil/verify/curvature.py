@@ -152,14 +152,15 @@ def turn_timeline(case: TurnCase) -> DriverTimeline:
     )
 
 
-def steady_turn(case: TurnCase) -> TurnResult:
+def steady_turn(case: TurnCase, check: Callable[[float], None] | None = None) -> TurnResult:
     """The end of a run at a fixed angle (:func:`turn_timeline`): the last second's mean, and
     whether yaw rate and speed had settled (module docstring). ``case.core``: which controller
     (``closedloop.batch_controller``; the C core runs in the compiled loop, several times
-    faster, bit-identical)."""
+    faster, bit-identical); ``check``: ``closedloop.run_timeline``'s."""
     controller = batch_controller(case.config, case.cal, case.core)
     initial = InitialState(speed_m_s=case.speed_m_s, gear=case.gear)
-    run = run_timeline(case.vehicle, controller, turn_timeline(case), initial, gyro=case.gyro)
+    timeline = turn_timeline(case)
+    run = run_timeline(case.vehicle, controller, timeline, initial, gyro=case.gyro, check=check)
     x, aux, cmd = run.states[1:], run.aux[1:], run.commands
     n_avg = round(AVERAGE_S / CONTROL_TICK_S)
     n_window = min(round(STEADY_WINDOW_S / CONTROL_TICK_S), x.shape[0])
