@@ -231,3 +231,23 @@ def test_replicates_refuse_a_seed_the_design_sets() -> None:
             "",
             "r",
         )
+
+
+def test_a_case_runs_with_the_calibration_derived_from_its_own_vehicle() -> None:
+    """calibration = "vehicle": derived from the case's vehicle with its overrides (no slip
+    map, no file read); "": the one the files name (the shipped one, with its slip map)."""
+    from hstv_hil.sweep.cases import run_case
+    from hstv_hil.sweep.provenance import case_files
+
+    s = spec(
+        case={"kind": "steady-turn", "gear": "2", "engine_rpm": 1700.0, "gyro": False,
+              "k_req_1_m": 0.01, "duration_s": 4.0},
+        cross=[{"name": "calibration", "values": ["", "vehicle"]}],
+        vary=[{"name": "vehicle.body.track_gauge_m", "values": [2.9]}],
+    )  # fmt: skip
+    named, derived = s.cases()
+    assert "calibration" in case_files(named) and "calibration" not in case_files(derived)
+    assert run_case(derived)["correction"] == 1.0  # no slip map
+    assert run_case(named)["correction"] != 1.0
+    with pytest.raises(ConfigError, match="calibration 'nope'"):
+        spec(vary=[{"name": "calibration", "values": ["nope"]}])

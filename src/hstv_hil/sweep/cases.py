@@ -1,7 +1,9 @@
 """What one sweep case runs, and the metrics it gives (module-level: dask ships them).
 
-A case is a flat table: its ``kind``, the kind's own fields, and overrides of any vehicle,
-soil, controller or scenario field by dotted name:
+A case is a flat table: its ``kind``, the kind's own fields, the files it runs with
+(``vehicle``, ``controller``, ``calibration``: a file, "vehicle" = derived from the case's
+own vehicle, or "" = the one the files name), and overrides of any vehicle, soil,
+controller or scenario field by dotted name:
 
 - ``vehicle.<table>.<field>``, e.g. ``vehicle.body.mass_kg`` (``soil.<field>`` is short for
   ``vehicle.soil.<field>``), applied to the vehicle file before it is built, so every check
@@ -37,6 +39,7 @@ from hstv_hil.closedloop import (
     ClosedLoopRun,
     batch_controller,
     calibration_for,
+    calibration_from_vehicle,
     run_driven,
     run_scenario,
     run_timeline,
@@ -60,7 +63,13 @@ from hstv_hil.verify.curvature import TurnCase, gear_speed, steady_turn, turn_ti
 
 MODES = tuple(m.name.lower() for m in Mode)
 Check = Callable[[float], None] | None  # called with the simulated time; raises to stop
-_COMMON = {"kind": "", "vehicle": "hstv-18t", "controller": "paper", "gyro": True}
+_COMMON = {
+    "kind": "",
+    "vehicle": "hstv-18t",
+    "controller": "paper",
+    "calibration": "",
+    "gyro": True,
+}
 FIELDS: dict[str, dict[str, Any]] = {
     "steady-turn": {
         **_COMMON,
@@ -223,8 +232,7 @@ def check_case(case: dict[str, Any], metrics: tuple[str, ...], where: str) -> No
         raise ConfigError(
             f"{where}: metric {bad[0]!r}: a {kind} case gives {', '.join(METRICS[kind])}"
         )
-    vehicle_of({**FIELDS[kind], **case})
-    controller_of({**FIELDS[kind], **case})
+    _setup({**FIELDS[kind], **case})  # the vehicle, controller and calibration build
     if kind == "scenario":
         _scenario_of({**FIELDS[kind], **case})
 
@@ -236,9 +244,15 @@ def _run_figures(modes: np.ndarray, faults: np.ndarray) -> dict[str, Any]:
 
 
 def _setup(case: dict[str, Any]) -> tuple[VehicleParams, ControllerConfig, Calibration]:
-    """The case's vehicle and controller, and the calibration the controller runs with."""
+    """The case's vehicle and controller, and the calibration the controller runs with: the
+    case's ``calibration`` (a file), or "vehicle" (derived from this case's vehicle, its
+    overrides applied: geometry, ratios, displacements; no fitted slip map), else the one
+    the controller or vehicle file names (``closedloop.calibration_for``)."""
     vehicle, config = vehicle_of(case), controller_of(case)
-    return vehicle, config, calibration_for(vehicle, config.calibration)
+    name = str(case.get("calibration") or "")
+    if name == "vehicle":
+        return vehicle, config, calibration_from_vehicle(vehicle)
+    return vehicle, config, calibration_for(vehicle, config.calibration, name or None)
 
 
 def turn_of(case: dict[str, Any]) -> TurnCase:

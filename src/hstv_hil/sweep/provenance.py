@@ -35,12 +35,11 @@ def case_files(case: dict[str, Any]) -> dict[str, Path]:
         "vehicle": resolve("vehicle", case["vehicle"]),
         "controller": resolve("controller", case["controller"]),
     }
-    calibration = case.get("controller.calibration") or read_toml(files["controller"]).get(
-        "calibration"
-    )
+    calibration = case.get("calibration") or case.get("controller.calibration")
+    calibration = calibration or read_toml(files["controller"]).get("calibration")
     calibration = calibration or case.get("vehicle.calibration")
     calibration = calibration or read_toml(files["vehicle"]).get("calibration")
-    if calibration:
+    if calibration and calibration != "vehicle":  # "vehicle": derived, no file
         files["calibration"] = resolve("calibration", str(calibration))
     for role, kind in (("scenario", "scenarios"), ("course", "courses"), ("driver", "drivers")):
         if case.get("kind") in ("scenario", "lap") and role in case:
