@@ -13,10 +13,13 @@ complete, each with its case's index, so the caller can keep them as they come.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import signal
 import socket
 import sys
+import threading
 import time
 import traceback
 import uuid
@@ -132,6 +135,18 @@ IN_FLIGHT_PER_WORKER = 2
 WAIT_NOTE_S = 5.0  # a scheduler with no worker: said this often
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class DaskExecutor(Executor):
     def __init__(self, workers: int = 2, scheduler: str | None = None) -> None:
         import dask
@@ -148,15 +163,19 @@ class DaskExecutor(Executor):
             self.where = f"scheduler {scheduler}"
             self._wait_for_workers(scheduler)
         else:
-            self._cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,  # the plant is one thread; one case per core
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
+            with _sigint_ignored():  # the workers start with it ignored (inherited)
+                self._cluster = LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,  # the plant is one thread; one case per core
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
             self._client = Client(self._cluster)
+            from hstv_hil._worker_plugins import IgnoreSigint
+
+            self._client.register_plugin(IgnoreSigint())  # and on a restarted worker too
             self.where = f"LocalCluster of {workers} processes"
         self.workers = max(1, len(self._client.scheduler_info()["workers"]))
 

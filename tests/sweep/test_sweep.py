@@ -4,6 +4,7 @@ results serially, on a LocalCluster, and on a real scheduler with two worker pro
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import io
 import json
@@ -506,12 +507,17 @@ def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(
     reference: tuple[Path, Any], tmp_path: Path
 ) -> None:
     """SIGKILL to one worker while it runs a case: the scheduler gives that case to the other
-    worker; every case is in the dataset once, with the serial run's results."""
-    spec_path, rows = reference
+    worker; every case is in the dataset once, with the serial run's results (that run on
+    the C core, this one on the Python controller: a case lasts long enough to be caught
+    running, and the figures are the same bit for bit)."""
+    _, rows = reference
+    spec_path = spec_file(tmp_path, SMALL.replace("[case]\n", '[case]\ncore = "python"\n'))
     from dask.distributed import Client
 
     with dask_cluster(tmp_path) as (address, procs), Client(address) as watcher:
         result: dict[str, Any] = {}
+        watcher.get_task_stream()  # the scheduler records the tasks from its first call on
+        t0 = time.time()
         thread = threading.Thread(
             target=lambda: result.update(
                 run=run_sweep(load_spec(str(spec_path)), tmp_path / "out", scheduler=address)
@@ -531,13 +537,19 @@ def test_a_worker_killed_mid_sweep_loses_and_duplicates_nothing(
         victim.send_signal(signal.SIGKILL)
         victim.wait(timeout=30)
         thread.join(timeout=600)
+        # every task the workers finished, from the scheduler: a case computed twice (its
+        # result held by the client while its worker died) would be there twice
+        finished = [t["key"] for t in watcher.get_task_stream(start=t0)]
+    computed = collections.Counter(int(str(k).split("-")[1]) for k in finished)
+    assert sorted(computed) == list(range(16)) and set(computed.values()) == {1}, computed
     run = result["run"]
     assert run.ok + run.failed == 16
     got = rows_by_index(tmp_path / "out")
     assert sorted(got) == list(range(16))  # each case once
     assert len(read_results(tmp_path / "out")) == 16
     ok = {i: r for i, r in got.items() if r["status"] == "ok"}
-    assert all(ok[i] == rows[i] for i in ok)
+    same = [i for i in ok if {**ok[i], "key": ""} == {**rows[i], "key": ""}]  # key: the core
+    assert same == list(ok)
     killed_case = int(str(running[0]).split("-")[1])
     # re-run on the survivor (or, had it died there too often, recorded as failed)
     assert killed_case in ok or "KilledWorker" in got[killed_case]["error"]
@@ -550,7 +562,8 @@ def test_ctrl_c_and_sigterm_keep_every_finished_case(
     """SIGINT (or SIGTERM, what batch schedulers send) once the progress line says cases are
     done: exit 130 (143), and the dataset holds exactly the cases the last progress line
     counts, each once (the rest a re-run's)."""
-    text = SMALL.replace("duration_s = 5.0", "duration_s = 20.0")
+    # the Python controller: ~1 s a case, so that the signal finds cases still to run
+    text = SMALL.replace("duration_s = 5.0", 'duration_s = 20.0\ncore = "python"')
     text = text.replace('kind = "grid"', 'kind = "random"\ncases = 80').replace("steps = 2\n", "")
     spec = spec_file(tmp_path, text)
     proc = subprocess.Popen(
@@ -583,6 +596,31 @@ def test_ctrl_c_and_sigterm_keep_every_finished_case(
     rows = read_results(tmp_path / "out").to_pylist()
     assert len(rows) == len({r["index"] for r in rows}) == result["ok"]
     assert all(r["status"] == "ok" for r in rows)
+
+
+def test_ctrl_c_at_a_terminal_stops_a_local_cluster_in_a_few_lines(tmp_path: Path) -> None:
+    """A terminal's Ctrl-C reaches the whole process group (the client and its LocalCluster's
+    workers): the client says it stopped, the workers print nothing (they printed ~65 lines
+    of tracebacks)."""
+    text = SMALL.replace("duration_s = 5.0", 'duration_s = 20.0\ncore = "python"')
+    text = text.replace('kind = "grid"', 'kind = "random"\ncases = 40').replace("steps = 2\n", "")
+    argv = [str(BIN / "hstv-hil"), "sweep", str(spec_file(tmp_path, text)), "--workers", "2"]
+    proc = subprocess.Popen(
+        [*argv, "--out", str(tmp_path / "out")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own group, as a shell's foreground job
+    )
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        if line.startswith("sweep: ") and not line.startswith("sweep: 0/"):
+            break
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and len(err.splitlines()) <= 4, err
+    assert "interrupted: run it again to go on" in out
 
 
 def test_scenario_and_lap_cases_measure_what_kinematics_says(tmp_path: Path) -> None:

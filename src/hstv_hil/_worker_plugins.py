@@ -1,0 +1,18 @@
+"""Dask worker plugins for our own LocalCluster (imported only where dask runs)."""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+from distributed import WorkerPlugin
+
+
+class IgnoreSigint(WorkerPlugin):
+    """A terminal's Ctrl-C reaches the whole process group: each worker printed ~30 lines
+    of traceback while the client was already stopping the sweep. The client alone handles
+    it (rows kept, the cluster closed); an external ``dask worker`` keeps its own."""
+
+    def setup(self, worker: object) -> None:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
