@@ -20,6 +20,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -361,6 +362,54 @@ def test_the_report_draws_and_lists_the_worst_cases(
         argv = ["sweep", "report", str(out), "--out", str(html), "--metric", "lap_time_s"]
         assert main(argv) == 2
     assert "--metric lap_time_s: not in this sweep" in err.getvalue()
+
+
+def test_the_report_ranks_the_inputs_by_what_they_explain_and_fits_a_screen(
+    reference: tuple[Path, Any], tmp_path: Path
+) -> None:
+    """The default heat map is over the two inputs that explain the most of the metric's
+    variance (eta^2 checked against its definition); the figure is at most 1 100 px wide;
+    a yes/no metric lists the cases where it is no."""
+    import matplotlib.image
+
+    from hstv_hil.sweep.report import explained
+
+    spec_path, rows = reference
+    html = tmp_path / "r.html"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["sweep", "report", str(spec_path.parent / "out"), "--out", str(html)]) == 0
+    page = html.read_text()
+    assert "<h2>k_rel_err</h2>" in page  # a steady-turn sweep's headline
+    table = {k: [r[k] for r in rows.values()] for k in next(iter(rows.values()))}
+    ok = list(range(len(table["index"])))
+    y = np.asarray(table["k_rel_err"])
+    for name in ("gear", "soil.mu_y_max"):  # by definition: between-group / total variance
+        groups = [y[np.asarray(table[f"in.{name}"]) == v] for v in set(table[f"in.{name}"])]
+        between = sum(g.size * (g.mean() - y.mean()) ** 2 for g in groups) / y.size
+        assert explained(table, ok, "k_rel_err", name) == pytest.approx(between / y.var())
+    share = sorted(
+        ((explained(table, ok, "k_rel_err", a), a) for a in ("gear", "engine_rpm",
+         "k_req_1_m", "soil.mu_y_max")), reverse=True,
+    )  # fmt: skip
+    assert f"{share[0][1]} {share[0][0]:.1%}, {share[1][1]} {share[1][0]:.1%}" in page
+    width = matplotlib.image.imread(html.with_suffix(".png")).shape[1]
+    assert width <= 1100
+    with contextlib.redirect_stdout(io.StringIO()):
+        argv = ["sweep", "report", str(spec_path.parent / "out"), "--out", str(html)]
+        assert main([*argv, "--metric", "steady"]) == 0
+    unsteady = [r["index"] for r in rows.values() if r["steady"] is False]
+    assert f"Cases where steady is no ({len(unsteady)})" in html.read_text()
+
+
+def test_a_report_of_a_sweep_where_nothing_succeeded_says_so(tmp_path: Path) -> None:
+    text = SMALL.replace("values = [0.005, 0.012]", "values = [0.5]")  # beyond lock
+    text = text.replace('values = ["1", "2"]', 'values = ["1"]').replace("steps = 2", "steps = 1")
+    run_sweep(load_spec(str(spec_file(tmp_path, text))), tmp_path / "out", workers=1)
+    html = tmp_path / "r.html"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["sweep", "report", str(tmp_path / "out"), "--out", str(html)]) == 0
+    page = html.read_text()
+    assert "No case gave a value of k_rel_err" in page and "Failed (2)" in page
 
 
 # ---------------------------------------------------------------------------- executors

@@ -1,11 +1,14 @@
 """A sweep's report (``hstv-hil sweep report DIR``): one HTML page with the figures inline,
 and the same figure as a PNG beside it.
 
-For each metric looked at (``--metric``; default the kind's headline: k_rel_err,
-path_deviation_max_m or total_s): a heat map over two inputs (``--x``, ``--y``; default the
-first two; the cell's mean; a numeric input in up to HEAT_BINS bins, a listed one by its values)
-and a scatter of the metric over each of the first SCATTERS inputs. Then the worst cases
-(largest |metric|) and the failed ones, each with the command that runs it alone.
+For each metric looked at (``--metric``; default the kind's headline: k_rel_err for steady
+turns, path_deviation_max_m for scenarios, total_s for laps): how much of its variance each
+input explains alone (its main effect: eta^2 = between-cell variance / total variance, a
+numeric input in up to HEAT_BINS bins, a listed one by its values); a heat map over two
+inputs (``--x``, ``--y``; default the two that explain the most; the cell's mean) and a
+scatter of the metric over each of the SCATTERS inputs that explain the most. Then the worst
+cases (largest |metric|; for a yes/no metric such as clean, the cases where it is no) and
+the failed ones, each with the command that runs it alone (``sweep case DIR I`` draws it).
 """
 
 from __future__ import annotations
@@ -16,18 +19,20 @@ import io
 import itertools
 import json
 import math
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hstv_hil.config import ConfigError
+from hstv_hil.sweep.cases import BOOL_METRICS
 from hstv_hil.sweep.dataset import FIXED, read_results
 
 #: the metric looked at when none is named: each kind's headline figure
-DEFAULT_METRICS = ("k_rel_err", "path_deviation_max_m", "total_s")
+DEFAULT_METRIC = {"steady-turn": "k_rel_err", "scenario": "path_deviation_max_m", "lap": "total_s"}
 HEAT_BINS = 10
-SCATTERS = 4  # inputs with a scatter plot, in the spec's order
+SCATTERS = 4  # inputs with a scatter plot: those that explain the most
 WORST = 12
 
 
@@ -52,20 +57,42 @@ def _axis(values: list[Any]) -> tuple[list[str], np.ndarray]:
     return labels, np.asarray([labels.index(str(v)) for v in values])
 
 
-def _figure(rows: dict[str, list[Any]], heat_xy: list[str], inputs: list[str], metric: str) -> Any:
+def explained(rows: dict[str, list[Any]], ok: list[int], metric: str, name: str) -> float:
+    """The share of the metric's variance over the ok cases that the input explains alone
+    (eta^2 of its cells, :func:`_axis`); 0 where the metric does not vary."""
+    y = np.asarray([float(rows[metric][i]) for i in ok])
+    if y.size < 2 or not np.isfinite(y).all() or y.var() == 0.0:
+        return 0.0
+    _, cells = _axis([rows[f"in.{name}"][i] for i in ok])
+    counts = np.bincount(cells)
+    means = np.bincount(cells, weights=y) / np.maximum(counts, 1)
+    between = float(np.sum(counts * (means - y.mean()) ** 2)) / y.size
+    return between / float(y.var())
+
+
+def _figure(
+    rows: dict[str, list[Any]], ok: list[int], heat_xy: list[str], inputs: list[str], metric: str
+) -> Any:
+    """The heat map on top, the scatters two a row below: at most 1 100 px wide."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [i for i, s in enumerate(rows["status"]) if s == "ok" and rows[metric][i] is not None]
+    if not ok:
+        fig, ax = plt.subplots(figsize=(7.0, 1.6))
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"{metric}: no case gave a value (see the failed cases)", ha="center")
+        return fig
     y = np.asarray([float(rows[metric][i]) for i in ok])
-    n_scatter = len(inputs)
     heat = len(heat_xy) == 2
-    fig, axes = plt.subplots(1, n_scatter + heat, figsize=(4.3 * (n_scatter + heat), 3.8))
-    axes = np.atleast_1d(axes)
+    scatter_rows = math.ceil(len(inputs) / 2)
+    fig = plt.figure(figsize=(11.0, 4.6 * heat + 3.4 * scatter_rows), layout="constrained")
+    grid = fig.add_gridspec(
+        heat + scatter_rows, 2, height_ratios=[4.6] * heat + [3.4] * scatter_rows
+    )
     if heat:
-        ax = axes[0]
+        ax = fig.add_subplot(grid[0, :])
         xl, xc = _axis([rows[f"in.{heat_xy[0]}"][i] for i in ok])
         yl, yc = _axis([rows[f"in.{heat_xy[1]}"][i] for i in ok])
         total, count = np.zeros((len(yl), len(xl))), np.zeros((len(yl), len(xl)))
@@ -74,24 +101,35 @@ def _figure(rows: dict[str, list[Any]], heat_xy: list[str], inputs: list[str], m
         with np.errstate(invalid="ignore"):
             mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
         im = ax.imshow(mean, origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(xl)), xl, rotation=45, fontsize=7)
-        ax.set_yticks(range(len(yl)), yl, fontsize=7)
+        ax.set_xticks(range(len(xl)), xl, rotation=30, ha="right", fontsize=8)
+        ax.set_yticks(range(len(yl)), yl, fontsize=8)
         ax.set_xlabel(heat_xy[0])
         ax.set_ylabel(heat_xy[1])
-        ax.set_title(f"{metric}: mean per cell", fontsize=9)
+        ax.set_title(f"{metric}: mean per cell", fontsize=10)
         fig.colorbar(im, ax=ax)
-    for ax, name in zip(axes[heat:], inputs, strict=True):
+    for k, name in enumerate(inputs):
+        ax = fig.add_subplot(grid[heat + k // 2, k % 2])
         labels, cells = _axis([rows[f"in.{name}"][i] for i in ok])
-        numeric = all(isinstance(rows[f"in.{name}"][i], int | float) for i in ok)
+        numeric = all(
+            isinstance(rows[f"in.{name}"][i], int | float)
+            and not isinstance(rows[f"in.{name}"][i], bool)
+            for i in ok
+        )
         x = [float(rows[f"in.{name}"][i]) for i in ok] if numeric else cells
         ax.scatter(x, y, s=8, alpha=0.6)
         if not numeric:
-            ax.set_xticks(range(len(labels)), labels)
-        ax.set_xlabel(name)
-        ax.set_ylabel(metric)
+            ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
+        ax.set_xlabel(f"{name} (explains {explained(rows, ok, metric, name):.1%})", fontsize=9)
+        ax.set_ylabel(metric, fontsize=9)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
     return fig
+
+
+def _code_line(code: dict[str, Any]) -> str:
+    commit = code.get("commit") or "not a git checkout"
+    dirty = " (with uncommitted changes)" if code.get("dirty") else ""
+    source = str(code.get("source_sha256", "?"))[:16]
+    return f"version {code.get('version', '?')}, commit {commit}{dirty}, source sha256 {source}"
 
 
 def _alone(spec_ref: str, index: int) -> str:
@@ -116,16 +154,16 @@ def write_report(
     info = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))
     rows = read_results(out_dir).to_pydict()
     all_inputs = [c[3:] for c in rows if c.startswith("in.")]
-    heat_xy = list(inputs or [])
-    for name in heat_xy:
+    for name in inputs or []:
         if name not in all_inputs:
             raise ConfigError(
                 f"--x/--y {name}: not an input of this sweep ({', '.join(all_inputs)})"
             )
-    heat_xy += [a for a in all_inputs if a not in heat_xy][: 2 - len(heat_xy)]
     fixed = {name for name, _ in FIXED}
     known = [m for m in rows if m not in fixed and not m.startswith("in.")]
-    metrics = metrics or [m for m in DEFAULT_METRICS if m in known][:1] or known[:1]
+    kind = tomllib.loads(info.get("spec", "")).get("case", {}).get("kind", "")
+    headline = DEFAULT_METRIC.get(kind, "")
+    metrics = metrics or ([headline] if headline in known else known[:1])
     for m in metrics:
         if m not in known:
             raise ConfigError(f"--metric {m}: not in this sweep ({', '.join(known)})")
@@ -136,14 +174,10 @@ def write_report(
         f"<h1>Sweep {html.escape(info['spec_name'])}</h1>",
         f"<p>{n} of {info['cases']} cases in the dataset, {n - len(failed)} ok, {len(failed)} "
         f"failed; spec digest {info['digest']}; {html.escape(json.dumps(info['versions']))}</p>",
+        f"<p>code: {html.escape(_code_line(info.get('code', {})))}</p>",
     ]
     pngs: list[bytes] = []
     for m in metrics:
-        fig = _figure(rows, heat_xy, all_inputs[:SCATTERS], m)
-        pngs.append(_png(fig))
-        plt.close(fig)
-        parts.append(f"<h2>{html.escape(m)}</h2>")
-        parts.append(f'<img src="data:image/png;base64,{base64.b64encode(pngs[-1]).decode()}">')
         ok = [
             i
             for i in range(n)
@@ -151,15 +185,38 @@ def write_report(
             and rows[m][i] is not None
             and math.isfinite(float(rows[m][i]))
         ]
-        worst = sorted(ok, key=lambda i: -abs(float(rows[m][i])))[:WORST]
-        parts.append(f"<h3>Worst {len(worst)} by |{html.escape(m)}|</h3>")
+        share = sorted(((explained(rows, ok, m, a), a) for a in all_inputs), key=lambda e: -e[0])
+        ranked = [a for _, a in share]
+        heat_xy = list(inputs or []) + [a for a in ranked if a not in (inputs or [])]
+        fig = _figure(rows, ok, heat_xy[:2] if len(heat_xy) >= 2 else [], ranked[:SCATTERS], m)
+        pngs.append(_png(fig))
+        plt.close(fig)
+        parts.append(f"<h2>{html.escape(m)}</h2>")
+        if not ok:
+            parts.append(f"<p>No case gave a value of {html.escape(m)}.</p>")
+        else:
+            parts.append(
+                "<p>Share of its variance each input explains alone (main effect, eta&sup2;): "
+                + ", ".join(f"{html.escape(a)} {e:.1%}" for e, a in share)
+                + "</p>"
+            )
+        parts.append(f'<img src="data:image/png;base64,{base64.b64encode(pngs[-1]).decode()}">')
+        if not ok:
+            continue
+        if m in BOOL_METRICS:
+            worst = [i for i in ok if not rows[m][i]][:WORST]
+            title = f"Cases where {m} is no ({sum(1 for i in ok if not rows[m][i])})"
+        else:
+            worst = sorted(ok, key=lambda i: -abs(float(rows[m][i])))[:WORST]
+            title = f"Worst {len(worst)} by |{m}|"
+        parts.append(f"<h3>{html.escape(title)}</h3>")
         parts.append(
             _table(
                 ["case", m, *all_inputs, "run it alone"],
                 [
                     [
                         str(rows["index"][i]),
-                        f"{float(rows[m][i]):.5g}",
+                        str(rows[m][i]) if m in BOOL_METRICS else f"{float(rows[m][i]):.5g}",
                         *(html.escape(str(rows[f"in.{a}"][i])) for a in all_inputs),
                         _alone(spec_ref, rows["index"][i]),
                     ]
