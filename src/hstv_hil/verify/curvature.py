@@ -119,7 +119,7 @@ class TurnCase:
     speed_m_s: float
     gyro: bool = True
     duration_s: float = DURATION_S
-    core: str = "python"  # closedloop.batch_controller: "c", "auto"
+    core: str = "auto"  # closedloop.batch_controller: the C core where it builds, bit-identical
 
 
 @dataclass(frozen=True)
