@@ -27,7 +27,7 @@ INSTANT_FAULTS = [
     (with_(wheel_left_rad_s=150.0), Fault.WHEEL_LEFT_OUT_OF_RANGE),
     (with_(wheel_right_rad_s=-150.0), Fault.WHEEL_RIGHT_OUT_OF_RANGE),
     (with_(engine_rad_s=500.0), Fault.ENGINE_OUT_OF_RANGE),
-    (with_(engine_rad_s=-5.0), Fault.ENGINE_OUT_OF_RANGE),
+    (with_(engine_rad_s=-5.0), Fault.ENGINE_OUT_OF_RANGE),  # below a crank rocking back
 ]
 
 

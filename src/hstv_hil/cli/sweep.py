@@ -59,7 +59,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     else:
         print(
             f"{run.ok + run.failed} run ({run.ok} ok, {run.failed} failed), {run.skipped} done "
-            f"before, in {run.wall_s:.1f} s on {run.where or 'this process'}"
+            f"before, in {run.wall_s:.1f} s ({run.where or 'serial, in this process'})"
             + (
                 f"; {result['speedup_vs_serial']} x the serial rate"
                 if "speedup_vs_serial" in result

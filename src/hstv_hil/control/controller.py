@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from hstv_hil.config import load, spec
+from hstv_hil.config import ConfigError, load, spec
 from hstv_hil.control.calibration import Calibration, load_calibration
 from hstv_hil.control.estimate import (
     CurvatureFeedback,
@@ -57,6 +57,33 @@ class Emergency:
 
 
 @dataclass(frozen=True)
+class AntiStall:
+    """The engine's speed bounds the pump's authority: the HSSM's load must not stall it.
+    Below ``stopped_below_rad_s`` the engine counts as stopped (a defined state, not a fault:
+    h is taken to 0, the PI's integral cleared); from there to ``full_authority_rad_s`` the
+    largest |h| rises linearly from 0 to 1 (an engine drooping under the HSSM's load is
+    unloaded before it stalls)."""
+
+    stopped_below_rad_s: float = spec("rad/s", gt=0, default=45.0, doc="~430 rpm")
+    full_authority_rad_s: float = spec("rad/s", gt=0, default=70.0, doc="~670 rpm")
+
+    def __post_init__(self) -> None:
+        if self.full_authority_rad_s <= self.stopped_below_rad_s:
+            raise ConfigError(
+                f"anti_stall: full_authority_rad_s = {self.full_authority_rad_s:g} must be above "
+                f"stopped_below_rad_s = {self.stopped_below_rad_s:g}"
+            )
+
+    def authority(self, engine_rad_s: float) -> float:
+        """The largest |h| at this engine speed (1 where it is not a number: a missing
+        signal is the fault monitor's to report)."""
+        if not math.isfinite(engine_rad_s):
+            return 1.0
+        span = self.full_authority_rad_s - self.stopped_below_rad_s
+        return min(max((engine_rad_s - self.stopped_below_rad_s) / span, 0.0), 1.0)
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     name: str = spec(default="")
     calibration: str = spec(
@@ -69,6 +96,7 @@ class ControllerConfig:
     emergency: Emergency = spec(default=Emergency())
     faults: FaultDetection = spec(default=FaultDetection())
     feedback: CurvatureFeedback = spec(default=CurvatureFeedback())
+    anti_stall: AntiStall = spec(default=AntiStall())
 
     def with_law(self, law: str | SteeringLaw) -> ControllerConfig:
         """The same controller with another steering law: by name (this law's parameters
@@ -163,9 +191,12 @@ class Controller:
         mode = self._next_mode(m, t, fault, speed)
         k_est = actual_curvature(m, self.cal, self.config.feedback)
         dw_meas = m.wheel_right_rad_s - m.wheel_left_rad_s
+        authority = self.config.anti_stall.authority(m.engine_rad_s)
         if mode is Mode.TRN_EMERGENCY:
             h_at_lock = self.config.emergency.h_at_lock
             demand = _Demand(h_ff=law.deflection(m.steering_angle_deg) * h_at_lock)
+        elif authority == 0.0:  # the engine stopped: the pump has nothing to turn it with
+            demand = _Demand(h_ff=0.0)
         elif mode is Mode.TRN_B2:
             demand = self._pivot(m, dw_meas)
         elif law.is_hard_link:
@@ -174,10 +205,10 @@ class Controller:
             demand = self._curvature(m, speed, k_est, dw_meas)
 
         if demand.closed:
-            h_fb = self._pi(demand.dw_req - dw_meas, demand.h_ff, m.engine_rad_s)
+            h_fb = self._pi(demand.dw_req - dw_meas, demand.h_ff, m.engine_rad_s, authority)
         else:
             h_fb, s.integral_rad_s = 0.0, 0.0
-            self._limit(demand.h_ff)
+            self._limit(demand.h_ff, authority)
         factor = s.correction if demand.factor is None else demand.factor
         s.last = Diagnostics(
             speed_m_s=speed,
@@ -271,16 +302,18 @@ class Controller:
         w = max(self.config.speed_loop.min_engine_rad_s, engine_rad_s)
         return self.cal.speed_difference_per_h(w)
 
-    def _limit(self, h_target: float) -> float:
-        """Rate-limit and clip h; returns the h sent. A target that is not a number (a
+    def _limit(self, h_target: float, authority: float) -> float:
+        """Rate-limit h and clip it to the engine's authority (AntiStall: a cut below the
+        rate limit is immediate); returns the h sent. A target that is not a number (a
         missing signal before its fault is debounced) holds h where it is."""
         step = self.config.speed_loop.h_rate_limit_per_s * TASK_PERIOD_S
         s = self._s
-        if math.isfinite(h_target):
-            s.h = min(max(h_target, s.h - step, -1.0), s.h + step, 1.0)
+        if math.isfinite(h_target):  # the rate limit, then the authority: both ways alike
+            rate_limited = min(max(h_target, s.h - step), s.h + step)
+            s.h = min(max(rate_limited, -authority), authority)
         return s.h
 
-    def _pi(self, error_rad_s: float, h_ff: float, engine_rad_s: float) -> float:
+    def _pi(self, error_rad_s: float, h_ff: float, engine_rad_s: float, authority: float) -> float:
         """PI with conditional integration: the integral stops while h is held by the clip or
         the rate limit and the error pushes further the same way, and it is bounded, so it
         never winds up (a back-calculation through the rate limiter would instead make the
@@ -289,7 +322,7 @@ class Controller:
         gain = self._gain(engine_rad_s)
         h_wanted = h_ff + (p.proportional_gain * error_rad_s + s.integral_rad_s) / gain
         step = p.h_rate_limit_per_s * TASK_PERIOD_S
-        upper, lower = min(1.0, s.h + step), max(-1.0, s.h - step)
+        upper, lower = min(authority, s.h + step), max(-authority, s.h - step)
         pushing_out = (h_wanted > upper and error_rad_s > 0.0) or (
             h_wanted < lower and error_rad_s < 0.0
         )
@@ -298,7 +331,7 @@ class Controller:
             i = s.integral_rad_s + TASK_PERIOD_S * p.integral_gain_1_s * error_rad_s
             s.integral_rad_s = min(max(i, -limit), limit)
         h_fb = (p.proportional_gain * error_rad_s + s.integral_rad_s) / gain
-        self._limit(h_ff + h_fb)
+        self._limit(h_ff + h_fb, authority)
         return h_fb
 
     def _adapted(self, correction: float, target: float, estimate: float) -> float:

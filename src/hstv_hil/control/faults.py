@@ -28,6 +28,9 @@ from hstv_hil.signals import Fault, Measurements, SensorOk
 class FaultDetection:
     wheel_speed_max_rad_s: float = spec("rad/s", gt=0, default=120.0, doc="~130 km/h")
     engine_speed_max_rad_s: float = spec("rad/s", gt=0, default=400.0, doc="~3800 rpm")
+    engine_speed_min_rad_s: float = spec(
+        "rad/s", le=0, default=-2.0, doc="a stopped crank rocks back this far on compression"
+    )
     debounce_ticks: int = spec("ticks", ge=1, default=3)
     stuck_time_s: float = spec("s", gt=0, default=0.3)
     stuck_other_change_rad_s: float = spec("rad/s", gt=0, default=2.0)
@@ -82,7 +85,7 @@ class FaultMonitor:
             return Fault.WHEEL_LEFT_OUT_OF_RANGE
         if abs(m.wheel_right_rad_s) > p.wheel_speed_max_rad_s:
             return Fault.WHEEL_RIGHT_OUT_OF_RANGE
-        if not (0.0 <= m.engine_rad_s <= p.engine_speed_max_rad_s):
+        if not (p.engine_speed_min_rad_s <= m.engine_rad_s <= p.engine_speed_max_rad_s):
             return Fault.ENGINE_OUT_OF_RANGE
         if m.gear not in self.cal.gear_ratios:
             return Fault.GEAR_UNKNOWN

@@ -78,6 +78,7 @@ def config_fields(config: ControllerConfig) -> dict[str, Value]:
         "emergency_h_at_lock": config.emergency.h_at_lock,
         "wheel_speed_max_rad_s": faults.wheel_speed_max_rad_s,
         "engine_speed_max_rad_s": faults.engine_speed_max_rad_s,
+        "engine_speed_min_rad_s": faults.engine_speed_min_rad_s,
         "debounce_ticks": faults.debounce_ticks,
         "stuck_time_s": faults.stuck_time_s,
         "stuck_other_change_rad_s": faults.stuck_other_change_rad_s,
@@ -92,6 +93,8 @@ def config_fields(config: ControllerConfig) -> dict[str, Value]:
         "fb_adapt_tracking_tolerance": fb.adapt_tracking_tolerance,
         "fb_correction_min": fb.correction_min,
         "fb_correction_max": fb.correction_max,
+        "stopped_below_rad_s": config.anti_stall.stopped_below_rad_s,
+        "full_authority_rad_s": config.anti_stall.full_authority_rad_s,
     }
 
 

@@ -318,7 +318,7 @@ class KernelParams(NamedTuple):
     eta_add: float
     w_stall: float
     starter_torque: float
-    c_hold: float  # N m s: a stalled engine's crank held (compression), 2 ms time constant
+    c_hold: float  # N m s: a stalled engine's crank held (compression), 0.02 ms time constant
     w_full_pump: float  # rad/s: pump speed at rated engine speed
 
 
@@ -401,7 +401,7 @@ def to_kernel(p: VehicleParams) -> KernelParams:
         eta_add=hy.add_gear_efficiency,
         w_stall=en.stall_rpm * RPM,
         starter_torque=en.starter_torque_nm,
-        c_hold=en.inertia_kg_m2 / 0.002,
+        c_hold=en.inertia_kg_m2 / 2e-5,
         w_full_pump=w_rated / hy.pto_ratio,
     )
 

@@ -12,6 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hstv_hil.control.fsm import TRANSITIONS
+from hstv_hil.model.params import RPM
 from hstv_hil.signals import Mode
 
 FloatArray = npt.NDArray[np.float64]
@@ -61,6 +62,11 @@ def plot_run(title: str, columns: Mapping[str, FloatArray], path: Path) -> None:
         col["x_m"][0], col["y_m"][0], "o", color=MODE_COLOURS[Mode.STRAIGHT], label="start"
     )
     ax_path.set_aspect("equal", adjustable="datalim")
+    span = max(np.ptp(col["x_m"]), np.ptp(col["y_m"]))
+    if span < 2.0:  # a turn in place: a 2 m window, not its round-off magnified
+        ax_path.set_xlim(col["x_m"][0] - 1.0, col["x_m"][0] + 1.0)
+        ax_path.set_ylim(col["y_m"][0] - 1.0, col["y_m"][0] + 1.0)
+        ax_path.set_aspect("auto")
     ax_path.set_xlabel("x, m")
     ax_path.set_ylabel("y, m")
     ax_path.set_title("path of the centre of mass")
@@ -87,6 +93,11 @@ def plot_run(title: str, columns: Mapping[str, FloatArray], path: Path) -> None:
         ax_yaw.plot(t, col["vy_m_s"], label="v_y, m/s")
     ax_yaw.grid(alpha=0.3)
     ax_yaw.legend(loc="upper right")
+    if "engine_rad_s" in col:  # the HSSM's load on the engine (anti-stall, stalls)
+        ax_rpm = ax_yaw.twinx()
+        ax_rpm.plot(t, col["engine_rad_s"] / RPM, color="#7f7f7f", lw=1.0, label="engine")
+        ax_rpm.set_ylabel("engine, rpm", color="#7f7f7f")
+        ax_rpm.legend(loc="lower right")
 
     ax_k = fig.add_subplot(grid[3], sharex=ax_in)
     ax_k.plot(t, col["curvature_actual_1_m"], label="actual (yaw rate / speed)")

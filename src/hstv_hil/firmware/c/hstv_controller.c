@@ -156,7 +156,8 @@ static int instant_fault(const hstv_controller_t *c, const hstv_measurements_t *
     if (fabs(m->wheel_left_rad_s) > p->wheel_speed_max_rad_s) return HSTV_WHEEL_LEFT_OUT_OF_RANGE;
     if (fabs(m->wheel_right_rad_s) > p->wheel_speed_max_rad_s)
         return HSTV_WHEEL_RIGHT_OUT_OF_RANGE;
-    if (!(0.0 <= m->engine_rad_s && m->engine_rad_s <= p->engine_speed_max_rad_s))
+    if (!(p->engine_speed_min_rad_s <= m->engine_rad_s &&
+          m->engine_rad_s <= p->engine_speed_max_rad_s))
         return HSTV_ENGINE_OUT_OF_RANGE;
     (void)gear_ratio(&c->cal, m->gear, &known);
     if (!known) return HSTV_GEAR_UNKNOWN;
@@ -240,23 +241,32 @@ static double loop_gain(const hstv_controller_t *c, double engine_rad_s)
     return speed_difference_per_h(&c->cal, py_max(c->cfg.min_engine_rad_s, engine_rad_s));
 }
 
-/* Controller._limit */
-static void limit_h(hstv_controller_t *c, double h_target)
+/* AntiStall.authority */
+static double authority(const hstv_config_t *cfg, double engine_rad_s)
 {
-    double step = c->cfg.h_rate_limit_per_s * HSTV_TASK_PERIOD_S, low;
+    double span = cfg->full_authority_rad_s - cfg->stopped_below_rad_s;
+    if (!isfinite(engine_rad_s)) return 1.0;
+    return py_min(py_max((engine_rad_s - cfg->stopped_below_rad_s) / span, 0.0), 1.0);
+}
+
+/* Controller._limit */
+static void limit_h(hstv_controller_t *c, double h_target, double auth)
+{
+    double step = c->cfg.h_rate_limit_per_s * HSTV_TASK_PERIOD_S, rate_limited;
     if (!isfinite(h_target)) return; /* hold h: a missing signal not yet debounced */
-    low = py_max(py_max(h_target, c->h - step), -1.0);
-    c->h = py_min(py_min(low, c->h + step), 1.0);
+    rate_limited = py_min(py_max(h_target, c->h - step), c->h + step);
+    c->h = py_min(py_max(rate_limited, -auth), auth);
 }
 
 /* Controller._pi */
-static void pi_step(hstv_controller_t *c, double error_rad_s, double h_ff, double engine_rad_s)
+static void pi_step(hstv_controller_t *c, double error_rad_s, double h_ff, double engine_rad_s,
+                    double auth)
 {
     const hstv_config_t *p = &c->cfg;
     double gain = loop_gain(c, engine_rad_s);
     double h_wanted = h_ff + (p->proportional_gain * error_rad_s + c->integral_rad_s) / gain;
     double step = p->h_rate_limit_per_s * HSTV_TASK_PERIOD_S;
-    double upper = py_min(1.0, c->h + step), lower = py_max(-1.0, c->h - step);
+    double upper = py_min(auth, c->h + step), lower = py_max(-auth, c->h - step);
     int pushing_out =
         (h_wanted > upper && error_rad_s > 0.0) || (h_wanted < lower && error_rad_s < 0.0);
     if (!pushing_out && isfinite(error_rad_s)) {
@@ -264,7 +274,7 @@ static void pi_step(hstv_controller_t *c, double error_rad_s, double h_ff, doubl
         double i = c->integral_rad_s + HSTV_TASK_PERIOD_S * p->integral_gain_1_s * error_rad_s;
         c->integral_rad_s = py_min(py_max(i, -limit), limit);
     }
-    limit_h(c, h_ff + (p->proportional_gain * error_rad_s + c->integral_rad_s) / gain);
+    limit_h(c, h_ff + (p->proportional_gain * error_rad_s + c->integral_rad_s) / gain, auth);
 }
 
 /* Controller._tracks */
@@ -334,6 +344,7 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
     int recovered = t - c->last_fault_s >= cfg->recovery_time_s;
     int mode = next_mode(c->mode, turned, pivot, fault != HSTV_FAULT_NONE, recovered);
     double dw_meas = m->wheel_right_rad_s - m->wheel_left_rad_s;
+    double auth = authority(cfg, m->engine_rad_s);
     double h_ff, dw_req = 0.0, k_req = 0.0;
     int closed = 0, k_est_known;
     double k_est = 0.0, factor = c->correction; /* k_cmd / k_req; other modes: as held */
@@ -351,6 +362,8 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
 
     if (mode == HSTV_TRN_EMERGENCY) {
         h_ff = deflection(cfg, m->steering_angle_deg) * cfg->emergency_h_at_lock;
+    } else if (auth == 0.0) { /* the engine stopped: no pump authority */
+        h_ff = 0.0;
     } else if (mode == HSTV_TRN_B2) { /* Controller._pivot */
         double yaw_req = deflection(cfg, m->steering_angle_deg) * cfg->pivot_yaw_rate_max_rad_s;
         dw_req = yaw_req * c->pivot_correction * cal->track_base_m / cal->drive_wheel_radius_m;
@@ -374,10 +387,10 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
         closed = 1;
     }
     if (closed) {
-        pi_step(c, dw_req - dw_meas, h_ff, m->engine_rad_s);
+        pi_step(c, dw_req - dw_meas, h_ff, m->engine_rad_s, auth);
     } else {
         c->integral_rad_s = 0.0;
-        limit_h(c, h_ff);
+        limit_h(c, h_ff, auth);
     }
     c->factor = factor;
     c->dw_req_rad_s = dw_req;

@@ -59,7 +59,7 @@ typedef struct {
     /* pivot, emergency */
     double pivot_speed_limit_m_s, pivot_yaw_rate_max_rad_s, emergency_h_at_lock;
     /* faults (FaultDetection) */
-    double wheel_speed_max_rad_s, engine_speed_max_rad_s;
+    double wheel_speed_max_rad_s, engine_speed_max_rad_s, engine_speed_min_rad_s;
     int debounce_ticks;
     double stuck_time_s, stuck_other_change_rad_s, implausible_margin, implausible_offset_rad_s;
     double implausible_time_s, recovery_time_s;
@@ -67,6 +67,8 @@ typedef struct {
     int feedback_enabled;
     double fb_integral_gain_1_s, fb_min_speed_m_s, fb_min_curvature_1_m;
     double fb_adapt_tracking_tolerance, fb_correction_min, fb_correction_max;
+    /* anti_stall (AntiStall) */
+    double stopped_below_rad_s, full_authority_rad_s;
 } hstv_config_t;
 
 typedef struct {
