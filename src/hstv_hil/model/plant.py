@@ -382,10 +382,15 @@ class Plant:
 
 
 def actual_curvature(vx: Number, vy: Number, wz: Number, eps_v: float) -> Number:
-    """Curvature of the centre of mass's path in the body frame, yaw rate / speed signed by
-    v_x: positive = the wheel's left, forwards and backwards (the sign Eq. 1 gives and the
-    controller's car convention). Plain arithmetic: works element-wise on arrays too."""
-    return wz * vx / (vx * vx + vy * vy + eps_v * eps_v)
+    """The curvature of the centre of mass's path, the one definition every output, check and
+    report uses: yaw rate over the speed |v|, signed by the direction of travel (v_x), so that
+    positive = the wheel's left, forwards and backwards (the sign Eq. 1 gives and the
+    controller's car convention). The path's exact curvature is (w_z + d(beta)/dt) / |v|:
+    in a steady turn (sideslip beta constant) it is this. w_z v_x / v^2, used before, is this
+    times cos(beta): 0.7 % less at 7 deg of sideslip, 6 % at 19 deg. ``eps_v`` keeps it
+    finite at rest. Plain arithmetic: works element-wise on arrays too."""
+    speed = (vx * vx + vy * vy + eps_v * eps_v) ** 0.5
+    return wz * vx / (speed * (vx * vx + eps_v * eps_v) ** 0.5)  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ CHANNELS: tuple[ChannelSpec, ...] = (
     ChannelSpec("pressure_pr_pa", "Pa", "HSSM pressure line"),
     ChannelSpec("pressure_ret_pa", "Pa", "HSSM return line"),
     ChannelSpec("swashplate", "", "pump displacement fraction e_p"),
-    ChannelSpec("curvature_actual_1_m", "1/m", "yaw rate / speed, body frame"),
+    ChannelSpec("curvature_actual_1_m", "1/m", "the path's: yaw rate / |v|, signed by v_x"),
     ChannelSpec("curvature_theoretical_1_m", "1/m", "Eq. 1 from the drive-wheel speeds"),
     ChannelSpec("steering_angle_deg", "deg", "driver: steering-wheel angle, + = left"),
     ChannelSpec("accelerator", "", "driver: accelerator pedal 0..1"),

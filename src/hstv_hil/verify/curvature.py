@@ -37,7 +37,7 @@ from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.control.laws import SteeringLaw
 from hstv_hil.model.coupled import F
 from hstv_hil.model.params import GRAVITY_M_S2, RPM, VehicleParams
-from hstv_hil.model.plant import InitialState, theoretical_curvature
+from hstv_hil.model.plant import InitialState, actual_curvature, theoretical_curvature
 from hstv_hil.model.state import A, S
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline
 from hstv_hil.signals import Fault, Mode
@@ -164,8 +164,15 @@ def steady_turn(case: TurnCase, check: Callable[[float], None] | None = None) ->
     x, aux, cmd = run.states[1:], run.aux[1:], run.commands
     n_avg = round(AVERAGE_S / CONTROL_TICK_S)
     n_window = min(round(STEADY_WINDOW_S / CONTROL_TICK_S), x.shape[0])
-    log = np.column_stack(  # speed, yaw rate, w_left, w_right
-        (np.hypot(x[:, S.VX], x[:, S.VY]), x[:, S.WZ], aux[:, A.W_DW_L], aux[:, A.W_DW_R])
+    eps_v = case.vehicle.smoothing.speed_m_s
+    log = np.column_stack(  # speed, yaw rate, w_left, w_right, the path's curvature
+        (
+            np.hypot(x[:, S.VX], x[:, S.VY]),
+            x[:, S.WZ],
+            aux[:, A.W_DW_L],
+            aux[:, A.W_DW_R],
+            actual_curvature(x[:, S.VX], x[:, S.VY], x[:, S.WZ], eps_v),
+        )
     )
     last = log[-n_avg:].mean(axis=0)
     start = log[-n_window]
@@ -173,13 +180,13 @@ def steady_turn(case: TurnCase, check: Callable[[float], None] | None = None) ->
         abs(log[-1, 0] - start[0]) <= STEADY_TOL * abs(last[0])
         and abs(log[-1, 1] - start[1]) <= STEADY_TOL * abs(last[1])
     )
-    speed, yaw_rate, w_left, w_right = (float(v) for v in last)
+    speed, _, w_left, w_right, k_actual = (float(v) for v in last)
     half_gauge = 0.5 * case.vehicle.body.track_gauge_m
     modes = cmd[:, F.MODE].astype(int)
     return TurnResult(
         speed_m_s=speed,
         k_theoretical=float(theoretical_curvature(w_left, w_right, half_gauge)),
-        k_actual=yaw_rate / speed,
+        k_actual=k_actual,
         steady=steady,
         lateral_accel_max_m_s2=float(np.abs(aux[:, A.AY]).max()),
         pressure_max_pa=float(np.maximum(x[:, S.P_PR], x[:, S.P_RET]).max()),
@@ -325,7 +332,7 @@ def plot_curvature(result: CurvatureResult, path: Path) -> None:
         ax.set_ylabel("actual curvature, 1/m")
         ax.grid(alpha=0.3)
     np.atleast_1d(axes)[0].legend()
-    fig.suptitle("Steady turns: actual curvature (yaw rate / speed) per gear")
+    fig.suptitle("Steady turns: actual curvature (the path's, yaw rate / |v|) per gear")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

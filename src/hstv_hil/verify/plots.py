@@ -100,7 +100,7 @@ def plot_run(title: str, columns: Mapping[str, FloatArray], path: Path) -> None:
         ax_rpm.legend(loc="lower right")
 
     ax_k = fig.add_subplot(grid[3], sharex=ax_in)
-    ax_k.plot(t, col["curvature_actual_1_m"], label="actual (yaw rate / speed)")
+    ax_k.plot(t, col["curvature_actual_1_m"], label="actual (path: yaw rate / |v|)")
     ax_k.plot(t, col["curvature_theoretical_1_m"], label="theoretical (Eq. 1)", alpha=0.8)
     if "curvature_req_1_m" in col:
         ax_k.plot(t, col["curvature_req_1_m"], "k--", lw=1.0, label="required k_req")
