@@ -147,7 +147,7 @@ def calibration_mismatches(vehicle: VehicleParams, cal: Calibration) -> list[str
     own = calibration_from_vehicle(vehicle)
     out = []
     for f in dataclasses.fields(Calibration):
-        if f.name in ("slip_correction", "slip_map", "vehicle"):  # fitted, not in the file
+        if f.name in ("slip_correction", "slip_map", "vehicle", "fit"):  # fitted, not in the file
             continue
         c, v = getattr(cal, f.name), getattr(own, f.name)
         if isinstance(c, tuple):

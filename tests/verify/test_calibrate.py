@@ -15,6 +15,7 @@ from hstv_hil.verify.calibrate import (
     FIT_TOLERANCE,
     FitGrid,
     fit_slip_map,
+    forced,
     gear_envelope,
     write_calibration,
 )
@@ -76,3 +77,48 @@ def test_the_written_map_drives_the_required_curvature_between_its_points(
     r = steady_turn(turn)
     assert r.steady and abs(r.k_actual / k_req - 1) <= 0.03
     assert 1.05 < r.correction < 1.5
+
+
+def test_the_fit_stores_its_quality_and_reads_it_back(fit: tuple[object, Path]) -> None:
+    result, path = fit
+    quality = load_calibration(str(path)).fit
+    assert quality is not None and not quality.forced
+    assert quality.grid_max_rel_dev == pytest.approx(result.passes[-1], rel=1e-5)  # type: ignore[attr-defined]
+    assert quality.grid_tolerance == FIT_TOLERANCE and quality.steady_fraction == 1.0
+    assert result.failures() == []  # type: ignore[attr-defined]
+
+
+LIGHT = Path(__file__).parents[1] / "data" / "light-soft-12t.toml"
+
+
+def test_a_fit_past_its_tolerance_names_where_and_is_marked_when_forced(tmp_path: Path) -> None:
+    """The light vehicle on soft soil (tests/data): 6th gear at speed, on two points only."""
+    vehicle = load_vehicle(str(LIGHT))
+    config, _ = controller_on(vehicle, "paper")
+    grid = FitGrid(rpm=(1900.0, 2200.0), fractions=(0.3, 1.0), between_rpm=(2050.0,),
+                   between_fractions=(0.65,), gears=("6",))  # fmt: skip
+    result = fit_slip_map(vehicle, config, grid=grid)
+    failures = result.failures()
+    assert failures and "gear 6" in failures[0] and "off by more than 0.5%" in failures[0]
+    marked = forced(result)
+    path = tmp_path / "forced.toml"
+    write_calibration(marked, path)
+    text = path.read_text()
+    assert text.startswith("# FORCED: written with --force") and failures[0] in text
+    quality = load_calibration(str(path)).fit
+    assert quality is not None and quality.forced
+    assert quality.grid_max_rel_dev > quality.grid_tolerance
+
+
+def test_calibrate_refuses_to_write_a_fit_that_misses_its_targets(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The whole envelope on the light vehicle on soft soil: exit 1, nothing written, each
+    miss said with its gear, speed and curvature."""
+    from hstv_hil.cli import main
+
+    out = tmp_path / "light.toml"
+    assert main(["calibrate", "--vehicle", str(LIGHT), "--fit-slip", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert not out.exists() and "not written (--force writes it)" in err
+    assert "the slip map misses its target at the map's points" in err and "gear " in err

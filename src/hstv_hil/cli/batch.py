@@ -497,7 +497,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from hstv_hil.verify.calibrate import fit_calibration, fit_slip_map, write_calibration
+    from hstv_hil.verify.calibrate import fit_calibration, fit_slip_map, forced, write_calibration
 
     vehicle = load_vehicle(args.vehicle)
     config, _ = load_controller(args.controller_config)
@@ -506,13 +506,25 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         fit = fit_slip_map(vehicle, config, progress, args.workers, say=_say)
     else:
         fit = fit_calibration(vehicle, config, progress, args.workers)
-    write_calibration(fit, args.out)
+    failures = fit.failures()
+    written = not failures or args.force
+    if failures and args.force:
+        fit = forced(fit)
+    if written:
+        write_calibration(fit, args.out)
     info = fit.to_json()
+    for line in failures:
+        print(f"hstv-hil: the slip map misses its target {line}", file=sys.stderr)
+    if failures:
+        what = "written, marked forced (--force)" if written else "not written (--force writes it)"
+        print(f"hstv-hil: {args.out} {what}", file=sys.stderr)
+    code = 1 if failures else 0
     if args.json:
-        print(json.dumps({**info, "out": str(args.out)}))
-        return 0
+        print(json.dumps({**info, "out": str(args.out), "written": written}))
+        return code
     print(
-        f"wrote {args.out}: calibration of {vehicle.name}, slip correction "
+        f"{'wrote' if written else 'fitted (not written)'} {args.out}: calibration of "
+        f"{vehicle.name}, slip correction "
         f"{info['slip_correction']} (median of {info['turns']} steady turns, "
         f"{info['slip_factor_min']} .. {info['slip_factor_max']})"
         + ("" if fit.all_steady else "; some turns were not steady")
@@ -522,9 +534,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print(
             f"  slip map: gears {', '.join(m['gears'])}, {m['points']} points, correction "
             f"{m['correction_min']} .. {m['correction_max']}; max |k_act/k_req - 1| "
-            f"{m['grid_max_rel_dev']} at the points, {m['between_max_rel_dev']} between them"
+            f"{m['grid_max_rel_dev']} at the points, {m['between_max_rel_dev']} between them, "
+            f"{m['steady_fraction']:.0%} of the turns steady"
         )
-    return 0
+    return code
 
 
 def _say(text: str) -> None:

@@ -109,6 +109,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="also fit the slip map: the curvature correction per gear over speed x curvature "
         "(steady turns of the paper's law, no gyro; docs/control.md)",
     )
+    cal.add_argument(
+        "--force",
+        action="store_true",
+        help="write the calibration although the slip map misses its targets (marked as such "
+        "in the file; without it such a fit is not written and the command exits 1)",
+    )
     workers_option(cal, default=1)
     cal.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     controller_options(cal)

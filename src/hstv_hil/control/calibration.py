@@ -74,6 +74,21 @@ def _segment(axis: tuple[float, ...], x: float) -> tuple[int, float]:
 
 
 @dataclass(frozen=True)
+class FitQuality:
+    """How well ``hstv-hil calibrate --fit-slip`` met its targets (the controller does not
+    read it: it says what the map is worth). ``forced``: written past its tolerance."""
+
+    grid_max_rel_dev: float = spec(
+        "", ge=0, default=0.0, doc="max |k_act/k_req - 1| at the map's points"
+    )
+    between_max_rel_dev: float = spec("", ge=0, default=0.0, doc="the same between them")
+    steady_fraction: float = spec("", ge=0, le=1, default=1.0, doc="of the fit's turns")
+    grid_tolerance: float = spec("", ge=0, default=0.0)
+    between_tolerance: float = spec("", ge=0, default=0.0)
+    forced: bool = spec(default=False, doc="written with --force although a target was missed")
+
+
+@dataclass(frozen=True)
 class Calibration:
     track_gauge_m: float = spec("m", gt=0, doc="B")
     track_base_m: float = spec("m", gt=0, doc="L: first to last road wheel")
@@ -102,6 +117,7 @@ class Calibration:
         doc="per forward gear, the curvature correction over speed x curvature; where there "
         "is one it replaces slip_correction (`hstv-hil calibrate --fit-slip`)",
     )
+    fit: FitQuality | None = spec(default=None, doc="the slip map fit's quality (calibrate)")
 
     def __post_init__(self) -> None:
         if not self.forward_ratios:

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from hstv_hil.closedloop import calibration_from_vehicle
-from hstv_hil.control.calibration import Calibration, GearSlipMap
+from hstv_hil.control.calibration import Calibration, FitQuality, GearSlipMap
 from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.model.params import VehicleParams
 from hstv_hil.verify.curvature import (
@@ -46,10 +46,35 @@ FIT_RPM = (1400.0, 1800.0, 2200.0)
 FIT_FRACTIONS = (0.05, 0.2, 0.45, 0.7, 1.0)
 BETWEEN_RPM = (1600.0, 2000.0)
 BETWEEN_FRACTIONS = (0.12, 0.32, 0.58, 0.85)
-FIT_TOLERANCE = 0.005
+FIT_TOLERANCE = 0.005  # max |k_act/k_req - 1| at the map's points
+BETWEEN_TOLERANCE = 0.015  # ... between them, where the map interpolates
 FIT_PASSES = 4
 
 Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class _Point:
+    gear: str
+    speed_m_s: float
+    k_req: float
+
+    def __str__(self) -> str:
+        return f"gear {self.gear}, {self.speed_m_s:.2f} m/s, k_req {self.k_req:.4f} 1/m"
+
+
+@dataclass(frozen=True)
+class Measured:
+    """Each point's |k_act/k_req - 1| and whether its turn was steady."""
+
+    points: tuple[_Point, ...]
+    deviations: tuple[float, ...]
+    steady: tuple[bool, ...]
+
+    @property
+    def worst(self) -> tuple[_Point, float]:
+        i = max(range(len(self.deviations)), key=lambda k: self.deviations[k])
+        return self.points[i], self.deviations[i]
 
 
 @dataclass(frozen=True)
@@ -59,6 +84,37 @@ class SlipFit:
     all_steady: bool
     passes: tuple[float, ...] = ()  # slip map: max |k_act/k_req - 1| on the grid, each run
     between_max_rel_dev: float | None = None  # ... between the grid's points, final map
+    grid: Measured | None = None  # the final map at its points
+    between: Measured | None = None  # ... and between them
+
+    def failures(self) -> list[str]:
+        """What the slip map misses, one line each (none: it meets every target)."""
+        out = []
+        for name, measured, tolerance in (
+            ("at the map's points", self.grid, FIT_TOLERANCE),
+            ("between the points", self.between, BETWEEN_TOLERANCE),
+        ):
+            if measured is None:
+                continue
+            bad = [
+                (d, p) for p, d in zip(measured.points, measured.deviations, strict=True)
+                if d > tolerance
+            ]  # fmt: skip
+            if bad:
+                d, p = max(bad, key=lambda e: e[0])
+                out.append(
+                    f"{name}: {len(bad)} of {len(measured.points)} turns off by more than "
+                    f"{tolerance:.1%}; worst {p}: |k_act/k_req - 1| = {d:.4f}"
+                )
+            unsteady = [p for p, ok in zip(measured.points, measured.steady, strict=True) if not ok]
+            if unsteady:
+                out.append(f"{name}: {len(unsteady)} turns not steady (the first: {unsteady[0]})")
+        return out
+
+    @property
+    def steady_fraction(self) -> float:
+        flags = [f for m in (self.grid, self.between) if m is not None for f in m.steady]
+        return sum(flags) / len(flags) if flags else 1.0
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -80,6 +136,9 @@ class SlipFit:
                 "grid_max_rel_dev": round(self.passes[-1], 5),
                 "between_max_rel_dev": round(self.between_max_rel_dev or 0.0, 5),
                 "tolerance": FIT_TOLERANCE,
+                "between_tolerance": BETWEEN_TOLERANCE,
+                "steady_fraction": round(self.steady_fraction, 4),
+                "failures": self.failures(),
             }
         return out
 
@@ -98,13 +157,6 @@ def fit_calibration(
     factors = tuple(b_over_l * r.k_theoretical / r.k_actual for r in result.rows)
     cal = dataclasses.replace(base, slip_correction=statistics.median(factors))
     return SlipFit(cal, factors, all(r.steady for r in result.rows))
-
-
-@dataclass(frozen=True)
-class _Point:
-    gear: str
-    speed_m_s: float
-    k_req: float
 
 
 def gear_envelope(cal: Calibration, gear: str, k_max_law: float) -> float:
@@ -146,8 +198,8 @@ def _deviations(
     points: list[_Point],
     workers: int,
     progress: Progress | None,
-) -> tuple[list[float], bool]:
-    """k_actual / k_req of the paper's law, no gyro, at each point; and all steady."""
+) -> tuple[list[float], Measured]:
+    """k_actual / k_req of the paper's law, no gyro, at each point; and what they measure."""
     paper = law_configs(config)["paper"]
     cases = [
         TurnCase(vehicle, paper, cal, p.gear, paper.law.inverse(p.k_req, 0.0), p.speed_m_s, False)
@@ -155,7 +207,10 @@ def _deviations(
     ]
     results = run_turns(cases, workers, progress)
     ratios = [r.k_actual / p.k_req for r, p in zip(results, points, strict=True)]
-    return ratios, all(r.steady for r in results)
+    measured = Measured(
+        tuple(points), tuple(abs(r - 1.0) for r in ratios), tuple(r.steady for r in results)
+    )
+    return ratios, measured
 
 
 def _next_corrections(
@@ -206,10 +261,10 @@ def fit_slip_map(
     k_max = law_configs(config)["paper"].law.k_max_1_m
     points = _grid(base, k_max, grid.rpm, grid.fractions, grid.gears)
     correction = [1.0] * len(points)
-    cal, passes, steady = base, [], True
+    cal, passes = base, []
     history: tuple[list[float], list[float]] | None = None
     for n in range(FIT_PASSES):
-        ratios, steady = _deviations(vehicle, config, cal, points, workers, progress)
+        ratios, grid_measured = _deviations(vehicle, config, cal, points, workers, progress)
         passes.append(max(abs(r - 1.0) for r in ratios))
         if say is not None:
             say(f"slip map run {n + 1}: grid max |k_act/k_req - 1| = {passes[-1]:.4f}")
@@ -220,17 +275,35 @@ def fit_slip_map(
         correction, history = _next_corrections(correction, ratios, history), (correction, ratios)
         cal = _slip_map(base, points, correction)
     between = _grid(base, k_max, grid.between_rpm, grid.between_fractions, grid.gears)
-    ratios, steady_between = _deviations(vehicle, config, cal, between, workers, progress)
-    between_dev = max(abs(r - 1.0) for r in ratios)
+    _, between_measured = _deviations(vehicle, config, cal, between, workers, progress)
+    between_dev = between_measured.worst[1]
     if say is not None:
         say(f"slip map between the grid's points: max |k_act/k_req - 1| = {between_dev:.4f}")
-    return SlipFit(
+    fit = SlipFit(
         cal,
         constant.factors,
-        constant.all_steady and steady and steady_between,
+        constant.all_steady and all(grid_measured.steady) and all(between_measured.steady),
         tuple(passes),
         between_dev,
+        grid_measured,
+        between_measured,
     )
+    quality = FitQuality(
+        grid_max_rel_dev=_as_written(passes[-1]),
+        between_max_rel_dev=_as_written(between_dev),
+        steady_fraction=_as_written(fit.steady_fraction),
+        grid_tolerance=FIT_TOLERANCE,
+        between_tolerance=BETWEEN_TOLERANCE,
+    )
+    return dataclasses.replace(fit, calibration=dataclasses.replace(cal, fit=quality))
+
+
+def forced(fit: SlipFit) -> SlipFit:
+    """The fit marked as written past its tolerance (``calibrate --force``)."""
+    quality = fit.calibration.fit
+    assert quality is not None
+    marked = dataclasses.replace(quality, forced=True)
+    return dataclasses.replace(fit, calibration=dataclasses.replace(fit.calibration, fit=marked))
 
 
 def _toml_value(value: object) -> str:
@@ -251,8 +324,11 @@ def calibration_toml(fit: SlipFit) -> str:
         f"{min(fit.factors):.3f} .. {max(fit.factors):.3f}, median taken).",
         f'vehicle = "{c.vehicle}"',
     ]
+    if c.fit is not None and c.fit.forced:
+        lines.insert(0, "# FORCED: written with --force although the fit missed its targets:")
+        lines[1:1] = [f"#   {line}" for line in fit.failures()]
     for f in dataclasses.fields(Calibration):
-        if f.name in ("vehicle", "slip_map"):
+        if f.name in ("vehicle", "slip_map", "fit"):
             continue
         doc = f.metadata.get("doc", "")
         lines.append(
@@ -268,6 +344,13 @@ def calibration_toml(fit: SlipFit) -> str:
             f"|k_act/k_req - 1| per run: {', '.join(f'{p:.4f}' for p in fit.passes)}); between",
             f"# them {fit.between_max_rel_dev:.4f}.",
         ]
+        if c.fit is not None:
+            lines += ["", "# How well the map meets its targets (calibrate --fit-slip)", "[fit]"]
+            lines += [
+                f"{f.name} = {str(v).lower() if isinstance(v, bool) else _toml_value(v)}"
+                for f in dataclasses.fields(c.fit)
+                for v in [getattr(c.fit, f.name)]
+            ]
         for m in c.slip_map:
             lines += ["[[slip_map]]", f'gear = "{m.gear}"']
             lines.append(f"speed_m_s = {_toml_value(m.speed_m_s)}")
