@@ -11,9 +11,14 @@ it needs both the vehicle and the controller's types: the calibration a vehicle 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
+import os
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -161,14 +166,55 @@ def calibration_mismatches(vehicle: VehicleParams, cal: Calibration) -> list[str
     return out
 
 
+#: A vehicle file's ``calibration = "derived"``: the ECU's calibration derived from the file
+#: alone (Eq. 13, no slip map), on purpose (generated vehicles, studies of Eq. 13).
+DERIVED = "derived"
+
+#: What fits a calibration for a vehicle that names none and writes it to
+#: ``fitted_calibration_path`` (the CLI sets it: ``verify.calibrate.fit_on_first_use``).
+FIT_ON_FIRST_USE: Callable[[VehicleParams], None] | None = None
+_said: set[str] = set()
+
+
+def fitted_calibration_path(vehicle: VehicleParams) -> Path:
+    """Where the calibration fitted for this vehicle on first use is cached: keyed by the
+    vehicle's whole content (an edited file is a new key)."""
+    body = json.dumps(dataclasses.asdict(vehicle), sort_keys=True, default=str)
+    digest = hashlib.sha256(body.encode()).hexdigest()[:16]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "hstv-hil" / "calibrations" / f"{vehicle.name}-{digest}.toml"
+
+
+def _say_once(line: str) -> None:
+    if line not in _said:
+        _said.add(line)
+        print(f"hstv-hil: {line}", file=sys.stderr)
+
+
 def calibration_for(
     vehicle: VehicleParams, config_calibration: str = "", override: str | None = None
 ) -> Calibration:
     """The calibration the ECU runs with: ``override`` (--calibration), else the controller
-    config's if it names one, else the one the vehicle file names, else one derived from the
-    vehicle file (no fitted slip correction)."""
+    config's if it names one, else the one the vehicle file names (``"derived"``: from the
+    file alone). A vehicle that names none gets one fitted on first use (cached by its
+    content, one line saying so); where nothing can fit it (no FIT_ON_FIRST_USE: an API
+    call, a sweep's worker) the derived one, with a warning: never Eq. 13 silently."""
     name = override or config_calibration or vehicle.calibration
-    return load_calibration(name) if name else calibration_from_vehicle(vehicle)
+    if name == DERIVED:
+        return calibration_from_vehicle(vehicle)
+    if name:
+        return load_calibration(name)
+    path = fitted_calibration_path(vehicle)
+    if not path.exists() and FIT_ON_FIRST_USE is not None:
+        FIT_ON_FIRST_USE(vehicle)
+    if path.exists():
+        _say_once(f"{vehicle.name} names no calibration: the one fitted for it ({path})")
+        return load_calibration(str(path))
+    _say_once(
+        f"warning: {vehicle.name} names no calibration: running on Eq. 13 alone, no slip map "
+        f'(hstv-hil calibrate --vehicle FILE --fit-slip --out C.toml, or calibration = "derived")'
+    )
+    return calibration_from_vehicle(vehicle)
 
 
 def controller_on(

@@ -234,7 +234,7 @@ def test_replicates_refuse_a_seed_the_design_sets() -> None:
 
 
 def test_a_case_runs_with_the_calibration_derived_from_its_own_vehicle() -> None:
-    """calibration = "vehicle": derived from the case's vehicle with its overrides (no slip
+    """calibration = "derived": derived from the case's vehicle with its overrides (no slip
     map, no file read); "": the one the files name (the shipped one, with its slip map)."""
     from hstv_hil.sweep.cases import run_case
     from hstv_hil.sweep.provenance import case_files
@@ -242,7 +242,7 @@ def test_a_case_runs_with_the_calibration_derived_from_its_own_vehicle() -> None
     s = spec(
         case={"kind": "steady-turn", "gear": "2", "engine_rpm": 1700.0, "gyro": False,
               "k_req_1_m": 0.01, "duration_s": 4.0},
-        cross=[{"name": "calibration", "values": ["", "vehicle"]}],
+        cross=[{"name": "calibration", "values": ["", "derived"]}],
         vary=[{"name": "vehicle.body.track_gauge_m", "values": [2.9]}],
     )  # fmt: skip
     named, derived = s.cases()

@@ -10,9 +10,11 @@ import select
 import sys
 from collections.abc import Callable, Sequence
 
+from hstv_hil import closedloop
 from hstv_hil.cli import batch, live
 from hstv_hil.cli.parser import build_parser
 from hstv_hil.config import ConfigError
+from hstv_hil.model.params import VehicleParams
 
 __all__ = ["main"]
 
@@ -79,8 +81,15 @@ def _stdout_reader_gone() -> bool:
         return False
 
 
+def _fit_on_first_use(vehicle: VehicleParams) -> None:
+    from hstv_hil.verify.calibrate import fit_on_first_use
+
+    fit_on_first_use(vehicle)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    closedloop.FIT_ON_FIRST_USE = _fit_on_first_use  # a vehicle naming no calibration
     try:
         return _command(args)(args)
     except ConfigError as exc:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numba
 
-_JITTED_SOURCES = ("_kernels.py", "_integrator.py", "state.py", "params.py")
+_JITTED_SOURCES = ("_kernels.py", "_integrator.py", "state.py", "params.py", "coupled.py")
 
 
 def kernel_cache_dir() -> str:

@@ -197,7 +197,9 @@ class VehicleParams:
     actuator: Actuator = spec()
     smoothing: Smoothing = spec()
     calibration: str = spec(
-        default="", doc="the ECU calibration made for it (configs/calibration/<name>.toml)"
+        default="",
+        doc="the ECU calibration made for it (configs/calibration/<name>.toml or a path); "
+        '"derived": from this file alone (Eq. 13); empty: one fitted on first use',
     )
 
     def __post_init__(self) -> None:

@@ -1,8 +1,8 @@
 """What one sweep case runs, and the metrics it gives (module-level: dask ships them).
 
 A case is a flat table: its ``kind``, the kind's own fields, the files it runs with
-(``vehicle``, ``controller``, ``calibration``: a file, "vehicle" = derived from the case's
-own vehicle, or "" = the one the files name), and overrides of any vehicle, soil,
+(``vehicle``, ``controller``, ``calibration``: a file, "derived" = from the case's own
+vehicle, or "" = the one the files name), and overrides of any vehicle, soil,
 controller or scenario field by dotted name:
 
 - ``vehicle.<table>.<field>``, e.g. ``vehicle.body.mass_kg`` (``soil.<field>`` is short for
@@ -39,7 +39,6 @@ from hstv_hil.closedloop import (
     ClosedLoopRun,
     batch_controller,
     calibration_for,
-    calibration_from_vehicle,
     run_driven,
     run_scenario,
     run_timeline,
@@ -245,13 +244,17 @@ def _run_figures(modes: np.ndarray, faults: np.ndarray) -> dict[str, Any]:
 
 def _setup(case: dict[str, Any]) -> tuple[VehicleParams, ControllerConfig, Calibration]:
     """The case's vehicle and controller, and the calibration the controller runs with: the
-    case's ``calibration`` (a file), or "vehicle" (derived from this case's vehicle, its
-    overrides applied: geometry, ratios, displacements; no fitted slip map), else the one
-    the controller or vehicle file names (``closedloop.calibration_for``)."""
+    case's ``calibration`` (a file), or "derived" (from this case's vehicle, its overrides
+    applied: geometry, ratios, displacements; no fitted slip map), else the one the
+    controller or vehicle file names (``closedloop.calibration_for``); a vehicle naming none
+    is refused (a fit per case is not built: never Eq. 13 silently)."""
     vehicle, config = vehicle_of(case), controller_of(case)
     name = str(case.get("calibration") or "")
-    if name == "vehicle":
-        return vehicle, config, calibration_from_vehicle(vehicle)
+    if not (name or config.calibration or vehicle.calibration):
+        raise ConfigError(
+            f"vehicle {case['vehicle']!r} names no calibration: give the case a calibration "
+            f'(a file, or "derived": from each case\'s vehicle, Eq. 13, no slip map)'
+        )
     return vehicle, config, calibration_for(vehicle, config.calibration, name or None)
 
 

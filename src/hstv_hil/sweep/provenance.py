@@ -39,7 +39,7 @@ def case_files(case: dict[str, Any]) -> dict[str, Path]:
     calibration = calibration or read_toml(files["controller"]).get("calibration")
     calibration = calibration or case.get("vehicle.calibration")
     calibration = calibration or read_toml(files["vehicle"]).get("calibration")
-    if calibration and calibration != "vehicle":  # "vehicle": derived, no file
+    if calibration and calibration != "derived":  # derived from the vehicle: no file
         files["calibration"] = resolve("calibration", str(calibration))
     for role, kind in (("scenario", "scenarios"), ("course", "courses"), ("driver", "drivers")):
         if case.get("kind") in ("scenario", "lap") and role in case:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -368,3 +369,25 @@ def write_calibration(fit: SlipFit, path: Path) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(calibration_toml(fit), encoding="utf-8")
     tmp.replace(path)  # never a half-written calibration
+
+
+def fit_on_first_use(vehicle: VehicleParams) -> None:
+    """Fit the slip map of a vehicle that names no calibration and cache it where
+    ``closedloop.calibration_for`` looks (``closedloop.FIT_ON_FIRST_USE``, set by the CLI):
+    one line before, the misses after (a fit past its tolerance is cached marked forced: the
+    run needs a calibration, and the file says what it is worth)."""
+    from hstv_hil.closedloop import fitted_calibration_path
+    from hstv_hil.control.controller import load_controller_config
+
+    path = fitted_calibration_path(vehicle)
+    print(
+        f"hstv-hil: {vehicle.name} names no calibration: fitting its slip map once "
+        f"(steady turns, ~10-60 s; cached in {path})",
+        file=sys.stderr,
+        flush=True,
+    )
+    fit = fit_slip_map(vehicle, load_controller_config("paper"))
+    failures = fit.failures()
+    for line in failures:
+        print(f"hstv-hil: warning: the fitted slip map misses its target {line}", file=sys.stderr)
+    write_calibration(forced(fit) if failures else fit, path)

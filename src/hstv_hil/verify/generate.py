@@ -70,7 +70,7 @@ def random_vehicle_name(seed: int) -> str:
 
 def random_vehicle(seed: int) -> VehicleParams:
     """A vehicle drawn from VEHICLE_BOX (named ``random-<seed>``, its own calibration derived
-    from its file: ``calibration`` left empty)."""
+    from its file: ``calibration = "derived"``)."""
     rng = np.random.default_rng([seed, 1])
     data = read_toml(resolve("vehicle", BASE_VEHICLE))
     b, rg, so, en, tr, hy = (
@@ -143,7 +143,7 @@ def random_vehicle(seed: int) -> VehicleParams:
         line_volume_m3=hy["line_volume_m3"] * hssm,
     )
     data["name"] = random_vehicle_name(seed)
-    data["calibration"] = ""
+    data["calibration"] = "derived"  # its own, from its file: on purpose (closedloop.DERIVED)
     return build(VehicleParams, data, f"random vehicle {seed}")
 
 
