@@ -69,8 +69,10 @@ def test_shipped_calibration_matches_the_shipped_vehicle(name: str) -> None:
     assert line is not None and "\n" not in line and name in line
 
 
-def test_a_vehicle_without_a_calibration_gets_one_derived(vehicle: VehicleParams) -> None:
-    bare = dataclasses.replace(vehicle, calibration="")
+def test_a_vehicle_asking_for_a_derived_calibration_gets_one_from_its_file(
+    vehicle: VehicleParams,
+) -> None:
+    bare = dataclasses.replace(vehicle, calibration="derived")
     cal = calibration_for(bare)
     assert cal.slip_correction == 1.0 and calibration_mismatches(bare, cal) == []
 

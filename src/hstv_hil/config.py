@@ -99,6 +99,8 @@ def _convert(value: Any, tp: Any, where: str, meta: Mapping[str, Any]) -> Any:
     """Convert one TOML value to the declared type, checking its range."""
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in typing.get_args(tp):  # a JSON copy's null
+            return None
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         return _convert(value, args[0], where, meta)
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):

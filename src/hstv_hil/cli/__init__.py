@@ -89,7 +89,7 @@ def _fit_on_first_use(vehicle: VehicleParams) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    closedloop.FIT_ON_FIRST_USE = _fit_on_first_use  # a vehicle naming no calibration
+    before, closedloop.FIT_ON_FIRST_USE = closedloop.FIT_ON_FIRST_USE, _fit_on_first_use
     try:
         return _command(args)(args)
     except ConfigError as exc:
@@ -106,3 +106,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hstv-hil: interrupted", file=sys.stderr)
         return 130
+    finally:
+        closedloop.FIT_ON_FIRST_USE = before  # a caller of main() in-process keeps its own
