@@ -96,3 +96,12 @@ def test_a_checked_run_in_chunks_is_the_same_run_and_a_check_can_stop_it() -> No
     for controller in (SilController(config, cal), Controller(config, cal)):
         with pytest.raises(TimeoutError):
             run_timeline(vehicle, controller, timeline, initial, check=stop)
+
+
+def test_a_lap_case_gives_the_same_lap_on_either_core() -> None:
+    """The automatic driver is Python; the controller behind it the C core or the Python one:
+    the same lap to the last figure."""
+    from hstv_hil.sweep.cases import run_case
+
+    lap = {"kind": "lap", "course": "slalom", "speed_kmh": 25.0}
+    assert run_case({**lap, "core": "c"}) == run_case({**lap, "core": "python"})

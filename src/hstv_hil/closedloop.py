@@ -523,7 +523,7 @@ CORES = ("auto", "c", "python")
 
 def batch_controller(
     config: ControllerConfig, cal: Calibration, core: str = "auto"
-) -> CommandSource | CompiledController:
+) -> CommandSource:
     """The controller for a batch run: "c" the C core (for ``run_timeline``'s compiled loop),
     "python" the Python controller, "auto" the C core where a C compiler builds it. The two
     give the same commands bit for bit (tests/firmware/test_back_to_back.py)."""

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hstv_hil.closedloop import ClosedLoop
+from hstv_hil.closedloop import ClosedLoop, batch_controller
 from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
@@ -52,15 +52,17 @@ def run_stint(
     first_lap: int = 1,
     on_lap: Callable[[LapResult], None] | None = None,
     check: Callable[[float], None] | None = None,
+    core: str = "python",
 ) -> list[LapResult]:
     """Drive laps ``first_lap`` .. ``laps`` (a stint resumed after a crash starts further
     on); each finished (or DNF) lap goes to ``on_lap`` as it ends. The driver's imprecision
     is seeded by ``seed`` and the lap number, so a stint replays exactly. ``check(t)`` every
-    CHECK_EVERY ticks may raise to stop the stint (a sweep's timeout)."""
+    CHECK_EVERY ticks may raise to stop the stint (a sweep's timeout). ``core``: which
+    controller (``closedloop.batch_controller``: the C core gives the same laps)."""
     if course.config.gear not in vehicle.gear_names():
         raise ConfigError(f"course {course.name}: gear {course.config.gear!r} not in this vehicle")
     config = controller.with_law(law)
-    loop = ClosedLoop(vehicle, Controller(config, calibration), gyro=gyro)
+    loop = ClosedLoop(vehicle, batch_controller(config, calibration, core), gyro=gyro)
     auto = AutoDriver(course, driver)
     footprint = Footprint.of(vehicle)
     results: list[LapResult] = []

@@ -87,6 +87,7 @@ FIELDS: dict[str, dict[str, Any]] = {
         "speed_kmh": 30.0,
         "seed": 0,
         "driver": "auto",
+        "core": "auto",
     },
 }
 _RUN_METRICS = (
@@ -387,6 +388,7 @@ def lap_run(case: dict[str, Any], check: Check = None) -> tuple[Course, LapResul
         gyro=bool(case["gyro"]),
         seed=int(case["seed"]),
         check=check,
+        core=str(case["core"]),
     )[0]
     return course, lap
 
