@@ -498,24 +498,18 @@ def run_timeline(
     loop = ClosedLoop(vehicle, controller, integrator, gyro)
     loop.reset(initial)
     n = timeline.t_s.shape[0]
-    run = CoupledRun(
-        states=np.empty((n + 1, loop.plant.state.shape[0])),
-        aux=np.empty((n + 1, loop.plant.aux.shape[0])),
-        stats=np.empty((n, N_STATS)),
-        commands=np.full((n, coupled.N_OUT), math.nan),
-    )
-    run.states[0], run.aux[0] = loop.plant.state, loop.plant.aux
+    rec = _Recorder(loop.plant, n)
+    commands = np.full((n, coupled.N_OUT), math.nan)
     for i in range(n):
         _, c = loop.tick(driver_at(timeline, i))
         d = getattr(controller, "diagnostics", None)
-        run.commands[i, :5] = (c.pump_h, c.gearbox_brake, c.mode, c.fault, c.curvature_req_1_m)
+        commands[i, :5] = (c.pump_h, c.gearbox_brake, c.mode, c.fault, c.curvature_req_1_m)
         if d is not None:
-            run.commands[i, 5:] = (d.correction, d.dw_req_rad_s, d.dw_meas_rad_s)
-        run.states[i + 1], run.aux[i + 1] = loop.plant.state, loop.plant.aux
-        run.stats[i] = loop.plant.tick_stats
+            commands[i, 5:] = (d.correction, d.dw_req_rad_s, d.dw_meas_rad_s)
+        rec.record(i)
         if check is not None and (i + 1) % CHECK_EVERY == 0:
             check(loop.t_s)
-    return run
+    return CoupledRun(states=rec.states, aux=rec.aux, stats=rec.stats, commands=commands)
 
 
 CORES = ("auto", "c", "python")
