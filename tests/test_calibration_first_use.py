@@ -29,7 +29,13 @@ def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 def test_a_vehicle_without_a_calibration_is_fitted_once_and_then_read_from_the_cache(
     cache: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    argv = ["simulate", "s-manoeuvre-steering", "--vehicle", str(LIGHT), "--controller",
+    """On the light vehicle cut to its first three gears (the whole one's fit, every gear and
+    R, takes about a minute on two workers: docs/control.md)."""
+    few_gears = cache / "light-three-gears.toml"
+    text = LIGHT.read_text()
+    few_gears.write_text(text.replace("[5.2, 3.4, 2.3, 1.6, 1.15, 0.85]", "[5.2, 3.4, 2.3]"))
+    assert few_gears.read_text() != text
+    argv = ["simulate", "s-manoeuvre-steering", "--vehicle", str(few_gears), "--controller",
             "in-process"]  # fmt: skip
     assert main(argv) == 0
     err = capsys.readouterr().err
@@ -40,7 +46,7 @@ def test_a_vehicle_without_a_calibration_is_fitted_once_and_then_read_from_the_c
     assert main(argv) == 0  # the second run reads it
     err = capsys.readouterr().err
     assert "fitting" not in err and f"the one fitted for it ({cached})" in err
-    edited = dataclasses.replace(load_vehicle(str(LIGHT)), name="light-soft-12t")
+    edited = dataclasses.replace(load_vehicle(str(few_gears)), name="light-soft-12t")
     edited = dataclasses.replace(edited, body=dataclasses.replace(edited.body, mass_kg=12500.0))
     assert closedloop.fitted_calibration_path(edited) != cached  # another content, another key
 

@@ -24,7 +24,7 @@ from hstv_hil.model.plant import InitialState
 from hstv_hil.model.state import S
 from hstv_hil.scenarios.timetable import load_scenario
 from hstv_hil.signals import Command, Mode
-from hstv_hil.verify.calibrate import gear_envelope
+from hstv_hil.verify.envelope import gear_envelope
 
 TICK = 0.01
 
@@ -54,13 +54,19 @@ def test_shipped_calibration_matches_the_shipped_vehicle(name: str) -> None:
     cal = calibration_for(vehicle, load_controller("paper")[0].calibration)
     assert cal.vehicle == name and calibration_mismatches(vehicle, cal) == []
     own = calibration_from_vehicle(vehicle, cal.slip_correction)
-    assert dataclasses.replace(own, slip_map=cal.slip_map) == cal
+    assert dataclasses.replace(own, slip_map=cal.slip_map, fit=cal.fit) == cal
     assert 1.1 < cal.slip_correction < 1.5  # Eq. 13's L/B understates the slip (docs/model.md)
-    # the fitted slip map covers every forward gear, and corrects the same way
-    assert [m.gear for m in cal.slip_map] == list(vehicle.forward_gears)
+    # the fitted slip map covers every gear that drives, and met its targets when written
+    assert [m.gear for m in cal.slip_map] == [*vehicle.forward_gears, "R"]
+    assert cal.fit is not None and not cal.fit.forced
+    assert cal.fit.grid_max_rel_dev <= cal.fit.grid_tolerance
+    assert cal.fit.between_max_rel_dev <= cal.fit.between_tolerance
     assert all(1.0 < c < 1.5 for m in cal.slip_map for c in m.correction)
     wrong = dataclasses.replace(
-        cal, add_ratio=3.3, forward_ratios=cal.forward_ratios[:-1], slip_map=cal.slip_map[:-1]
+        cal,
+        add_ratio=3.3,
+        forward_ratios=cal.forward_ratios[:-1],
+        slip_map=tuple(m for m in cal.slip_map if m.gear != vehicle.forward_gears[-1]),
     )
     found = calibration_mismatches(vehicle, wrong)
     assert any(line.startswith("add_ratio: calibration 3.3") for line in found)
@@ -113,18 +119,19 @@ def test_radius_does_not_change_with_the_gear(vehicle: VehicleParams) -> None:
         k_t = paper.trajectory.curvature_theoretical()[1:][w].mean()
         assert k_t == pytest.approx(cal.slip_ratio * k_req, rel=0.01)
         error = abs(mapped.trajectory.curvature_actual()[1:][w].mean() / k_req - 1)
-        if k_req <= gear_envelope(cal, gear, 0.1):
-            assert error <= 0.03
-        else:  # 4th at 0.022 1/m (0.37 g) is beyond its map (0.016): the edge is held
-            assert error <= 0.06
+        speed = float(np.hypot(*mapped.trajectory.states[1:][w][:, [S.VX, S.VY]].T).mean())
+        # every gear's turn is inside its map's envelope (4th: 0.37 g of its 0.42 g)
+        assert gear_envelope(vehicle, cal, gear, 0.1).inside(speed, k_req)
+        assert error <= 0.03
     k_hard = [hard.trajectory.curvature_theoretical()[1:][w].mean() for w in ends]
     # same h, so k_t proportional to i_GB: 2.9 : 1.85 : 1.18
     assert k_hard[0] / k_hard[2] == pytest.approx(2.9 / 1.18, rel=0.03)
 
 
 def test_reverse_steers_like_a_car(vehicle: VehicleParams) -> None:
-    """Wheel left while reversing: the nose swings right (yaw rate < 0) and the body-frame
-    curvature yaw rate / v_x is positive, as going forwards."""
+    """Wheel left while reversing: the nose swings right (yaw rate < 0) and the path's
+    curvature is positive, as going forwards; the inner loop makes Eq. 13's (L/B) k_cmd, and
+    the slip map's R table makes the actual curvature the required one."""
     run = closed(vehicle, "reverse-steering")
     st = run.trajectory.states[1:]
     held = window(run, 8.0, 12.0)
@@ -133,8 +140,12 @@ def test_reverse_steers_like_a_car(vehicle: VehicleParams) -> None:
     assert run.trajectory.curvature_actual()[1:][held].min() > 0
     _, cal = load_controller("paper")
     k_req = run.channels["curvature_req_1_m"][held]
+    k_cmd = run.channels["curvature_cmd_1_m"][held]
     k_t = run.trajectory.curvature_theoretical()[1:][held]
-    np.testing.assert_allclose(k_t, cal.slip_ratio * k_req, rtol=0.01)
+    np.testing.assert_allclose(k_t, cal.slip_ratio * k_cmd, rtol=0.01)
+    assert np.all(k_cmd > 1.2 * k_req)  # the R map's correction, not Eq. 13 alone
+    k_actual = run.trajectory.curvature_actual()[1:][held]
+    assert abs(k_actual.mean() / k_req.mean() - 1) <= 0.03
 
 
 def test_pivot_turn_through_the_controller(vehicle: VehicleParams) -> None:

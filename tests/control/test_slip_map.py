@@ -1,4 +1,4 @@
-"""The calibration's slip map: bilinear between its points, held at its edges, checked."""
+"""The calibration's slip map: bilinear between its points, continued beyond them, checked."""
 
 from __future__ import annotations
 
@@ -38,12 +38,25 @@ def test_outside_the_map_the_edge_is_held() -> None:
     assert m.at(math.nan, 0.05) == pytest.approx(plane(2.0, 0.05))  # a lost signal: a number
 
 
+@pytest.mark.parametrize(("v", "k", "edge_v", "edge_k"), [(1.0, 0.04, 2.0, 0.01),
+                         (1.5, 0.08, 2.0, 0.045), (10.0, 0.032, 8.0, 0.05)])  # fmt: skip
+def test_beyond_its_speeds_the_map_is_read_at_the_same_lateral_acceleration(
+    v: float, k: float, edge_v: float, edge_k: float
+) -> None:
+    """v^2 k kept: at 1 m/s and 0.04 1/m the map is read at 2 m/s and 0.01 1/m."""
+    assert edge_v**2 * edge_k == pytest.approx(v**2 * k)
+    assert table().at(v, k) == pytest.approx(plane(edge_v, edge_k), rel=1e-12)
+
+
 def test_the_calibration_looks_up_by_gear_and_magnitude() -> None:
     cal = dataclasses.replace(load_calibration("hstv-18t"), slip_map=(table(),))
     assert cal.slip_factor("2", -3.0, -0.03) == pytest.approx(plane(3.0, 0.03))
     assert cal.slip_factor("1", 3.0, 0.03) == 1.0  # an unmapped gear: Eq. 13 alone
     assert cal.slip_factor("R", 3.0, 0.03) == 1.0
     assert cal.slip_factor("N", 3.0, 0.03) == 1.0
+    reverse = dataclasses.replace(table(), gear="R")
+    cal = dataclasses.replace(cal, slip_map=(table(), reverse))
+    assert cal.slip_factor("R", -3.0, 0.03) == pytest.approx(plane(3.0, 0.03))  # backwards
 
 
 @pytest.mark.parametrize(
@@ -62,7 +75,7 @@ def test_a_bad_map_is_refused(change: dict[str, object], message: str) -> None:
 
 def test_a_map_for_a_gear_the_calibration_has_not_is_refused() -> None:
     cal = load_calibration("hstv-18t")
-    with pytest.raises(ConfigError, match="slip_map gear '5': not a forward gear"):
+    with pytest.raises(ConfigError, match=r"gear '5': not a gear that drives \(1, 2, 3, 4, R\)"):
         dataclasses.replace(cal, slip_map=(dataclasses.replace(table(), gear="5"),))
     with pytest.raises(ConfigError, match="mapped twice"):
         dataclasses.replace(cal, slip_map=(table(), table()))

@@ -399,6 +399,7 @@ def cmd_verify_curvature(args: argparse.Namespace) -> int:
 
     vehicle = load_vehicle(args.vehicle)
     config, cal = controller_for(args, vehicle, strict=True)
+    _check_gears(vehicle, args.gears)
     result = run_curvature(
         vehicle,
         config,
@@ -406,26 +407,43 @@ def cmd_verify_curvature(args: argparse.Namespace) -> int:
         progress=percent_printer("steady turns"),
         workers=args.workers,
         gyro=not args.no_gyro,
+        envelope_gears=args.gears,
     )
     plot_curvature(result, args.plot)
+    failures = result.failures()
+    for line in failures:
+        print(f"hstv-hil: verify curvature: FAIL {line}", file=sys.stderr)
+    code = 1 if failures else 0
     if args.json:
         print(json.dumps({**result.to_json(), "plot": str(args.plot)}))
-        return 0
+        return code
     print(f"Steady turns on {vehicle.name} (k in 1/m; k_theoretical from Eq. 1)")
     print(
         f"  {'gear':>4s} {'alpha':>6s} {'law':>15s} {'v m/s':>6s} {'k_req':>8s} "
         f"{'k_theor':>8s} {'k_act':>8s} {'act/req':>7s}"
     )
     for r in result.rows:
+        if r.region != "gears":
+            continue
         print(
             f"  {r.gear:>4s} {r.alpha_deg:6.2f} {r.law:>15s} {r.speed_mps:6.2f} {r.k_req:8.5f} "
             f"{r.k_theoretical:8.5f} {r.k_actual:8.5f} {r.k_actual / r.k_req:7.3f}"
             + ("" if r.steady else "  (not steady)")
         )
+    envelope = sum(r.region != "gears" for r in result.rows)
+    print(f"  and {envelope} turns over the envelope (--json lists them); max |k_act/k_req - 1|:")
     for k, v in result.summary().items():
-        print(f"  {k:28s} {v:.4f}")
+        print(f"  {k:34s} {v:.4f}")
+    print(f"  {'PASS' if code == 0 else 'FAIL'} (target {result.to_json()['target']})")
     print(f"  plot: {args.plot}")
-    return 0
+    return code
+
+
+def _check_gears(vehicle: VehicleParams, gears: tuple[str, ...] | None) -> None:
+    known = (*vehicle.forward_gears, "R")
+    for g in gears or ():
+        if g not in known:
+            raise ConfigError(f"--gears: {g!r} is not a gear that drives ({', '.join(known)})")
 
 
 def cmd_verify_stage2(args: argparse.Namespace) -> int:
@@ -503,7 +521,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     config, _ = load_controller(args.controller_config)
     progress = percent_printer("steady turns")
     if args.fit_slip:
-        fit = fit_slip_map(vehicle, config, progress, args.workers, say=_say)
+        _check_gears(vehicle, args.gears)
+        if not 0 < args.lateral_fraction <= 1:
+            raise ConfigError(f"--lateral-fraction {args.lateral_fraction}: need 0 < f <= 1")
+        fit = fit_slip_map(
+            vehicle, config, progress, args.workers, _say, args.lateral_fraction, args.gears
+        )
     else:
         fit = fit_calibration(vehicle, config, progress, args.workers)
     failures = fit.failures()

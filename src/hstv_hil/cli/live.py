@@ -544,7 +544,7 @@ def _replay_bus_log(args: argparse.Namespace) -> int:
     """A BLF / ASC log decoded through the DBC: the sets sent, the answers and how late they
     came; the path dead-reckoned from the drive-wheel speeds (no slip) and the gyro."""
     from hstv_hil.canbus.buslog import read_bus_log
-    from hstv_hil.model.plant import theoretical_curvature
+    from hstv_hil.model.plant import actual_curvature, theoretical_curvature
 
     log = read_bus_log(args.recording)
     col = log.columns
@@ -561,7 +561,13 @@ def _replay_bus_log(args: argparse.Namespace) -> int:
         speed_m_s=np.abs(speed),
         x_m=np.cumsum(speed * np.cos(heading) * dt),
         y_m=np.cumsum(speed * np.sin(heading) * dt),
-        curvature_actual_1_m=np.where(np.abs(speed) > 0.5, yaw / np.where(speed, speed, 1), 0),
+        # the path's curvature (plant.actual_curvature) with the speed the bus carries: the
+        # wheels' (no side velocity on the bus)
+        curvature_actual_1_m=np.where(
+            np.abs(speed) > 0.5,
+            actual_curvature(speed, np.zeros_like(speed), yaw, vehicle.smoothing.speed_m_s),
+            0.0,
+        ),
         curvature_theoretical_1_m=theoretical_curvature(wl, wr, 0.5 * vehicle.body.track_gauge_m),
     )
     answered = np.isfinite(col["mode"])

@@ -115,6 +115,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="write the calibration although the slip map misses its targets (marked as such "
         "in the file; without it such a fit is not written and the command exits 1)",
     )
+    cal.add_argument(
+        "--lateral-fraction",
+        type=float,
+        default=0.6,
+        help="the fit's envelope: k_req up to this x mu_y g / v^2 (0.6; above it a light "
+        "vehicle on soft soil is near spinning out and no map holds, docs/control.md)",
+    )
+    gears_option(cal, "fit only these gears' maps")
     workers_option(cal, default=1)
     cal.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     controller_options(cal)
@@ -129,7 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     s2.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
     cv = ver_sub.add_parser(
-        "curvature", help="steady turns per gear: hard link vs paper's law vs feedback"
+        "curvature",
+        help="steady turns per gear: hard link vs paper's law vs feedback, and the two laws "
+        "over the whole envelope (every gear and R); exits 1 past 3 %%",
     )
     cv.add_argument("--vehicle", default="hstv-18t")
     controller_options(cv)
@@ -140,6 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the vehicle has no gyro: every law without one (paper+feedback left out); the "
         "paper's law then stands on the calibration's slip map",
     )
+    gears_option(cv, "cover only these gears' envelopes (the gear comparison runs in all)")
     workers_option(cv, default=1)
     cv.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -533,6 +544,16 @@ def sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-
     sw.add_argument("--metric", action="append", help="report: a metric to plot (repeatable)")
     sw.add_argument("--x", help="report: the heat map's x input")
     sw.add_argument("--y", help="report: the heat map's y input")
+
+
+def gears_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--gears",
+        type=lambda text: tuple(g.strip() for g in text.split(",") if g.strip()),
+        default=None,
+        metavar="G,G",
+        help=f"{what}, e.g. 2,R (default: every forward gear and R)",
+    )
 
 
 def workers_option(p: argparse.ArgumentParser, default: int) -> None:

@@ -22,11 +22,13 @@ SLIP_CORRECTION_RANGE = (0.2, 5.0)
 
 @dataclass(frozen=True)
 class GearSlipMap:
-    """One forward gear's curvature correction c(v, k): the law commands c x k_req so that
+    """One gear's curvature correction c(|v|, |k|): the law commands c x k_req so that
     the actual curvature is k_req (``hstv-hil calibrate --fit-slip`` fits it from steady
-    turns). Bilinear between the points, held at the edges."""
+    turns). Bilinear between the points; beyond its speeds, read at the nearest speed and the
+    curvature of the same lateral acceleration; beyond its curvatures, held (docs/control.md,
+    "Beyond the map")."""
 
-    gear: str = spec(doc="a forward gear: 1 .. n")
+    gear: str = spec(doc="a forward gear 1 .. n, or R")
     speed_m_s: tuple[float, ...] = spec("m/s", ge=0, doc="increasing")
     curvature_1_m: tuple[float, ...] = spec("1/m", ge=0, doc="increasing, |k_req|")
     correction: tuple[float, ...] = spec(
@@ -52,11 +54,22 @@ class GearSlipMap:
 
     def at(self, speed_m_s: float, curvature_1_m: float) -> float:
         i, fi = _segment(self.speed_m_s, speed_m_s)
-        j, fj = _segment(self.curvature_1_m, curvature_1_m)
+        j, fj = _segment(
+            self.curvature_1_m, _same_lateral(self.speed_m_s, speed_m_s, curvature_1_m)
+        )
         nk, c = len(self.curvature_1_m), self.correction
         lo = c[i * nk + j] + fj * (c[i * nk + j + 1] - c[i * nk + j])
         hi = c[(i + 1) * nk + j] + fj * (c[(i + 1) * nk + j + 1] - c[(i + 1) * nk + j])
         return lo + fi * (hi - lo)
+
+
+def _same_lateral(speeds: tuple[float, ...], v: float, k: float) -> float:
+    """Beyond the map's speeds, the curvature with the same lateral acceleration v^2 k at its
+    nearest speed: the slip follows the lateral acceleration, so this continues the map
+    where holding its edge would assume the edge's (docs/control.md, "Beyond the map")."""
+    edge = min(max(v, speeds[0]), speeds[-1])
+    r = v / edge if v != edge and edge > 0.0 else 1.0
+    return k * (r * r)  # r * r, as the C core: bit-identical
 
 
 def _segment(axis: tuple[float, ...], x: float) -> tuple[int, float]:
@@ -83,6 +96,9 @@ class FitQuality:
     )
     between_max_rel_dev: float = spec("", ge=0, default=0.0, doc="the same between them")
     steady_fraction: float = spec("", ge=0, le=1, default=1.0, doc="of the fit's turns")
+    lateral_fraction: float = spec(
+        "", gt=0, le=1, default=0.6, doc="the envelope fitted: k_req up to this x mu_y g / v^2"
+    )
     grid_tolerance: float = spec("", ge=0, default=0.0)
     between_tolerance: float = spec("", ge=0, default=0.0)
     forced: bool = spec(default=False, doc="written with --force although a target was missed")
@@ -114,8 +130,8 @@ class Calibration:
     vehicle: str = spec(default="", doc="the vehicle this calibration was made for")
     slip_map: tuple[GearSlipMap, ...] = spec(
         default=(),
-        doc="per forward gear, the curvature correction over speed x curvature; where there "
-        "is one it replaces slip_correction (`hstv-hil calibrate --fit-slip`)",
+        doc="per gear (forward and R), the curvature correction over speed x curvature; where "
+        "there is one it replaces slip_correction (`hstv-hil calibrate --fit-slip`)",
     )
     fit: FitQuality | None = spec(default=None, doc="the slip map fit's quality (calibrate)")
 
@@ -124,16 +140,17 @@ class Calibration:
             raise ConfigError("forward_ratios = []: need at least one forward gear")
         gears = [m.gear for m in self.slip_map]
         for g in gears:
-            if g not in self.forward_gears:
+            if g not in (*self.forward_gears, "R"):
                 raise ConfigError(
-                    f"slip_map gear {g!r}: not a forward gear ({', '.join(self.forward_gears)})"
+                    f"slip_map gear {g!r}: not a gear that drives "
+                    f"({', '.join(self.forward_gears)}, R)"
                 )
         if len(set(gears)) != len(gears):
             raise ConfigError("slip_map: a gear is mapped twice")
 
     def slip_factor(self, gear: str, speed_m_s: float, curvature_1_m: float) -> float:
         """The slip map's correction in this gear at |speed|, |curvature|; 1 (Eq. 13 alone)
-        in a gear it does not map (R, N, or no map at all)."""
+        in a gear it does not map (N, or no map at all)."""
         for m in self.slip_map:
             if m.gear == gear:
                 return m.at(abs(speed_m_s), abs(curvature_1_m))

@@ -9,18 +9,20 @@ from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.control.laws import LAW_NAMES
 
 MAX_FORWARD_GEARS = 7  # HSTV_MAX_FORWARD_GEARS in hstv_controller.h
+SLIP_MAPS = 8  # HSTV_SLIP_MAPS: forward gear g at [g - 1], R at the last slot
 
 Value = float | int | list[float] | list[int]
 
 
 def _slip_map_fields(cal: Calibration) -> dict[str, Value]:
-    """The slip map in the C core's fixed arrays: gear g's at [g - 1], unused points 0."""
+    """The slip map in the C core's fixed arrays: gear g's at [g - 1], R's in the last slot,
+    unused points 0."""
     n = SLIP_MAP_MAX_POINTS
-    speeds, curvatures = [0] * MAX_FORWARD_GEARS, [0] * MAX_FORWARD_GEARS
-    v_axis, k_axis = [0.0] * (MAX_FORWARD_GEARS * n), [0.0] * (MAX_FORWARD_GEARS * n)
-    table = [0.0] * (MAX_FORWARD_GEARS * n * n)
+    speeds, curvatures = [0] * SLIP_MAPS, [0] * SLIP_MAPS
+    v_axis, k_axis = [0.0] * (SLIP_MAPS * n), [0.0] * (SLIP_MAPS * n)
+    table = [0.0] * (SLIP_MAPS * n * n)
     for m in cal.slip_map:
-        g = int(m.gear) - 1
+        g = SLIP_MAPS - 1 if m.gear == "R" else int(m.gear) - 1
         speeds[g], curvatures[g] = len(m.speed_m_s), len(m.curvature_1_m)
         v_axis[g * n : g * n + len(m.speed_m_s)] = m.speed_m_s
         k_axis[g * n : g * n + len(m.curvature_1_m)] = m.curvature_1_m

@@ -58,7 +58,8 @@ from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import Course, load_course
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, Scenario
 from hstv_hil.signals import Fault, Mode
-from hstv_hil.verify.curvature import TurnCase, gear_speed, steady_turn, turn_timeline
+from hstv_hil.verify.curvature import TurnCase, steady_turn, turn_timeline
+from hstv_hil.verify.envelope import gear_speed
 
 MODES = tuple(m.name.lower() for m in Mode)
 Check = Callable[[float], None] | None  # called with the simulated time; raises to stop

@@ -6,17 +6,17 @@ gear at the three curvatures of ``verify curvature``; each turn gives the factor
 Eq. 13's model (B/L) k_theoretical overstates the actual curvature, and the calibration takes
 their median. The spread over gears and curvatures is reported: one constant cannot follow it.
 
-``--fit-slip`` fits the slip map as well: per forward gear a table of the correction c over
-speed x required curvature (the law commands c k_req), from steady turns of the paper's law
-at every grid point, no gyro. The envelope: the speeds each gear has at FIT_RPM engine
-speeds, the curvatures FIT_FRACTIONS x the gear's envelope (``gear_envelope``: the HSSM's
-reach with ``verify curvature``'s reserve, 0.3 g at the middle speed, the law's full lock;
-beyond it the map holds its edge). The correction a point needs depends on the slip at the
-curvature actually driven, so the map is found by repetition: start from c = 1 (Eq. 13
-alone), run every point with the map so far, correct each point's c (k_req / k_actual the
-first time, then the secant through the last two runs), until every grid point is within
-FIT_TOLERANCE or FIT_PASSES runs are spent. Then the map is checked between its points
-(BETWEEN_RPM x BETWEEN_FRACTIONS), where it interpolates.
+``--fit-slip`` fits the slip map as well: per gear that drives (forward and R) a table of the
+correction c over speed x required curvature (the law commands c k_req), from steady turns of
+the paper's law at every point of the envelope (``verify.envelope``: each gear's speeds from
+the clutch engaged to the governed speed, curvatures up to 0.8 mu_y g / v^2 and the HSSM's
+reach), no gyro. A cell of the table beyond what its speed allows is not driven: it holds the
+value of its speed's largest allowed curvature. The correction a point needs depends on the
+slip at the curvature actually driven, so the map is found by repetition: start from c = 1
+(Eq. 13 alone), run every point with the map so far, correct each point's c (k_req / k_actual
+the first time, then the secant through the last two runs), until every point is within
+FIT_TOLERANCE or FIT_PASSES runs are spent. Then the map is checked midway between its points,
+where it interpolates (BETWEEN_TOLERANCE).
 """
 
 from __future__ import annotations
@@ -30,50 +30,35 @@ from pathlib import Path
 from typing import Any
 
 from hstv_hil.closedloop import calibration_from_vehicle
-from hstv_hil.control.calibration import Calibration, FitQuality, GearSlipMap
+from hstv_hil.control.calibration import (
+    SLIP_CORRECTION_RANGE,
+    Calibration,
+    FitQuality,
+    GearSlipMap,
+)
 from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.model.params import VehicleParams
-from hstv_hil.verify.curvature import (
-    HSSM_RESERVE,
-    LATERAL_ACCEL_MAX_M_S2,
-    TurnCase,
-    gear_speed,
-    law_configs,
-    run_curvature,
-    run_turns,
-)
+from hstv_hil.verify.curvature import TurnCase, law_configs, run_curvature, run_turns
+from hstv_hil.verify.envelope import LATERAL_FRACTION, GearEnvelope, Point, envelope
 
-FIT_RPM = (1400.0, 1800.0, 2200.0)
-FIT_FRACTIONS = (0.05, 0.2, 0.45, 0.7, 1.0)
-BETWEEN_RPM = (1600.0, 2000.0)
-BETWEEN_FRACTIONS = (0.12, 0.32, 0.58, 0.85)
 FIT_TOLERANCE = 0.005  # max |k_act/k_req - 1| at the map's points
 BETWEEN_TOLERANCE = 0.015  # ... between them, where the map interpolates
-FIT_PASSES = 4
+FIT_PASSES = 6
+SECANT_MAX_STEP = 3.0
 
 Progress = Callable[[int, int], None]
-
-
-@dataclass(frozen=True)
-class _Point:
-    gear: str
-    speed_m_s: float
-    k_req: float
-
-    def __str__(self) -> str:
-        return f"gear {self.gear}, {self.speed_m_s:.2f} m/s, k_req {self.k_req:.4f} 1/m"
 
 
 @dataclass(frozen=True)
 class Measured:
     """Each point's |k_act/k_req - 1| and whether its turn was steady."""
 
-    points: tuple[_Point, ...]
+    points: tuple[Point, ...]
     deviations: tuple[float, ...]
     steady: tuple[bool, ...]
 
     @property
-    def worst(self) -> tuple[_Point, float]:
+    def worst(self) -> tuple[Point, float]:
         i = max(range(len(self.deviations)), key=lambda k: self.deviations[k])
         return self.points[i], self.deviations[i]
 
@@ -160,43 +145,11 @@ def fit_calibration(
     return SlipFit(cal, factors, all(r.steady for r in result.rows))
 
 
-def gear_envelope(cal: Calibration, gear: str, k_max_law: float) -> float:
-    """The largest required curvature the map covers in a gear: what the HSSM reaches with
-    ``verify curvature``'s reserve, 0.3 g at the middle speed, and the law's full lock."""
-    hssm = HSSM_RESERVE * cal.max_curvature_theoretical(gear) / cal.slip_ratio
-    lateral = LATERAL_ACCEL_MAX_M_S2 / gear_speed(cal, gear, FIT_RPM[1]) ** 2
-    return min(hssm, lateral, k_max_law)
-
-
-@dataclass(frozen=True)
-class FitGrid:
-    rpm: tuple[float, ...] = FIT_RPM
-    fractions: tuple[float, ...] = FIT_FRACTIONS
-    between_rpm: tuple[float, ...] = BETWEEN_RPM
-    between_fractions: tuple[float, ...] = BETWEEN_FRACTIONS
-    gears: tuple[str, ...] | None = None  # None: every forward gear
-
-
-def _grid(
-    cal: Calibration,
-    k_max_law: float,
-    rpms: tuple[float, ...],
-    fractions: tuple[float, ...],
-    gears: tuple[str, ...] | None,
-) -> list[_Point]:
-    return [
-        _Point(g, gear_speed(cal, g, rpm), f * gear_envelope(cal, g, k_max_law))
-        for g in gears or cal.forward_gears
-        for rpm in rpms
-        for f in fractions
-    ]
-
-
 def _deviations(
     vehicle: VehicleParams,
     config: ControllerConfig,
     cal: Calibration,
-    points: list[_Point],
+    points: list[Point],
     workers: int,
     progress: Progress | None,
 ) -> tuple[list[float], Measured]:
@@ -219,13 +172,20 @@ def _next_corrections(
 ) -> list[float]:
     """Each point's next correction: c / r (r = k_actual / k_req) the first time; then the
     secant through this run and the one before, which also follows how the slip grows with
-    the curvature commanded (c / r alone converges only linearly: ~3x per run)."""
-    if before is None:
-        return [ci / ri for ci, ri in zip(c, r, strict=True)]
+    the curvature commanded (c / r alone converges only linearly: ~3x per run). The secant's
+    step is bounded (at most SECANT_MAX_STEP x c / r's) and the result kept in the plausible
+    range: near the friction limit r barely moves with c, and an unbounded secant leaps."""
+    lo, hi = SLIP_CORRECTION_RANGE
     out = []
-    for ci, ri, c0, r0 in zip(c, r, *before, strict=True):
-        secant = ri != r0 and (ci - c0) / (ri - r0) > 0  # r rises with c: else fall back
-        out.append(ci + (1.0 - ri) * (ci - c0) / (ri - r0) if secant else ci / ri)
+    for n, (ci, ri) in enumerate(zip(c, r, strict=True)):
+        plain = ci / ri
+        step = plain - ci
+        if before is not None:
+            c0, r0 = before[0][n], before[1][n]
+            if ri != r0 and (ci - c0) / (ri - r0) > 0:  # r rises with c: else c / r
+                bound = SECANT_MAX_STEP * abs(step)
+                step = min(max((1.0 - ri) * (ci - c0) / (ri - r0), -bound), bound)
+        out.append(min(max(ci + step, lo), hi))
     return out
 
 
@@ -235,17 +195,60 @@ def _as_written(value: float) -> float:
     return float(f"{value:.6g}")
 
 
-def _slip_map(cal: Calibration, points: list[_Point], correction: list[float]) -> Calibration:
-    maps = []
-    for g in sorted({p.gear for p in points}):
-        rows = [(p, c) for p, c in zip(points, correction, strict=True) if p.gear == g]
-        speeds = tuple(sorted({p.speed_m_s for p, _ in rows}))
-        curvatures = tuple(sorted({p.k_req for p, _ in rows}))
-        by_point = {(p.speed_m_s, p.k_req): c for p, c in rows}
-        table = tuple(_as_written(by_point[(v, k)]) for v in speeds for k in curvatures)
-        speeds, curvatures = tuple(map(_as_written, speeds)), tuple(map(_as_written, curvatures))
-        maps.append(GearSlipMap(g, speeds, curvatures, table))
+def _slip_map(cal: Calibration, envelopes: tuple[GearEnvelope, ...], c: list[float]) -> Calibration:
+    """The map of these corrections (one per point of the envelopes' ``grid()``, in order):
+    each gear's table on its envelope's axes, the edge cells solved so that the map gives
+    their boundary point's correction, any other cell beyond the envelope continuing its
+    speed's row (``_extended``)."""
+    maps, n = [], 0
+    for env in envelopes:
+        cells, edges = env.cells(), env.edges()
+        mine, n = c[n : n + len(cells) + len(edges)], n + len(cells) + len(edges)
+        table: list[list[float | None]] = [[None] * len(env.curvatures_1_m) for _ in env.speeds_m_s]
+        for (i, j), ci in zip(cells, mine, strict=False):
+            table[i][j] = ci
+        for ((i, j), p), ci in zip(edges, mine[len(cells) :], strict=True):
+            table[i][j] = _edge_value(env, table, i, j, p, ci)
+        rows = [_extended(env.curvatures_1_m, row) for row in table]
+        maps.append(
+            GearSlipMap(
+                env.gear,
+                tuple(_as_written(abs(v)) for v in env.speeds_m_s),
+                tuple(map(_as_written, env.curvatures_1_m)),
+                tuple(_as_written(x) for row in rows for x in row),
+            )
+        )
     return dataclasses.replace(cal, slip_map=tuple(maps))
+
+
+def _edge_value(
+    env: GearEnvelope, table: list[list[float | None]], i: int, j: int, p: Point, c: float
+) -> float:
+    """Corner (i, j) of the cell below and left of it such that the cell's bilinear value at
+    the boundary point p is c (on the axes as written: the solve amplifies their rounding)."""
+    v0, v1 = (_as_written(abs(v)) for v in env.speeds_m_s[i - 1 : i + 1])
+    k0, k1 = (_as_written(k) for k in env.curvatures_1_m[j - 1 : j + 1])
+    fi, fj = (abs(p.speed_m_s) - v0) / (v1 - v0), (p.k_req - k0) / (k1 - k0)
+    c00, c10, c01 = table[i - 1][j - 1], table[i][j - 1], table[i - 1][j]
+    assert c00 is not None and c10 is not None and c01 is not None  # the cell's inside corners
+    rest = (1 - fi) * (1 - fj) * c00 + fi * (1 - fj) * c10 + (1 - fi) * fj * c01
+    lo, hi = SLIP_CORRECTION_RANGE
+    return min(max((c - rest) / (fi * fj), lo), hi)
+
+
+def _extended(ks: tuple[float, ...], row: list[float | None]) -> list[float]:
+    """The row's unfitted tail (None) on the line through its last two values, held where
+    that line falls (the slip grows with the curvature), kept in the plausible range."""
+    n = next((m for m, x in enumerate(row) if x is None), len(row))
+    known = [x for x in row[:n] if x is not None]
+    if n == len(row):
+        return known
+    if n == 1:
+        return [known[0]] * len(row)
+    slope = max(0.0, (known[-1] - known[-2]) / (ks[n - 1] - ks[n - 2]))
+    lo, hi = SLIP_CORRECTION_RANGE
+    tail = [min(max(known[-1] + slope * (k - ks[n - 1]), lo), hi) for k in ks[n:]]
+    return known + tail
 
 
 def fit_slip_map(
@@ -254,13 +257,16 @@ def fit_slip_map(
     progress: Progress | None = None,
     workers: int = 1,
     say: Callable[[str], None] | None = None,
-    grid: FitGrid = FitGrid(),
+    lateral_fraction: float = LATERAL_FRACTION,
+    gears: tuple[str, ...] | None = None,
 ) -> SlipFit:
-    """The constant correction (as ``fit_calibration``) and the slip map (module docstring)."""
+    """The constant correction (as ``fit_calibration``) and the slip map (module docstring)
+    over these gears' envelopes (None: every gear that drives)."""
     constant = fit_calibration(vehicle, config, progress, workers)
     base = dataclasses.replace(constant.calibration, slip_map=())
     k_max = law_configs(config)["paper"].law.k_max_1_m
-    points = _grid(base, k_max, grid.rpm, grid.fractions, grid.gears)
+    envelopes = envelope(vehicle, base, k_max, lateral_fraction, gears)
+    points = [p for env in envelopes for p in env.grid()]
     correction = [1.0] * len(points)
     cal, passes = base, []
     history: tuple[list[float], list[float]] | None = None
@@ -274,8 +280,8 @@ def fit_slip_map(
         if n == FIT_PASSES - 1:
             break  # the last map run is the one measured: keep it
         correction, history = _next_corrections(correction, ratios, history), (correction, ratios)
-        cal = _slip_map(base, points, correction)
-    between = _grid(base, k_max, grid.between_rpm, grid.between_fractions, grid.gears)
+        cal = _slip_map(base, envelopes, correction)
+    between = [p for env in envelopes for p in env.between()]
     _, between_measured = _deviations(vehicle, config, cal, between, workers, progress)
     between_dev = between_measured.worst[1]
     if say is not None:
@@ -293,6 +299,7 @@ def fit_slip_map(
         grid_max_rel_dev=_as_written(passes[-1]),
         between_max_rel_dev=_as_written(between_dev),
         steady_fraction=_as_written(fit.steady_fraction),
+        lateral_fraction=lateral_fraction,
         grid_tolerance=FIT_TOLERANCE,
         between_tolerance=BETWEEN_TOLERANCE,
     )
@@ -338,9 +345,12 @@ def calibration_toml(fit: SlipFit) -> str:
     if c.slip_map:
         lines += [
             "",
-            "# The slip map (`hstv-hil calibrate --fit-slip`): per forward gear the correction c",
-            "# the law applies to k_req (k_cmd = c k_req), over speed (m/s) x |k_req| (1/m),",
-            "# one row of `correction` per speed; bilinear between the points, held at the edges.",
+            "# The slip map (`hstv-hil calibrate --fit-slip`): per gear (forward and R) the",
+            "# correction c the law applies to k_req (k_cmd = c k_req), over |speed| (m/s) x",
+            "# |k_req| (1/m), one row of `correction` per speed; bilinear between the points,",
+            "# held at the edges. Fitted over each gear's envelope: the clutch engaged to the",
+            f"# governed speed, k_req up to {c.fit.lateral_fraction if c.fit else ''} mu_y g / v^2 "
+            "and the HSSM's reach; cells beyond it continue their row.",
             f"# Fitted to {FIT_TOLERANCE} at the points in {len(fit.passes)} runs (grid max "
             f"|k_act/k_req - 1| per run: {', '.join(f'{p:.4f}' for p in fit.passes)}); between",
             f"# them {fit.between_max_rel_dev:.4f}.",
@@ -382,7 +392,7 @@ def fit_on_first_use(vehicle: VehicleParams) -> None:
     path = fitted_calibration_path(vehicle)
     print(
         f"hstv-hil: {vehicle.name} names no calibration: fitting its slip map once "
-        f"(steady turns, ~10-60 s; cached in {path})",
+        f"(steady turns over every gear, about 1-2 min; cached in {path})",
         file=sys.stderr,
         flush=True,
     )

@@ -48,17 +48,34 @@ static int segment(const double *axis, int n, double x, double *f)
     return i;
 }
 
+/* _same_lateral: beyond the map's speeds, the curvature of the same lateral acceleration at
+ * the nearest speed */
+static double same_lateral(const double *speeds, int n, double v, double k)
+{
+    double edge = py_min(py_max(v, speeds[0]), speeds[n - 1]);
+    double r = (v != edge && edge > 0.0) ? v / edge : 1.0;
+    return k * (r * r);
+}
+
 /* Calibration.slip_factor and GearSlipMap.at */
 static double slip_factor(const hstv_calibration_t *cal, int gear, double speed, double k)
 {
-    int g = gear - 1, ns, nk, i, j;
+    int g, ns, nk, i, j;
     double fi, fj, lo, hi;
-    const double *c;
-    if (gear < 1 || gear > cal->forward_gears || cal->slip_speeds[g] == 0) return 1.0;
+    const double *c, *v;
+    if (gear == -1)
+        g = HSTV_SLIP_MAPS - 1;
+    else if (gear >= 1 && gear <= cal->forward_gears)
+        g = gear - 1;
+    else
+        return 1.0; /* N, or not a gear */
+    if (cal->slip_speeds[g] == 0) return 1.0;
     ns = cal->slip_speeds[g];
     nk = cal->slip_curvatures[g];
-    i = segment(&cal->slip_speed_m_s[g * HSTV_SLIP_MAP_MAX_POINTS], ns, fabs(speed), &fi);
-    j = segment(&cal->slip_curvature_1_m[g * HSTV_SLIP_MAP_MAX_POINTS], nk, fabs(k), &fj);
+    v = &cal->slip_speed_m_s[g * HSTV_SLIP_MAP_MAX_POINTS];
+    i = segment(v, ns, fabs(speed), &fi);
+    j = segment(&cal->slip_curvature_1_m[g * HSTV_SLIP_MAP_MAX_POINTS], nk,
+                same_lateral(v, ns, fabs(speed), fabs(k)), &fj);
     c = &cal->slip_map[g * HSTV_SLIP_MAP_MAX_POINTS * HSTV_SLIP_MAP_MAX_POINTS];
     lo = c[i * nk + j] + fj * (c[i * nk + j + 1] - c[i * nk + j]);
     hi = c[(i + 1) * nk + j] + fj * (c[(i + 1) * nk + j + 1] - c[(i + 1) * nk + j]);
@@ -296,7 +313,7 @@ static double adapted(const hstv_config_t *cfg, double correction, double target
 static int has_slip_map(const hstv_calibration_t *cal)
 {
     int g;
-    for (g = 0; g < cal->forward_gears; g++)
+    for (g = 0; g < HSTV_SLIP_MAPS; g++)
         if (cal->slip_speeds[g] != 0) return 1;
     return 0;
 }

@@ -11,6 +11,7 @@
 
 #define HSTV_MAX_FORWARD_GEARS 7
 #define HSTV_SLIP_MAP_MAX_POINTS 8 /* per axis */
+#define HSTV_SLIP_MAPS 8 /* forward gear g at [g - 1], R at [HSTV_SLIP_MAPS - 1] */
 #define HSTV_TASK_PERIOD_S 0.01
 
 /* Modes (the DBC's ECU_Command.Mode) and faults (ECU_Command.Fault). */
@@ -40,12 +41,13 @@ typedef struct {
     double forward_ratios[HSTV_MAX_FORWARD_GEARS];
     double reverse_ratio, pto_ratio, add_ratio, pump_displacement_cm3, motor_displacement_cm3;
     double pump_volumetric_efficiency, motor_volumetric_efficiency, slip_correction;
-    /* slip map (Calibration.slip_map), per forward gear g at [g - 1]: speeds x curvatures
-     * points (0: none for this gear), the axes, and the correction row by row (speed-major) */
-    int slip_speeds[HSTV_MAX_FORWARD_GEARS], slip_curvatures[HSTV_MAX_FORWARD_GEARS];
-    double slip_speed_m_s[HSTV_MAX_FORWARD_GEARS * HSTV_SLIP_MAP_MAX_POINTS];
-    double slip_curvature_1_m[HSTV_MAX_FORWARD_GEARS * HSTV_SLIP_MAP_MAX_POINTS];
-    double slip_map[HSTV_MAX_FORWARD_GEARS * HSTV_SLIP_MAP_MAX_POINTS * HSTV_SLIP_MAP_MAX_POINTS];
+    /* slip map (Calibration.slip_map), per gear (forward gear g at [g - 1], R at the last
+     * slot): speeds x curvatures points (0: none for this gear), the axes, and the correction
+     * row by row (speed-major) */
+    int slip_speeds[HSTV_SLIP_MAPS], slip_curvatures[HSTV_SLIP_MAPS];
+    double slip_speed_m_s[HSTV_SLIP_MAPS * HSTV_SLIP_MAP_MAX_POINTS];
+    double slip_curvature_1_m[HSTV_SLIP_MAPS * HSTV_SLIP_MAP_MAX_POINTS];
+    double slip_map[HSTV_SLIP_MAPS * HSTV_SLIP_MAP_MAX_POINTS * HSTV_SLIP_MAP_MAX_POINTS];
 } hstv_calibration_t;
 
 typedef struct {
