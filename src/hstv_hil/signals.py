@@ -5,7 +5,8 @@ controller, whether the controller runs in-process or behind CAN frames (the CAN
 DBC signals onto exactly these fields). Nothing here imports the model, the controller or CAN.
 
 Sign conventions: the steering-wheel angle is positive turned to the left (counter-clockwise
-seen by the driver). Curvature is in the body frame, yaw rate / v_x (the sign Eq. 1 gives):
+seen by the driver). Curvature is the path's, yaw rate / |v| signed by the direction of travel
+v_x (``model.plant.actual_curvature``; the sign Eq. 1 gives):
 positive = left forwards, and backwards too, as in a car (reversing with the wheel to the left,
 the nose swings right and the tail goes to the driver's left). Side 1 / "left" is the left
 track. Positive pump command h turns the right track faster than the left.

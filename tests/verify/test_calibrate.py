@@ -130,3 +130,7 @@ def test_calibrate_refuses_a_gear_the_vehicle_has_not(tmp_path: Path) -> None:
     with contextlib.redirect_stderr(err):
         code = main(["calibrate", "--fit-slip", "--gears", "7", "--out", str(tmp_path / "x")])
     assert code == 2 and "'7' is not a gear that drives (1, 2, 3, 4, R)" in err.getvalue()
+    with contextlib.redirect_stderr(err):
+        code = main(["calibrate", "--gears", "2", "--out", str(tmp_path / "x")])
+    assert code == 2 and "shape the slip map: add --fit-slip" in err.getvalue()
+    assert not (tmp_path / "x").exists()

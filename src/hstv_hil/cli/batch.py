@@ -516,17 +516,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from hstv_hil.verify.calibrate import fit_calibration, fit_slip_map, forced, write_calibration
+    from hstv_hil.verify.envelope import LATERAL_FRACTION
 
     vehicle = load_vehicle(args.vehicle)
     config, _ = load_controller(args.controller_config)
     progress = percent_printer("steady turns")
+    if not args.fit_slip and (args.gears or args.lateral_fraction is not None):
+        raise ConfigError("--gears and --lateral-fraction shape the slip map: add --fit-slip")
     if args.fit_slip:
         _check_gears(vehicle, args.gears)
-        if not 0 < args.lateral_fraction <= 1:
-            raise ConfigError(f"--lateral-fraction {args.lateral_fraction}: need 0 < f <= 1")
-        fit = fit_slip_map(
-            vehicle, config, progress, args.workers, _say, args.lateral_fraction, args.gears
-        )
+        fraction = LATERAL_FRACTION if args.lateral_fraction is None else args.lateral_fraction
+        if not 0 < fraction <= 1:
+            raise ConfigError(f"--lateral-fraction {fraction}: need 0 < f <= 1")
+        fit = fit_slip_map(vehicle, config, progress, args.workers, _say, fraction, args.gears)
     else:
         fit = fit_calibration(vehicle, config, progress, args.workers)
     failures = fit.failures()

@@ -118,11 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument(
         "--lateral-fraction",
         type=float,
-        default=0.6,
-        help="the fit's envelope: k_req up to this x mu_y g / v^2 (0.6; above it a light "
+        default=None,
+        help="with --fit-slip, the fit's envelope: k_req up to this x mu_y g / v^2 (0.6; "
+        "above it a light "
         "vehicle on soft soil is near spinning out and no map holds, docs/control.md)",
     )
-    gears_option(cal, "fit only these gears' maps")
+    gears_option(cal, "with --fit-slip, fit only these gears' maps")
     workers_option(cal, default=1)
     cal.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     controller_options(cal)
