@@ -238,6 +238,12 @@ def test_status_says_who_has_driven_what(
     out = capsys.readouterr().out
     assert f"1. law {first}: 2/2 laps, not rated" in out
     assert f"next: rate law {first}" in out
+    rows = len(LAWS) if len(LAWS) % 2 == 0 else 2 * len(LAWS)  # the Williams design's rows
+    assert f"warning: 1 people on a design of {rows} rows: not balanced" in out
+    with Campaign.open(path) as c:
+        for i in range(rows - 1):
+            c.add_driver(f"driver {i}")
+        assert c.balance() is None  # a multiple of the rows: balanced
 
 
 def test_a_failed_creation_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -58,10 +58,10 @@ def test_report_html_has_every_plot(tmp_path: Path, auto_campaign: Path) -> None
         "differences to the best law, the automatic driver",
         "per driver, the automatic driver",
         "ratings",
-        "lap times",
-        "penalties",
-        "handling measures",
-        "paths",
+        "lap times, the automatic driver",  # people's laps and its never in one figure
+        "penalties, the automatic driver",
+        "handling measures, the automatic driver",
+        "paths, the automatic driver",
     ]
     for _, data in images:
         assert base64.b64decode(data)[:8] == b"\x89PNG\r\n\x1a\n"
@@ -83,10 +83,19 @@ def test_people_and_the_automatic_driver_are_analysed_apart(
     out = tmp_path / "r.html"
     assert main(["race", "report", str(path), "--out", str(out)]) == 0
     page = out.read_text()
-    people = page.split("<h3>People (anna)</h3>")[1].split("<h3>")[0]
+    people = page.split("<h3>People (D1)</h3>")[1].split("<h3>")[0]
     auto = page.split("<h3>The automatic driver (auto)</h3>")[1].split("<h2>")[0]
     assert "one driver: nothing to generalise" in people  # one person: no inference
     assert "paired by lap" in auto and "95 % CI" in auto  # the seeds paired lap by lap
+    # 2 laps a law: the automatic driver's differences get no verdict words
+    assert "too few laps to say" in auto and "faster than" not in auto
+    figures = re.findall(r'<img alt="([^"]+)"', page)
+    assert "lap times, people" in figures and "lap times, the automatic driver" in figures
+    # pseudonyms unless --names; one person on a 2-row design: the balance said as it is
+    assert "anna" not in page and "(pseudonyms; `race report --names`" in page
+    assert "Warning: 1 people on a design of 2 rows: not balanced" in page
+    assert main(["race", "report", str(path), "--out", str(out), "--names"]) == 0
+    assert "<h3>People (anna)</h3>" in out.read_text()
 
 
 def test_sesoi_is_checked(

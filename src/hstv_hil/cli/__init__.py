@@ -55,6 +55,7 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "course": race.cmd_race_course,
             "status": race.cmd_race_status,
             "limit": race.cmd_race_limit,
+            "analysis-check": race.cmd_race_analysis_check,
         }[args.race_command]
     return {
         "simulate": batch.cmd_simulate,

@@ -458,10 +458,28 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     rep.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
     rep.add_argument("--out", type=Path, help="HTML file (default: beside the campaign)")
     rep.add_argument(
+        "--names", action="store_true", help="print the people's names (default: D1, D2, ...)"
+    )
+    rep.add_argument(
         "--sesoi",
         help="smallest differences of interest, e.g. score_s=0.5,rating=1 (lap time + "
         "penalties 0.2 s, ratings 1 point)",
     )
+    chk = race_sub.add_parser(
+        "analysis-check",
+        help="the analysis's false-positive rate, power and coverage, by simulated studies "
+        "made through the campaign API (exits 1 past the targets)",
+    )
+    chk.add_argument("--drivers", type=int, default=6, help="people per study (6)")
+    chk.add_argument("--laps", type=int, default=5, help="laps per stint (5)")
+    chk.add_argument("--interaction-sd", type=float, default=0.8, help="driver x law SD, s (0.8)")
+    chk.add_argument(
+        "--effect", type=float, default=0.0, help="law B slower than A and C by this, s (0)"
+    )
+    chk.add_argument("--dnf", type=int, default=0, help="DNF laps per study, at random (0)")
+    chk.add_argument("--studies", type=int, default=300, help="simulated studies (300)")
+    chk.add_argument("--seed", type=int, default=0, help="the draws' seed (0)")
+    chk.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     st = race_sub.add_parser("status", help="who has driven what in a campaign, what is next")
     st.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
     lim = race_sub.add_parser(

@@ -123,9 +123,48 @@ def cmd_race_report(args: argparse.Namespace) -> int:
     out = args.out or args.campaign.with_suffix(".html")
     sesoi = _sesoi(args.sesoi)
     with Campaign.open(args.campaign) as campaign:
-        write_report(campaign, out, sesoi)
+        write_report(campaign, out, sesoi, real_names=args.names)
     print(f"wrote {out}")
     return 0
+
+
+def cmd_race_analysis_check(args: argparse.Namespace) -> int:
+    from hstv_hil.cli.batch import percent_printer
+    from hstv_hil.race.check import Truth, run_check, verdict_failures
+
+    if args.studies < 1:
+        raise ConfigError(f"--studies {args.studies}: need at least 1")
+    truth = Truth(
+        drivers=args.drivers,
+        laps=args.laps,
+        interaction_sd=args.interaction_sd,
+        effect=args.effect,
+        dnf=args.dnf,
+    )
+    out = run_check(truth, args.studies, args.seed, percent_printer("studies"))
+    failures = verdict_failures(out)
+    out["failures"] = failures
+    for line in failures:
+        print(f"hstv-hil: race analysis-check: FAIL {line}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(out))
+        return 1 if failures else 0
+    print(
+        f"{args.studies} synthetic studies: {args.drivers} drivers x 3 laws x {args.laps} laps, "
+        f"driver x law SD {args.interaction_sd} s, law B {args.effect} s slower, "
+        f"{args.dnf} DNF laps each"
+    )
+    for key in ("false_positive_rate", "worded_without_a_difference", "power", "coverage",
+                "rating_false_positive_rate"):  # fmt: skip
+        r = out[key]
+        text = (
+            "no such pairs"
+            if r["rate"] is None
+            else (f"{r['rate']:.3f} [{r['low']:.3f}, {r['high']:.3f}] of {r['n']} pairs")
+        )
+        print(f"  {key:28s} {text}")
+    print(f"  {'PASS' if not failures else 'FAIL'}")
+    return 1 if failures else 0
 
 
 def _sesoi(text: str | None) -> dict[str, float]:
@@ -174,6 +213,8 @@ def cmd_race_status(args: argparse.Namespace) -> int:
             f"{args.campaign}: course {s.course}, {len(campaign.laws)} laws, {s.laps} laps each,"
             f" controller {s.controller}"
         )
+        if (warning := campaign.balance()) is not None:
+            print(f"  warning: {warning}")
         for driver in campaign.drivers():
             kind = " (automatic)" if campaign.is_automatic(driver) else ""
             print(f"  {driver}{kind}")

@@ -1,22 +1,35 @@
-"""Which law is better, analysed by driver (``race report``).
+"""Which law is better, analysed by driver (``race report``), with error rates that hold
+(``race analysis-check`` measures them by simulation; docs/races.md, "Analysis").
 
-Each measure — lap time + penalties (lower is better) and every rating (higher is better) —
-is modelled with the law as fixed effect and the driver as random effect: statsmodels
-MixedLM, ``value ~ C(law)`` with a random intercept per driver, fitted by REML. Differences
-between laws come with 95 % confidence intervals (Wald, from the fixed effects' covariance)
-in the measure's units. With too few drivers for a random effect (fewer than
-``MIN_DRIVERS_MIXED``), or when the fit does not converge, paired within-driver comparisons
-run instead (each driver's mean per law; t interval of the paired differences), and the
-report says which ran and why. One driver alone (the automatic driver) is paired by lap:
-lap k of every law was driven with the same draw of its steering noise. People and the
-automatic driver are never pooled: each is analysed on their own.
+**The unit is the stint.** A driver drives each law in one stint (a row of the Williams
+design). The laps of a stint are not independent: the driver's form that day and their feel
+for that law (a driver x law interaction) move all of them together. So every measure is
+reduced to one value per driver and law, the stint's mean (lap time + penalties over its
+finished laps; a rating is one value already), and laws are compared in pairs over the
+drivers who drove both: the paired t interval of the per-driver differences, df = drivers -
+1. The interaction is in the differences' spread, so the interval carries it; without one the
+interval is still exact for normal data. (Treating laps as independent, or a model without a
+driver x law term, gave 22-49 % false positives per pair with a driver x law SD of 0.3-0.8 s;
+a normal (Wald z) interval with 4-6 drivers 9-10 %.)
+
+The fallback order, each step saying why it ran:
+
+1. two or more drivers with values for both laws of a pair: paired t on stint means;
+2. one driver, the automatic driver: lap k of every law had the same draw of its steering
+   noise, so its laps pair by lap (paired t by lap); with fewer than MIN_LAPS_AUTOMATIC laps
+   a law, no verdict words (one cone decides two laps);
+3. otherwise nothing: "too few data".
+
+DNF laps are not lap times: they are left out of the lap-time measure and counted per law as
+their own measure (``completion``), named in the report. Ratings are compared the same way
+(paired t on per-driver values: valid for 3-12 drivers, where a Wald z is not), with the rank
+test beside it (Wilcoxon signed-rank per pair; Friedman across the laws).
 
 A difference counts only as large as it matters: each measure has a smallest difference of
 interest (SESOI). The words "faster" / "better" are used only when the CI excludes zero *and*
 the SESOI (it lies wholly beyond it); "equivalent" when it lies wholly within +-SESOI;
 otherwise the data do not decide. The intervals are not adjusted for the several pairs
-compared. Ratings also get the non-parametric check: Friedman's test over the drivers who
-rated every law (Wilcoxon's signed-rank test for two laws).
+compared: the error rate is per pair.
 """
 
 from __future__ import annotations
@@ -26,7 +39,7 @@ import itertools
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -34,9 +47,12 @@ from scipy import stats
 
 from hstv_hil.race.campaign import CRITERIA, Campaign
 
-MIN_DRIVERS_MIXED = 4
+#: the automatic driver's laps per law below which its differences get no verdict words
+MIN_LAPS_AUTOMATIC = 5
 #: Smallest differences of interest, in each measure's units (``race report --sesoi``).
 DEFAULT_SESOI = {"score_s": 0.2, "rating": 1.0}
+PAIRED_DRIVERS = "paired t on stint means"
+PAIRED_LAPS = "paired by lap"
 
 
 @dataclass(frozen=True)
@@ -47,6 +63,7 @@ class Contrast:
     low: float  # 95 % CI
     high: float
     verdict: str
+    n: int = 0  # the drivers (or the automatic driver's laps) the pair was compared over
 
 
 @dataclass(frozen=True)
@@ -63,13 +80,12 @@ class Measure:
 @dataclass(frozen=True)
 class MeasureAnalysis:
     measure: Measure
-    method: str  # "mixed model" | "paired by driver" | "paired by lap" | "none"
+    method: str  # PAIRED_DRIVERS | PAIRED_LAPS | "none"
     why: str
-    means: dict[str, float]  # model-based (or raw) mean per law
+    means: dict[str, float]  # mean per law of the per-driver (stint) values
     contrasts: list[Contrast]
     drivers: int
-    nonparametric: str = ""  # ratings: Friedman / Wilcoxon
-    fit: dict[str, float] = field(default_factory=dict)  # mixed model: variances
+    nonparametric: str = ""  # Friedman / Wilcoxon
 
 
 def verdict(a: str, b: str, low: float, high: float, sesoi: float, lower_better: bool) -> str:
@@ -90,7 +106,7 @@ def verdict(a: str, b: str, low: float, high: float, sesoi: float, lower_better:
     return f"{a} and {b} not separated"
 
 
-Cells = dict[str, dict[str, list[float]]]  # driver -> law -> values
+Cells = dict[str, dict[str, list[float]]]  # driver -> law -> values (laps, or one rating)
 
 
 def complete(cells: Cells) -> tuple[list[str], list[str]]:
@@ -100,25 +116,36 @@ def complete(cells: Cells) -> tuple[list[str], list[str]]:
 
 
 def analyse(cells: Cells, measure: Measure, paired_by_lap: bool = False) -> MeasureAnalysis:
-    laws, drivers = complete(cells)
+    """The module docstring's fallback order: ``paired_by_lap`` for the automatic driver."""
+    laws = sorted({law for per in cells.values() for law in per if per[law]})
+    drivers = sorted(d for d, per in cells.items() if sum(bool(per.get(law)) for law in laws) > 1)
     if len(laws) < 2 or not drivers:
-        why = "fewer than two laws" if len(laws) < 2 else "no driver has data for every law"
+        why = "fewer than two laws" if len(laws) < 2 else "no driver has data for two laws"
         return MeasureAnalysis(measure, "none", why, {}, [], 0)
     if len(drivers) == 1:
         if not paired_by_lap:
             return MeasureAnalysis(measure, "none", "one driver: nothing to generalise", {}, [], 1)
-        why = "one driver: lap k of every law had the same draw of its steering noise"
-        return _paired(cells[drivers[0]], laws, measure, "paired by lap", why, 1)
-    if len(drivers) >= MIN_DRIVERS_MIXED:
-        fitted = _mixed(cells, drivers, laws, measure)
-        if fitted is not None:
-            return fitted
-        why = "the mixed model did not converge"
-    else:
-        why = f"{len(drivers)} drivers: too few for a random effect (need {MIN_DRIVERS_MIXED})"
-    means = {d: {law: float(np.mean(cells[d][law])) for law in laws} for d in drivers}
-    by_law = {law: [means[d][law] for d in drivers] for law in laws}
-    return _paired(by_law, laws, measure, "paired by driver", why, len(drivers))
+        laps = cells[drivers[0]]
+        few = min(len(laps.get(law, ())) for law in laws) < MIN_LAPS_AUTOMATIC
+        why = "one driver: lap k of every law had the same draw of its steering noise" + (
+            f"; fewer than {MIN_LAPS_AUTOMATIC} laps a law: no verdict words" if few else ""
+        )
+        return _paired(laps, laws, measure, PAIRED_LAPS, why, 1, words=not few)
+    stint_means = {d: {law: float(np.mean(v)) for law, v in cells[d].items() if v} for d in drivers}
+    why = (
+        f"{len(drivers)} drivers: each driver's stint mean per law, laws paired over the "
+        "drivers who drove both (t, drivers - 1 df: carries the driver x law interaction)"
+    )
+    return _paired_by_driver(stint_means, laws, measure, why)
+
+
+def _interval(d: npt.NDArray[np.float64]) -> tuple[float, float]:
+    """The 95 % t interval of the mean of these differences (nan with fewer than two)."""
+    n, mean = d.size, float(d.mean())
+    if n < 2:
+        return math.nan, math.nan
+    half = float(stats.t.ppf(0.975, n - 1)) * float(np.std(d, ddof=1)) / math.sqrt(n)
+    return mean - half, mean + half
 
 
 def _paired(
@@ -128,66 +155,42 @@ def _paired(
     method: str,
     why: str,
     drivers: int,
+    words: bool = True,
 ) -> MeasureAnalysis:
-    n = min(len(values[law]) for law in laws)
+    """Laps paired by their number (the automatic driver)."""
     contrasts = []
     for a, b in itertools.combinations(laws, 2):
+        n = min(len(values.get(a, ())), len(values.get(b, ())))
+        if n == 0:
+            contrasts.append(Contrast(a, b, math.nan, math.nan, math.nan, f"{a} vs {b}: no laps"))
+            continue
         d = np.asarray(values[a][:n]) - np.asarray(values[b][:n])
-        mean = float(d.mean())
-        if n < 2:
-            low = high = math.nan
-        else:
-            half = float(stats.t.ppf(0.975, n - 1)) * float(np.std(d, ddof=1)) / math.sqrt(n)
-            low, high = mean - half, mean + half
-        contrasts.append(Contrast(a, b, mean, low, high, measure.words(a, b, low, high)))
-    means = {law: float(np.mean(values[law][:n])) for law in laws}
+        low, high = _interval(d)
+        said = measure.words(a, b, low, high) if words else f"{a} vs {b}: too few laps to say"
+        contrasts.append(Contrast(a, b, float(d.mean()), low, high, said, n))
+    means = {law: float(np.mean(values[law])) for law in laws if values.get(law)}
     return MeasureAnalysis(measure, method, why, means, contrasts, drivers)
 
 
-def _mixed(
-    cells: Cells, drivers: list[str], laws: list[str], measure: Measure
-) -> MeasureAnalysis | None:
-    from statsmodels.regression.mixed_linear_model import MixedLM  # heavy: only when needed
-    from statsmodels.tools.sm_exceptions import ConvergenceWarning
-
-    rows = [(d, law, v) for d in drivers for law in laws for v in cells[d][law]]
-    # treatment coding: an intercept (the first law's mean) and one column per other law
-    exog = np.array([[1.0] + [float(law == other) for other in laws[1:]] for _, law, _ in rows])
-    endog = np.array([v for _, _, v in rows])
-    groups = np.array([drivers.index(d) for d, _, _ in rows])
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", ConvergenceWarning)
-        warnings.simplefilter("ignore", RuntimeWarning)
-        try:
-            result = MixedLM(endog, exog, groups).fit(reml=True)
-        except (ConvergenceWarning, np.linalg.LinAlgError, ValueError):
-            return None
-    k = len(laws)
-    beta = np.asarray(result.fe_params)
-    cov = np.asarray(result.cov_params())[:k, :k]
-
-    def vector(law: str) -> npt.NDArray[np.float64]:
-        """The fixed-effect combination that is this law's mean."""
-        v = np.zeros(k)
-        v[0] = 1.0
-        if law != laws[0]:
-            v[laws.index(law)] = 1.0
-        return v
-
+def _paired_by_driver(
+    means: dict[str, dict[str, float]], laws: list[str], measure: Measure, why: str
+) -> MeasureAnalysis:
     contrasts = []
     for a, b in itertools.combinations(laws, 2):
-        c = vector(a) - vector(b)
-        diff = float(c @ beta)
-        se = math.sqrt(max(float(c @ cov @ c), 0.0))
-        low, high = diff - 1.96 * se, diff + 1.96 * se
-        contrasts.append(Contrast(a, b, diff, low, high, measure.words(a, b, low, high)))
-    fit = {
-        "driver_variance": float(np.asarray(result.cov_re)[0, 0]),
-        "residual_variance": float(result.scale),
+        both = [d for d, per in means.items() if a in per and b in per]
+        diff = np.array([means[d][a] - means[d][b] for d in both])
+        if not both:
+            contrasts.append(Contrast(a, b, math.nan, math.nan, math.nan, f"{a} vs {b}: no "
+                                      "driver drove both", 0))  # fmt: skip
+            continue
+        low, high = _interval(diff)
+        contrasts.append(
+            Contrast(a, b, float(diff.mean()), low, high, measure.words(a, b, low, high), len(both))
+        )
+    by_law = {
+        law: float(np.mean([per[law] for per in means.values() if law in per])) for law in laws
     }
-    means = {law: float(vector(law) @ beta) for law in laws}
-    why = f"{len(drivers)} drivers: law fixed, driver random (REML)"
-    return MeasureAnalysis(measure, "mixed model", why, means, contrasts, len(drivers), fit=fit)
+    return MeasureAnalysis(measure, PAIRED_DRIVERS, why, by_law, contrasts, len(means))
 
 
 def rank_test(cells: Cells) -> str:
@@ -206,20 +209,47 @@ def rank_test(cells: Cells) -> str:
 
 
 def campaign_cells(campaign: Campaign, automatic: bool) -> tuple[Cells, dict[str, Cells]]:
-    """Lap time + penalties (every lap) and each rating (one value) by driver and law, of the
-    people (``automatic`` False) or of the automatic driver(s); practice stints left out."""
+    """Lap time + penalties (every finished lap) and each rating (one value) by driver and
+    law, of the people (``automatic`` False) or of the automatic driver(s); practice stints
+    left out."""
     score: Cells = {}
     ratings: dict[str, Cells] = {c: {} for c in (*CRITERIA, "overall")}
     for st in campaign.stints():
         if campaign.is_automatic(st.driver) != automatic:
             continue
-        if st.laps:
-            score.setdefault(st.driver, {})[st.letter] = [lap.total_s for lap in st.laps]
+        if finished := [lap.total_s for lap in st.laps if lap.finished]:  # a DNF: no time
+            score.setdefault(st.driver, {})[st.letter] = finished
         if st.rating is not None:
             for c in CRITERIA:
                 ratings[c].setdefault(st.driver, {})[st.letter] = [float(getattr(st.rating, c))]
             ratings["overall"].setdefault(st.driver, {})[st.letter] = [st.rating.overall]
     return score, ratings
+
+
+@dataclass(frozen=True)
+class Completion:
+    """DNFs as their own measure: a law's laps, how many were finished, and which were not."""
+
+    law: str
+    laps: int
+    finished: int
+    dnfs: tuple[tuple[str, int], ...]  # (driver, lap)
+
+
+def completion(campaign: Campaign, automatic: bool) -> list[Completion]:
+    by_law: dict[str, list[tuple[str, int, bool]]] = {letter: [] for letter in campaign.laws}
+    for st in campaign.stints():
+        if campaign.is_automatic(st.driver) == automatic and st.letter in by_law:
+            by_law[st.letter] += [(st.driver, lap.lap, lap.finished) for lap in st.laps]
+    return [
+        Completion(
+            law,
+            len(laps),
+            sum(ok for *_, ok in laps),
+            tuple((d, n) for d, n, ok in laps if not ok),
+        )
+        for law, laps in sorted(by_law.items())
+    ]
 
 
 def study(

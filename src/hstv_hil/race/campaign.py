@@ -284,6 +284,22 @@ class Campaign:
         known = self._known(driver)
         return known is not None and known[1]
 
+    def balance(self) -> str | None:
+        """None when the people fill the design's rows evenly, else the warning to show
+        (the report and ``race status``): with R rows, every law is in every position equally
+        often only for a multiple of R people."""
+        if not self.williams_orders:
+            return "orders shuffled per name (a campaign made before the design): not balanced"
+        people = sum(not self.is_automatic(d) for d in self.drivers())
+        rows = len(williams_rows(len(self.laws)))
+        if people % rows == 0:
+            return None
+        nearest = (people // rows + 1) * rows
+        return (
+            f"{people} people on a design of {rows} rows: not balanced (every law in every "
+            f"position equally often needs a multiple of {rows} people; {nearest} would be)"
+        )
+
     def order(self, driver: str) -> list[str]:
         """The driver's order of the letters: its row of the Williams design (rows in the
         order people, and apart from them automatic drivers, arrived)."""

@@ -14,7 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from hstv_hil.race.analysis import MIN_DRIVERS_MIXED, MeasureAnalysis, campaign_cells, study
+from hstv_hil.race.analysis import (
+    MIN_LAPS_AUTOMATIC,
+    Completion,
+    MeasureAnalysis,
+    campaign_cells,
+    completion,
+    study,
+)
 from hstv_hil.race.campaign import CRITERIA, Campaign, law_label
 from hstv_hil.race.limit import ranked
 from hstv_hil.race.plots import draw_course, law_colour
@@ -258,7 +265,7 @@ def _differences_figure(analyses: list[MeasureAnalysis], names: dict[str, str]) 
     return _png(fig)
 
 
-def _per_driver_figure(campaign: Campaign, automatic: bool) -> str | None:
+def _per_driver_figure(campaign: Campaign, automatic: bool, who: dict[str, str]) -> str | None:
     """Paired data drawn paired: each driver's mean lap time + penalties (and overall
     rating) per law joined by a line; for the automatic driver, each lap number."""
     letters = sorted(campaign.laws)
@@ -291,8 +298,9 @@ def _per_driver_figure(campaign: Campaign, automatic: bool) -> str | None:
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(series), figsize=(11, 3.4), squeeze=False)
     for ax, (label, lines) in zip(axes[0], series.items(), strict=True):
-        for who, values in lines.items():
-            ax.plot(range(len(letters)), values, marker="o", lw=1, alpha=0.7, label=who)
+        for line, values in lines.items():
+            label_of = who.get(line, line) if not automatic else line
+            ax.plot(range(len(letters)), values, marker="o", lw=1, alpha=0.7, label=label_of)
         ax.set_xticks(range(len(letters)), letters)
         values = [v for vs in lines.values() for v in vs if math.isfinite(v)]
         if "rating" in label:
@@ -382,13 +390,29 @@ def _limits_table(campaign: Campaign, driver: str, names: dict[str, str]) -> str
     )
 
 
+def _completion_table(rows: list[Completion], names: dict[str, str], who: dict[str, str]) -> str:
+    """DNFs as their own measure, each named (they are left out of the lap times)."""
+    body = "".join(
+        f"<tr><td class=l>{c.law} ({html.escape(names.get(c.law, ''))})</td><td>{c.laps}</td>"
+        f"<td>{c.finished}</td><td>{100.0 * c.finished / c.laps if c.laps else 0.0:.0f} %</td>"
+        f"<td class=l>{html.escape(', '.join(f'{who[d]} lap {n}' for d, n in c.dnfs)) or '-'}</td>"
+        "</tr>"
+        for c in rows
+    )
+    return (
+        "<h4>Completion (DNF laps are not in the lap times above)</h4><table><tr>"
+        "<th class=l>law</th><th>laps</th><th>finished</th><th>completion</th>"
+        f"<th class=l>DNF</th></tr>{body}</table>"
+    )
+
+
 def _practice(campaign: Campaign, driver: str) -> str:
     return "(practice) " if campaign.settings.practice and not campaign.is_automatic(driver) else ""
 
 
-def _orders_table(campaign: Campaign) -> str:
+def _orders_table(campaign: Campaign, who: dict[str, str]) -> str:
     rows = "".join(
-        f"<tr><td>{i + 1}</td><td class=l>{html.escape(d)}"
+        f"<tr><td>{i + 1}</td><td class=l>{html.escape(who[d])}"
         f"{' (automatic)' if campaign.is_automatic(d) else ''}</td>"
         f"<td class=l>{_practice(campaign, d)}{' '.join(campaign.order(d))}</td></tr>"
         for i, d in enumerate(campaign.drivers())
@@ -399,13 +423,13 @@ def _orders_table(campaign: Campaign) -> str:
     )
 
 
-def _laps_table(campaign: Campaign) -> str:
+def _laps_table(campaign: Campaign, who: dict[str, str]) -> str:
     rows = []
     for st in campaign.stints():
         for lap in st.laps:
             m = lap.measures
             cells = (
-                f"<td class=l>{html.escape(st.driver)}</td><td class=l>{st.letter}</td>"
+                f"<td class=l>{html.escape(who[st.driver])}</td><td class=l>{st.letter}</td>"
                 f"<td>{st.position}</td><td>{lap.lap}</td>"
                 f"<td>{lap.lap_time_s:.2f}{'' if lap.finished else ' DNF'}</td>"
                 f"<td>{lap.penalty_s:.1f}</td><td>{lap.total_s:.2f}</td><td>{lap.cones_hit}</td>"
@@ -436,8 +460,25 @@ def _laps_table(campaign: Campaign) -> str:
     return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
 
 
-def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None = None) -> None:
+def aliases(campaign: Campaign, real_names: bool = False) -> dict[str, str]:
+    """What the report calls each driver: people D1, D2, ... in the order they arrived (their
+    names only with ``real_names``), the automatic driver by its name (it is not a person)."""
+    people = [d for d in campaign.drivers() if not campaign.is_automatic(d)]
+    out = {d: d for d in campaign.drivers()}
+    if not real_names:
+        out.update({d: f"D{i + 1}" for i, d in enumerate(people)})
+    return out
+
+
+def write_report(
+    campaign: Campaign,
+    out: Path,
+    sesoi: dict[str, float] | None = None,
+    real_names: bool = False,
+) -> None:
+    """The campaign's HTML report; people pseudonymised (D1, D2, ...) unless ``real_names``."""
     s = campaign.settings
+    who = aliases(campaign, real_names)
     base = campaign.controller()[0].law
     names = {k: law_label(law, base) for k, law in campaign.laws.items()}
     laws = summarise(campaign)
@@ -449,7 +490,10 @@ def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None =
         f"<p>{html.escape(str(campaign.path))} · course {html.escape(course.name)} "
         f"({course.length_m:.0f} m, {html.escape(course.config.description)}) · "
         f"{s.laps} laps per law · controller {html.escape(s.controller)} · vehicle "
-        f"{html.escape(s.vehicle)} · drivers: {html.escape(', '.join(drivers) or 'none')}</p>",
+        f"{html.escape(s.vehicle)} · drivers: "
+        f"{html.escape(', '.join(who[d] for d in drivers) or 'none')}"
+        + ("" if real_names else " (pseudonyms; `race report --names` prints the names)")
+        + "</p>",
         "<h2>Laws (unblinded)</h2><table><tr><th class=l>letter</th><th class=l>law</th>"
         "<th>laps</th><th>ratings</th></tr>"
         + "".join(
@@ -467,30 +511,39 @@ def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None =
             else "Each driver's order of the laws: shuffled by the seed and the name (a "
             "campaign made before the Williams design).</p>"
         ),
-        _orders_table(campaign),
-        "<h2>Analysis by driver</h2><p class=note>Law fixed, driver random (a mixed model); "
-        f"with fewer than {MIN_DRIVERS_MIXED} drivers, paired within-driver differences; the "
-        "automatic driver's "
-        "laws paired lap by lap. People and the automatic driver are analysed apart, never "
-        "pooled. 95 % confidence intervals of the differences, not adjusted for the pairs; "
-        '"faster" / "better" only when the interval lies beyond the smallest difference of '
-        'interest; "equivalent" when it lies within it (docs/races.md).</p>',
+        _orders_table(campaign, who),
+        *(
+            [f"<p class=note><b>Warning: {html.escape(warning)}.</b></p>"]
+            if (warning := campaign.balance()) is not None
+            else []
+        ),
+        "<h2>Analysis by driver</h2><p class=note>The unit is the stint: each driver's mean "
+        "per law (finished laps only; DNFs are counted apart), laws compared in pairs over the "
+        "drivers who drove both, with the t interval of the per-driver differences (drivers - "
+        "1 degrees of freedom), which carries any driver x law interaction; ratings the same. "
+        "The automatic driver's laws are paired lap by lap, and get no verdict words with "
+        f"fewer than {MIN_LAPS_AUTOMATIC} laps a law. People and the automatic driver are "
+        "analysed apart, never pooled. 95 % confidence intervals of the differences, not "
+        "adjusted for the pairs (the error rate is per pair: `hstv-hil race analysis-check` "
+        'measures it); "faster" / "better" only when the interval lies beyond the smallest '
+        'difference of interest; "equivalent" when it lies within it (docs/races.md).</p>',
     ]
     automatic = [d for d in drivers if campaign.is_automatic(d)]
-    for group, who, is_auto in (
+    for group, members, is_auto in (
         ("People", humans, False),
         ("The automatic driver", automatic, True),
     ):
-        if not who:
+        if not members:
             continue
-        parts.append(f"<h3>{group} ({html.escape(', '.join(who))})</h3>")
+        parts.append(f"<h3>{group} ({html.escape(', '.join(who[d] for d in members))})</h3>")
         if is_auto:
-            parts += [_limits_table(campaign, d, names) for d in who]
+            parts += [_limits_table(campaign, d, names) for d in members]
         analyses = study(campaign, is_auto, sesoi)
         parts += [_analysis_tables(a, names) for a in analyses]
+        parts.append(_completion_table(completion(campaign, is_auto), names, who))
         for alt, png in (
             ("differences to the best law", _differences_figure(analyses, names)),
-            ("per driver", _per_driver_figure(campaign, is_auto)),
+            ("per driver", _per_driver_figure(campaign, is_auto, who)),
         ):
             if png is not None:
                 parts.append(f'<img alt="{alt}, {group.lower()}" src="{png}">')
@@ -501,25 +554,29 @@ def write_report(campaign: Campaign, out: Path, sesoi: dict[str, float] | None =
             f"<p>No ratings yet ({len(humans)} human drivers): the automatic driver does not "
             "rate; people rate each stint in <code>hstv-hil gui --campaign</code>.</p>"
         )
-    parts += [
-        "<h2>Lap times and penalties</h2>",
-        f'<img alt="lap times" src="{_strips_figure(laws, TIME_PANELS)}">',
-        f'<img alt="penalties" src="{_strips_figure(laws, PENALTY_PANELS)}">',
-        "<h2>Handling measures</h2><p class=note>Every lap of every driver a dot, the mean a "
-        "bar (docs/races.md defines each).</p>",
-        f'<img alt="handling measures" src="{_measures_figure(laws)}">',
-        "<h2>Paths on the course</h2>",
-        f'<img alt="paths" src="{_paths_figure(campaign, laws)}">',
-    ]
+    for label, members in (("people", humans), ("the automatic driver", automatic)):
+        mine = summarise(campaign, set(members))  # never both in one figure
+        if not any(x.laps for x in mine):
+            continue
+        parts += [
+            f"<h2>Lap times and penalties: {label}</h2>",
+            f'<img alt="lap times, {label}" src="{_strips_figure(mine, TIME_PANELS)}">',
+            f'<img alt="penalties, {label}" src="{_strips_figure(mine, PENALTY_PANELS)}">',
+            f"<h2>Handling measures: {label}</h2><p class=note>Every lap a dot, the mean a "
+            "bar (docs/races.md defines each).</p>",
+            f'<img alt="handling measures, {label}" src="{_measures_figure(mine)}">',
+            f"<h2>Paths on the course: {label}</h2>",
+            f'<img alt="paths, {label}" src="{_paths_figure(campaign, mine)}">',
+        ]
     comments = [(x.letter, d, c) for x in laws for d, c in x.comments]
     if comments:
         parts.append("<h2>Comments</h2><ul>")
         parts += [
-            f"<li><b>{letter}</b>, {html.escape(d)}: {html.escape(c)}</li>"
+            f"<li><b>{letter}</b>, {html.escape(who[d])}: {html.escape(c)}</li>"
             for letter, d, c in comments
         ]
         parts.append("</ul>")
-    parts += ["<h2>Every lap</h2>", _laps_table(campaign)]
+    parts += ["<h2>Every lap</h2>", _laps_table(campaign, who)]
     page = (
         "<!doctype html><html><head><meta charset=utf-8><title>"
         f"{html.escape(course.name)} campaign</title><style>{CSS}</style></head><body>"
