@@ -161,3 +161,23 @@ def test_standing_start_from_rest(qtbot: object, lockstep_window: WindowFactory)
     first = rows[np.flatnonzero(rows[:, COLUMN["tick"]] == 0)[-1]]
     assert abs(first[COLUMN["vx_m_s"]]) < 0.05 and first[COLUMN["x_m"]] == pytest.approx(0.0)
     w.close()
+
+
+def test_after_a_reset_the_old_notices_do_not_come_back(race_window: MainWindow) -> None:
+    """A cone at 130 m (t ~16 s), then the driver restarts (the ticks and simulated time
+    start again from 0): the notice keeps its age and fades, and when the new run's time
+    passes the old one's nothing of it shows again; nor does the trail join the two runs."""
+    w = race_window
+    first = Feeder(w, lap_rows(8.0, swerve=False))
+    first.to(131.0)
+    assert "cone hit +2 s" in hud(w)
+    again = Feeder(w, lap_rows(8.0, swerve=False))  # from tick 0: a reset
+    again.to(20.0)
+    assert "cone hit +2 s" in hud(w)  # 1.2 s on: still fresh on its own clock
+    again.to(60.0)  # 6 s after the cone: faded
+    assert "cone hit +2 s" not in hud(w)
+    again.to(125.0)  # the new run's time passes the old cone's (before its own cone)
+    assert "cone hit +2 s" not in hud(w)
+    w._append(first.lap[:50])
+    w._append(again.lap[:10])  # the tick goes back: the trail starts again
+    assert w._n == 10 and w._buf[0, COLUMN["tick"]] == 0.0

@@ -230,11 +230,12 @@ def test_campaign_with_the_loop_in_its_own_process_in_real_time(
     race = w.race
     assert race is not None
     try:
-        w.start()
         for n in range(2):
+            w.start()  # each stint on F5 (countdown 0 here)
             qtbot.waitUntil(lambda: race.dialog is not None, timeout=30_000)  # type: ignore[attr-defined]
             rate(w, (5, 5 + n, 5), "")
         qtbot.waitUntil(lambda: race.finished, timeout=10_000)  # type: ignore[attr-defined]
+        assert w.session.wait_finished(5)  # the loop's process stopped after the last stint
     finally:
         w.close()
         campaign.close()
@@ -379,3 +380,37 @@ def test_a_practice_stint_comes_first_unrated_and_stays_out_of_the_analysis(
         assert PRACTICE not in c.laws
         assert all(PRACTICE not in a.means for a in study(c, automatic=False))
     campaign.close()
+
+
+def test_the_next_stint_waits_paused_for_f5_and_its_countdown(
+    qtbot: object, campaign_window: tuple[MainWindow, Path]
+) -> None:
+    """Lock-step, in this process, the countdown on the window's clock: after the rating the
+    next stint is set up at the start and nothing moves (simulated time stands) until F5 and
+    3, 2, 1; after the last stint the loop stops."""
+    w, path = campaign_window
+    race = w.race
+    assert race is not None
+    now = [100.0]
+    w.start()
+    qtbot.waitUntil(lambda: race.dialog is not None, timeout=60_000)  # type: ignore[attr-defined]
+    rate(w, (6, 6, 6), "")
+    assert race.awaiting_start and w.session.paused and race.dialog is None
+    assert race.hud_state().countdown == "F5 to start" and not race.timer.lap_running
+    seq = w.session.seq
+    qtbot.wait(300)  # type: ignore[attr-defined]
+    assert w.session.seq == seq and w.session.paused  # not rolling on by itself
+    w.clock, w.countdown_s = (lambda: now[0]), 3.0
+    w.start()
+    w.redraw()
+    assert w.hud.state.countdown == "3" and w.session.paused
+    now[0] += 3.1
+    w.redraw()
+    assert not w.session.paused and w.hud.state.countdown == "GO" and not race.awaiting_start
+    qtbot.waitUntil(lambda: race.dialog is not None, timeout=60_000)  # type: ignore[attr-defined]
+    rate(w, (5, 5, 5), "")
+    now[0] += 1.1  # GO shows for a second
+    w.redraw()
+    assert race.finished and not w.session.running and race.hud_state().countdown is None
+    with Campaign.open(path) as c:
+        assert c.next_stint("anna") is None

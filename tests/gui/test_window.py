@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +14,10 @@ from pytestqt.qtbot import QtBot
 
 from hstv_hil.cli import main
 from hstv_hil.gui.window import MainWindow
+from hstv_hil.model.plant import InitialState
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.signals import Mode
+from tests.gui.conftest import WindowFactory
 
 Key = QtCore.Qt.Key
 
@@ -146,3 +149,56 @@ def test_headless_commands_import_no_gui(tmp_path: Path) -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().endswith("[]")
+
+
+def test_pause_freezes_the_controls_and_a_reset_forgets_held_keys(
+    qtbot: QtBot, lockstep_window: WindowFactory
+) -> None:
+    """On the window's clock (lock-step, in this process): a key pressed while paused does
+    nothing and the pause's time is not integrated; a key held through a reset does not bring
+    back the old angle, it steers again once released and pressed."""
+    w = lockstep_window(initial=InitialState(speed_m_s=5.0, gear="2"))
+    now = [time.monotonic() + 1000.0]  # the keys' clock only goes forwards
+    w.clock = lambda: now[0]
+    w.start()
+    qtbot.waitUntil(lambda: w.session.seq > 5, timeout=30_000)
+    qtbot.keyPress(w, Key.Key_Left)
+    now[0] += 0.5
+    w.drive_by_keys()
+    turned = w.wheel.angle_deg
+    assert turned > 5.0
+    w.toggle_pause()
+    now[0] += 2.0  # held through the pause: frozen
+    w.drive_by_keys()
+    assert w.wheel.angle_deg == turned
+    qtbot.keyRelease(w, Key.Key_Left)
+    qtbot.keyPress(w, Key.Key_Right)  # pressed while paused: ignored
+    now[0] += 1.0
+    w.drive_by_keys()
+    assert w.wheel.angle_deg == turned and "right" not in w.keys.held
+    qtbot.keyRelease(w, Key.Key_Right)
+    w.toggle_pause()
+    qtbot.keyPress(w, Key.Key_Left)
+    now[0] += 0.2
+    w.drive_by_keys()
+    assert w.wheel.angle_deg > turned
+    w.reset()  # Left still held
+    now[0] += 0.5
+    w.drive_by_keys()
+    assert w.wheel.angle_deg == 0.0  # the old angle does not come back
+    qtbot.keyRelease(w, Key.Key_Left)
+    qtbot.keyPress(w, Key.Key_Left)
+    now[0] += 0.3
+    w.drive_by_keys()
+    assert w.wheel.angle_deg > 0.0  # pressed again: it steers from the centre
+    qtbot.keyRelease(w, Key.Key_Left)
+
+
+def test_a_controller_config_named_wins_over_the_saved_law(lockstep_window: WindowFactory) -> None:
+    """The last session saved "progressive"; a window opened for the paper's config as asked
+    on the command line keeps its law, one opened without keeps the saved one."""
+    asked = lockstep_window({"law": "progressive"}, restore_law=False)
+    assert asked.law_box.currentText() == "linear" and asked.law.name == "linear"
+    asked.close()
+    saved = lockstep_window({"law": "progressive"})
+    assert saved.law_box.currentText() == "progressive"

@@ -163,6 +163,9 @@ def test_cli_race_killed_mid_stint_resumes(tmp_path: Path) -> None:
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stderr.count("] lap ") == 1  # only the missing lap was driven
+    # a campaign file is blind: its letters only, here as in the table and the JSON
+    assert all(line.startswith(("[A] lap", "[B] lap")) for line in reported)
+    assert "linear" not in done.stdout + done.stderr and "progressive" not in done.stdout
     with Campaign.open(path) as c:
         assert [len(s.laps) for s in c.stints("auto")] == [2, 2]
         assert [round(x.lap_time_s, 2) for s in c.stints("auto") for x in s.laps][:3] == times

@@ -62,14 +62,20 @@ def test_every_gear_gets_a_map_of_turns_it_can_make(seed: int) -> None:
 @given(seed=st.integers(0, 2**31 - 1))
 @settings(max_examples=15, deadline=None)
 def test_the_map_gives_each_fitted_point_its_correction(seed: int) -> None:
-    """Any corrections at the fit's points (here an arbitrary pattern in 1.1 .. 1.4) make a
-    valid map that returns each of them at its point: at the grid's nodes, and at the
-    boundary points whose edge cell was solved for them."""
+    """Corrections at the fit's points shaped as fitted ones are (falling from ~1.35 with the
+    lateral acceleration, here with a +-0.03 ripple so that no two points agree) make a valid
+    map that returns each of them at its point: at the grid's nodes, and at the boundary
+    points whose edge cell was solved for them. (A pattern with no relation to the lateral
+    acceleration can ask an edge corner for less than the range's 0.2: it is then clipped.)"""
     vehicle = random_vehicle(seed)
     cal = calibration_from_vehicle(vehicle)
     envelopes = envelope(vehicle, cal, K_MAX_LAW)
     points = [p for env in envelopes for p in env.grid()]
-    wanted = [1.25 + 0.15 * math.sin(7.0 * n) for n in range(len(points))]
+    lateral = 0.6 * vehicle.soil.mu_y_max * GRAVITY_M_S2
+    wanted = [
+        1.35 - 0.35 * p.k_req * p.speed_m_s**2 / lateral + 0.03 * math.sin(7.0 * n)
+        for n, p in enumerate(points)
+    ]
     mapped = _slip_map(cal, envelopes, wanted)
     for p, c in zip(points, wanted, strict=True):
         # at the point as the file writes its axes (6 digits): a node read a hair off it

@@ -51,12 +51,18 @@ def cmd_race_run(args: argparse.Namespace) -> int:
                 print(f"hstv-hil: warning: {line}", file=sys.stderr)
             s = campaign.settings
             config, course = campaign.controller()[0], campaign.course()
-            labels = {k: law_label(law, config.law) for k, law in campaign.laws.items()}
+            # a campaign file stays blind: its letters only (`race report` unblinds); a
+            # throw-away campaign says which law each letter is
+            blind = args.campaign is not None
+            labels = {
+                k: "" if blind else law_label(law, config.law) for k, law in campaign.laws.items()
+            }
 
             def progress(letter: str, lap: LapResult) -> None:
                 state = "" if lap.finished else "  DNF"
+                name = f"{letter} {labels[letter]}".strip()
                 print(
-                    f"[{letter} {labels[letter]}] lap {lap.lap}/{s.laps}: {lap.lap_time_s:.2f} s"
+                    f"[{name}] lap {lap.lap}/{s.laps}: {lap.lap_time_s:.2f} s"
                     f" + {lap.penalty_s:.1f} s penalties ({lap.cones_hit} cones, "
                     f"{lap.gates_missed} gates missed, {lap.off_course_s:.1f} s off){state}",
                     file=sys.stderr,
@@ -75,7 +81,7 @@ def cmd_race_run(args: argparse.Namespace) -> int:
                 "laws": [
                     {
                         "letter": letter,
-                        "law": labels[letter],
+                        "law": labels[letter] or None,  # None: blind
                         "laps": [_lap_json(lap) for lap in stints[letter].laps],
                     }
                     for letter in sorted(stints)
@@ -97,7 +103,8 @@ def _print_table(result: dict[str, Any]) -> None:
         for lap in law["laps"]:
             m = lap["measures"]
             print(
-                f"{law['letter'] + ' ' + law['law']:28s} {lap['lap']:3d} {lap['lap_time_s']:7.2f}"
+                f"{law['letter'] + ' ' + (law['law'] or ''):28s} {lap['lap']:3d} "
+                f"{lap['lap_time_s']:7.2f}"
                 f" {lap['penalty_s']:6.1f} {lap['total_s']:7.2f} {lap['cones_hit']:5d}"
                 f" {lap['gates_missed']:5d} {lap['off_course_s']:5.1f}"
                 f" {m['path_deviation_rms_m']:5.2f} {m['steering_reversals_per_min']:7.1f}"
@@ -112,8 +119,8 @@ def _print_table(result: dict[str, Any]) -> None:
         cones = sum(lap["cones_hit"] for lap in laps) / len(laps)
         dev = sum(lap["measures"]["path_deviation_rms_m"] for lap in laps) / len(laps)
         print(
-            f"  {law['letter']} {law['law']:26s} total {total:7.2f} s, {cones:.1f} cones a lap,"
-            f" path deviation {dev:.2f} m RMS, {len(laps)} laps"
+            f"  {law['letter']} {law['law'] or '':26s} total {total:7.2f} s, {cones:.1f} cones "
+            f"a lap, path deviation {dev:.2f} m RMS, {len(laps)} laps"
         )
 
 

@@ -49,7 +49,7 @@ class HudState:
     t_s: float = 0.0
 
     def recent(self) -> list[Notice]:
-        return [n for n in self.notices if self.t_s - n.t_s < NOTICE_S][-5:]
+        return [n for n in self.notices if 0.0 <= self.t_s - n.t_s < NOTICE_S][-5:]
 
     def deltas(self) -> list[tuple[str, bool]]:
         """The running lap against the best and the last: (text, ahead or level)."""

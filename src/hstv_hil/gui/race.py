@@ -179,6 +179,7 @@ class RaceDirector(QtCore.QObject):
         self._notices: list[Notice] = []
         self._splits: list[str] = []  # this lap's, as the HUD shows them
         self.countdown: str | None = None  # set by the window while it counts down
+        self.awaiting_start = False  # a campaign's next stint is set up, paused: F5 starts it
         window.show_course(course)
 
     def _new_timer(self) -> LapTimer:
@@ -209,6 +210,7 @@ class RaceDirector(QtCore.QObject):
         self.window.set_law(self.campaign.stint_law(self.letter))
         self.panel.laps.clear()
         self.deltas = LapDeltas()
+        self._notices, self._splits = [], []  # a new stint: nothing of the last one shows
         stints = self.campaign.stints(self.driver, practice=True)
         for lap in next(s for s in stints if s.id == self.stint).laps:
             self._list(lap)
@@ -234,6 +236,7 @@ class RaceDirector(QtCore.QObject):
         self.window.set_gear(self.course.config.gear)
         self.window.accel.setValue(50)
         self.window.wheel.set_angle(0.0)
+        self.window.release_keys()
         self.timer = self._new_timer()
         # rows still on their way from before the reset are not this lap's; with no row
         # seen yet there is nothing to skip (the first row will not look like a reset)
@@ -249,11 +252,12 @@ class RaceDirector(QtCore.QObject):
         self.dialog.open()
 
     def _rated(self) -> None:
+        """Stored; the next stint is set up and waits, paused, for F5 and its countdown
+        (never rolling on by itself)."""
         assert self.campaign is not None and self.stint is not None and self.dialog is not None
         self.campaign.rate(self.stint, self.dialog.rating())
         self.dialog = None
-        if self.window.session.paused:
-            self.window.session.resume()
+        self.awaiting_start = True
         self.begin()
 
     def _rating_later(self) -> None:
@@ -267,11 +271,13 @@ class RaceDirector(QtCore.QObject):
         )
 
     def _done(self) -> None:
+        """Every stint driven: the loop stops (a paused flag read back from the loop's
+        process may be stale, so pausing is not enough)."""
         self.finished = True
+        self.awaiting_start = False
         self._show("stint", "all laws driven - thank you")
         self.window.statusBar().showMessage(f"{self.driver}: every stint done", 10000)
-        if self.window.session.running and not self.window.session.paused:
-            self.window.session.pause()
+        self.window.session.stop()
 
     # ---- telemetry ----
     def feed(self, rows: npt.NDArray[np.float64]) -> None:
@@ -302,6 +308,9 @@ class RaceDirector(QtCore.QObject):
         self._show_live()
 
     def _reset_seen(self, t_s: float) -> None:
+        # simulated time starts again: the notices keep their age on the new time base (else
+        # the old ones would come back, "in the future", once time passes theirs again)
+        self._notices = [dataclasses.replace(n, t_s=n.t_s - self._t_s + t_s) for n in self._notices]
         if self._skip_until_reset:  # the reset we asked for
             self._skip_until_reset = False
             return
@@ -399,9 +408,12 @@ class RaceDirector(QtCore.QObject):
     def hud_state(self) -> HudState:
         t, timer, d = self._t_s, self.timer, self.deltas
         lap = self._lap_text()
+        session = self.window.session
+        waiting = "F5 to start" if self.awaiting_start or not session.running else None
+        paused = "PAUSED" if session.running and session.paused and self.dialog is None else None
         state = HudState(
             lap=lap if lap.startswith("all") else f"lap {lap}",
-            countdown=self.countdown,
+            countdown=self.countdown or (None if self.finished else waiting or paused),
             notices=self._notices,
             t_s=t,
         )

@@ -80,8 +80,12 @@ class MainWindow(QtWidgets.QMainWindow):
         own_process: bool = True,
         joystick: Joystick | None = None,
         race: RaceSetup | None = None,
+        restore_law: bool = True,
     ) -> None:
+        """``restore_law``: take the law saved by the last session (False when the command
+        line named a controller config: what was asked for wins)."""
         super().__init__()
+        self._restore_law = restore_law
         self.setWindowTitle(f"hstv-hil - {vehicle.name}")
         self.vehicle, self.config, self.cal, self.bus = vehicle, config, calibration, bus
         self.law = config.law
@@ -123,6 +127,7 @@ class MainWindow(QtWidgets.QMainWindow):
         # practice laps from rest at the start line instead of the course's rolling start
         self.standing_start = str(self.settings.value("standing_start", False)).lower() == "true"
         self._countdown_end: float | None = None
+        self._countdown_went = False  # the countdown reached 0 and started (or resumed) the loop
         self._build()
         self._restore()
         self.show_still(initial)
@@ -245,17 +250,29 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # ---- actions ----
     def start(self) -> None:
-        """Run; a timed lap driven by hand first counts down (``countdown_s``, QSettings)."""
-        if self.session.running or self._countdown_end is not None:
+        """Run; a timed lap driven by hand first counts down (``countdown_s``, QSettings).
+        A campaign's next stint waits, paused, for this too (``RaceDirector.awaiting_start``)."""
+        if self._countdown_end is not None:
             return
-        if self.session.wait_finished(0):  # a loop runs once: its script ended, or an error
+        next_stint = self.race is not None and self.race.awaiting_start
+        if self.session.running and not next_stint:
+            return
+        if not self.session.running and self.session.wait_finished(0):  # a loop runs once
             self.notify("this run has ended: close the window and start another")
             return
         if self.race is not None and not self.scripted and self.countdown_s > 0:
-            self._countdown_end = self.clock() + self.countdown_s
+            self._countdown_end, self._countdown_went = self.clock() + self.countdown_s, False
             self._count_down()
         else:
+            self._go()
+
+    def _go(self) -> None:
+        if self.race is not None:
+            self.race.awaiting_start = False
+        if not self.session.running:
             self.session.start()
+        elif self.session.paused:
+            self.session.resume()
 
     def _count_down(self) -> None:
         """3, 2, 1 in the HUD on the keys' clock, then GO for a second as the loop starts."""
@@ -265,8 +282,9 @@ class MainWindow(QtWidgets.QMainWindow):
         if left > 0:
             self.race.countdown = str(math.ceil(left))
             return
-        if not self.session.running:
-            self.session.start()
+        if not self._countdown_went:
+            self._countdown_went = True
+            self._go()
         self.race.countdown = "GO" if left > -1.0 else None
         if left <= -1.0:
             self._countdown_end = None
@@ -281,6 +299,16 @@ class MainWindow(QtWidgets.QMainWindow):
         self.session.reset()
         self._n = 0
         self.wheel.set_angle(0.0)
+        self.release_keys()
+
+    def release_keys(self) -> None:
+        """After a reset the keys start from nothing held: a key still down acts again only
+        once released and pressed (else it would bring back the old wheel angle)."""
+        k = self.keys
+        k.held.clear()
+        k.centring = False
+        self._sync_keys()
+        self._keys_applied = (k.angle_deg, k.accelerator, k.brake)  # the controls as they are
 
     def set_gear(self, gear: str) -> bool:
         """Select a gear unless the gearbox would refuse it at the present speed (then the
@@ -438,6 +466,8 @@ class MainWindow(QtWidgets.QMainWindow):
         if key in GEAR_KEYS and GEAR_KEYS[key] in self.vehicle.gear_names():
             self.set_gear(GEAR_KEYS[key])
         elif key in CONTROL_KEYS:
+            if self.session.running and self.session.paused:
+                return  # paused: the controls are frozen
             self._sync_keys()
             self.keys.press(CONTROL_KEYS[key], self.clock())
         elif key == QtCore.Qt.Key.Key_Space:
@@ -482,6 +512,9 @@ class MainWindow(QtWidgets.QMainWindow):
         if self.scripted:
             return
         k = self.keys
+        if self.session.running and self.session.paused:  # frozen: the pause time is lost
+            k.t = max(k.t, self.clock())
+            return
         if self.wheel.dragging:
             k.set_angle(self.wheel.angle_deg, self.clock())
             return
@@ -522,6 +555,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self._status()
 
     def _append(self, rows: np.ndarray) -> None:
+        """Onto the trail; from a reset on (the tick goes back) the trail starts again, so it
+        never joins the position before the reset to the start."""
+        if rows.shape[0]:
+            before = self._buf[self._n - 1, COLUMN["tick"]] if self._n else -1.0
+            back = np.flatnonzero(np.diff(np.concatenate(([before], rows[:, COLUMN["tick"]]))) < 0)
+            if back.size:
+                rows, self._n = rows[back[-1] :], 0
         n = rows.shape[0]
         if self._n + n > self._buf.shape[0]:
             keep = TRAIL_TICKS - n
@@ -614,7 +654,7 @@ class MainWindow(QtWidgets.QMainWindow):
             str(self.settings.value("centre_rate_deg_s", k.centre_rate_deg_s))
         )
         law = str(self.settings.value("law", self.config.law.name))
-        if law in LAW_NAMES and law != self.law_box.currentText():
+        if self._restore_law and law in LAW_NAMES and law != self.law_box.currentText():
             self.law_box.setCurrentText(law)
         geometry = self.settings.value("geometry")
         if geometry is not None:

@@ -161,8 +161,10 @@ class ProcessSession:
                 kind, payload = self._conn.recv()
             except (EOFError, OSError):
                 return
-            if kind == "closed":
+            if kind == "closed":  # the child's loop is over: nothing runs any more
                 self.final_stats = payload
+                self._flags = (False, False, False)
+                self._finished.set()
                 return
             self._ready.set()
             rows, _last, (stats, running, paused, recording), link_stats, events = payload

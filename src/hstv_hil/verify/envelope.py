@@ -46,6 +46,7 @@ SMALL_FRACTIONS = (0.65, 0.3, 0.1, 0.03)
 #: this fraction of the governor's droop above rated speed (the engine past full load)
 BELOW_LOWEST_SPEED = 0.9
 ABOVE_RATED_DROOP_FRACTION = 0.5
+AXIS_MIN_RATIO = 1.02  # the curvature axis's points at least 2 % apart
 #: an edge cell is fitted only where its boundary point weighs on it this much (bilinear
 #: weight along the curvature axis): a lighter one would amplify the point's error
 EDGE_MIN_WEIGHT = 0.25
@@ -170,10 +171,21 @@ def gear_envelope(
     hssm = HSSM_RESERVE * cal.max_curvature_theoretical(gear) / cal.slip_ratio
     lateral = lateral_fraction * vehicle.soil.mu_y_max * GRAVITY_M_S2
     env = GearEnvelope(gear, rpm, speeds, (), hssm, lateral, k_max_law_1_m)
-    limits = sorted({round(env.k_limit(v), 12) for v in speeds})
+    limits = _apart(sorted(env.k_limit(v) for v in speeds))
     room = SLIP_MAP_MAX_POINTS - len(limits)
-    axis = tuple(sorted({*(f * limits[0] for f in SMALL_FRACTIONS[:room]), *limits}))
+    axis = tuple(_apart(sorted({*(f * limits[0] for f in SMALL_FRACTIONS[:room]), *limits})))
     return GearEnvelope(gear, rpm, speeds, axis, hssm, lateral, k_max_law_1_m)
+
+
+def _apart(axis: list[float]) -> list[float]:
+    """Points within AXIS_MIN_RATIO of the one before merged into it (two limits that nearly
+    agree, the HSSM's and the law's, would make a sliver of a cell whose 6-digit axis values
+    in the file no longer say where in it a point lies)."""
+    out = axis[:1]
+    for x in axis[1:]:
+        if x > out[-1] * AXIS_MIN_RATIO:
+            out.append(x)
+    return out
 
 
 def envelope(
