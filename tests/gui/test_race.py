@@ -414,3 +414,49 @@ def test_the_next_stint_waits_paused_for_f5_and_its_countdown(
     assert race.finished and not w.session.running and race.hud_state().countdown is None
     with Campaign.open(path) as c:
         assert c.next_stint("anna") is None
+
+
+def test_backspace_in_a_campaign_asks_and_a_confirmed_restart_is_kept_apart(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> None:
+    """Lock-step: braked to a stop inside its first lap, the lap cannot end by itself.
+    Backspace asks (nothing happens on "No"); "Yes" restarts it, stored as a restart, which
+    neither counts as one of the stint's laps nor enters the analysis or the completion."""
+    from hstv_hil.race.analysis import campaign_cells, completion
+
+    window, campaign, path = campaign_window_for(
+        qtbot,
+        vehicle,
+        tmp_path,
+        course_text=STOPS_SHORT,
+        laps=1,
+        driver="anna",
+        realtime=False,
+        own_process=False,
+    )
+    race = window.race
+    assert race is not None
+    window.brake.setValue(100)
+    window.start()
+    qtbot.waitUntil(lambda: race.timer.lap_running, timeout=30_000)  # type: ignore[attr-defined]
+    Key, Button = QtCore.Qt.Key, QtWidgets.QMessageBox.StandardButton
+    qtbot.keyClick(window, Key.Key_Backspace)  # type: ignore[attr-defined]
+    box = window.restart_box
+    assert box is not None and box.isVisible() and "left out of the analysis" in box.text()
+    box.done(Button.No)
+    assert window.restart_box is None and race.timer.lap_running and race.lap_number == 1
+    qtbot.keyClick(window, Key.Key_Backspace)  # type: ignore[attr-defined]
+    assert window.restart_box is not None
+    window.restart_box.done(Button.Yes)
+    qtbot.waitUntil(lambda: race.lap_number == 2, timeout=30_000)  # type: ignore[attr-defined]
+    assert race.counted == 0 and race.hud_state().lap == "lap 1 of 1"  # still to drive
+    with Campaign.open(path) as c:
+        (stint,) = c.stints("anna")
+        (lap,) = stint.laps
+        assert lap.restarted and not lap.finished and lap.lap == 1
+        assert c.next_stint("anna") == (stint.letter, 2)  # the lap is still to be driven
+        score, _ = campaign_cells(c, automatic=False)
+        (done,) = [x for x in completion(c, automatic=False) if x.law == stint.letter]
+    assert score == {} and done.laps == 0 and done.restarts == (("anna", 1),)
+    window.close()
+    campaign.close()

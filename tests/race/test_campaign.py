@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sqlite3
@@ -262,3 +263,21 @@ def test_a_failed_creation_leaves_no_file(tmp_path: Path, monkeypatch: pytest.Mo
     assert not path.exists()
     monkeypatch.undo()
     Campaign.create(path, course="slalom", laws=LAWS, laps=1).close()  # a retry works
+
+
+def test_a_file_made_before_restarts_were_kept_opens_and_gains_the_column(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "old.sqlite"
+    with Campaign.create(path, course="slalom", laws=LAWS, laps=2, seed=1) as c:
+        c.add_driver("anna")
+        c.record_lap(c.stint_id("anna", "A"), lap(1))
+    db = sqlite3.connect(path)
+    db.execute("ALTER TABLE laps DROP COLUMN restarted")  # as such files were
+    db.commit()
+    db.close()
+    with Campaign.open(path) as c:
+        (stint,) = c.stints("anna")
+        assert [x.restarted for x in stint.laps] == [False]
+        c.record_lap(stint.id, dataclasses.replace(lap(2), finished=False, restarted=True))
+        assert [x.restarted for x in c.stints("anna")[0].laps] == [False, True]

@@ -225,16 +225,23 @@ def cmd_race_status(args: argparse.Namespace) -> int:
         for driver in campaign.drivers():
             kind = " (automatic)" if campaign.is_automatic(driver) else ""
             print(f"  {driver}{kind}")
+            counted = {}
             for st in campaign.stints(driver):
                 rated = "rated" if st.rating else ("-" if kind else "not rated")
-                print(f"    {st.position}. law {st.letter}: {len(st.laps)}/{s.laps} laps, {rated}")
+                restarts = sum(lap.restarted for lap in st.laps)
+                counted[st.letter] = len(st.laps) - restarts
+                more = f" (+{restarts} restarted)" if restarts else ""
+                print(
+                    f"    {st.position}. law {st.letter}: {counted[st.letter]}/{s.laps} laps"
+                    f"{more}, {rated}"
+                )
             todo = campaign.next_stint(driver)
             if todo is None:
                 print("    done")
-            elif todo[1] > s.laps:
+            elif counted.get(todo[0], 0) >= s.laps:
                 print(f"    next: rate law {todo[0]}")
             else:
-                print(f"    next: law {todo[0]}, lap {todo[1]}")
+                print(f"    next: law {todo[0]}, lap {counted.get(todo[0], 0) + 1}")
     return 0
 
 

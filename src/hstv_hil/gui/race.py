@@ -168,7 +168,8 @@ class RaceDirector(QtCore.QObject):
         self.timer = self._new_timer()
         self.letter: str | None = None
         self.stint: int | None = None
-        self.lap_number = 1  # the next lap to be recorded
+        self.lap_number = 1  # the next lap to be recorded (its number in the file)
+        self.counted = 0  # this stint's laps that count (a confirmed restart does not)
         self.dialog: RatingDialog | None = None
         self.finished = False
         self._last_tick = -1.0
@@ -180,6 +181,7 @@ class RaceDirector(QtCore.QObject):
         self._splits: list[str] = []  # this lap's, as the HUD shows them
         self.countdown: str | None = None  # set by the window while it counts down
         self.awaiting_start = False  # a campaign's next stint is set up, paused: F5 starts it
+        self.restart_next = False  # the next reset is a restart the driver confirmed
         window.show_course(course)
 
     def _new_timer(self) -> LapTimer:
@@ -212,15 +214,17 @@ class RaceDirector(QtCore.QObject):
         self.deltas = LapDeltas()
         self._notices, self._splits = [], []  # a new stint: nothing of the last one shows
         stints = self.campaign.stints(self.driver, practice=True)
-        for lap in next(s for s in stints if s.id == self.stint).laps:
+        laps = next(s for s in stints if s.id == self.stint).laps
+        for lap in laps:
             self._list(lap)
             self.deltas.lap_done(lap, driven_here=False)
-        if self.lap_number > self.campaign.settings.laps:  # laps driven, rating missing
+        self.counted = sum(not lap.restarted for lap in laps)
+        if self.counted >= self.campaign.settings.laps:  # laps driven, rating missing
             self._ask_rating()
             return
         self._to_start()
         self.window.statusBar().showMessage(
-            f"{self.driver}: law {self.letter}, lap {self.lap_number} of "
+            f"{self.driver}: law {self.letter}, lap {self.counted + 1} of "
             f"{self.campaign.settings.laps}: F5 / Start, then drive",
             10000,
         )
@@ -314,8 +318,10 @@ class RaceDirector(QtCore.QObject):
         if self._skip_until_reset:  # the reset we asked for
             self._skip_until_reset = False
             return
-        if self.timer.lap_running:  # the driver restarted in the middle of a lap: a DNF
-            self._lap_done(self.timer.abandon(t_s))
+        if self.timer.lap_running:  # restarted in the middle of a lap: a DNF, or a restart
+            lap = dataclasses.replace(self.timer.abandon(t_s), restarted=self.restart_next)
+            self._lap_done(lap)
+        self.restart_next = False
         self.timer = self._new_timer()
 
     def _event(self, event: TimingEvent) -> None:
@@ -357,12 +363,13 @@ class RaceDirector(QtCore.QObject):
 
     def _lap_done(self, lap: LapResult) -> None:
         lap = dataclasses.replace(lap, lap=self.lap_number)
+        self.counted += not lap.restarted
         self._list(lap)
         self.deltas.lap_done(lap)
         self.lap_number += 1
         if self.campaign is not None and self.stint is not None:
             self.campaign.record_lap(self.stint, lap)  # committed now: nothing lost on a crash
-            if self.lap_number > self.campaign.settings.laps:
+            if self.counted >= self.campaign.settings.laps:
                 if self.letter == PRACTICE:  # unrated: on to the first rated stint
                     self.begin()
                 else:
@@ -384,9 +391,9 @@ class RaceDirector(QtCore.QObject):
         total = self.campaign.settings.laps if self.campaign else None
         if total is None:
             return f"{self.lap_number}"
-        if self.lap_number > total:
+        if self.counted >= total:
             return f"all {total} laps driven"
-        return f"{self.lap_number} of {total}"
+        return f"{self.counted + 1} of {total}"
 
     def _show_live(self) -> None:
         self._show("lap", self._lap_text())

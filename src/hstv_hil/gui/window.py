@@ -128,6 +128,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.standing_start = str(self.settings.value("standing_start", False)).lower() == "true"
         self._countdown_end: float | None = None
         self._countdown_went = False  # the countdown reached 0 and started (or resumed) the loop
+        self.restart_box: QtWidgets.QMessageBox | None = None  # asking to restart a timed lap
         self._build()
         self._restore()
         self.show_still(initial)
@@ -217,7 +218,7 @@ class MainWindow(QtWidgets.QMainWindow):
         bar.setObjectName("session")
         self.start_action = bar.addAction("Start (F5)", self.start)
         self.pause_action = bar.addAction("Pause (P)", self.toggle_pause)
-        bar.addAction("Reset (Backspace)", self.reset)
+        bar.addAction("Reset (Backspace)", self.request_reset)
         bar.addSeparator()
         self.link_box = self._combo(bar, "link", LINKS, self.link_kind, self.switch_link)
         before = len(bar.actions())
@@ -300,6 +301,35 @@ class MainWindow(QtWidgets.QMainWindow):
         self._n = 0
         self.wheel.set_angle(0.0)
         self.release_keys()
+
+    def request_reset(self) -> None:
+        """Backspace / Reset: at once, except in a campaign's timed lap, where it asks first
+        (a confirmed restart is stored as one and left out of the analysis)."""
+        race = self.race
+        if race is None or race.campaign is None or not race.timer.lap_running:
+            self.reset()
+            return
+        if self.restart_box is not None:
+            return  # already asking
+        box = QtWidgets.QMessageBox(
+            QtWidgets.QMessageBox.Icon.Question,
+            "Restart the lap?",
+            "Restart this lap from the start? It is stored as a restart and left out of the "
+            "analysis.",
+            QtWidgets.QMessageBox.StandardButton.Yes | QtWidgets.QMessageBox.StandardButton.No,
+            self,
+        )
+        box.setDefaultButton(QtWidgets.QMessageBox.StandardButton.No)
+        self.restart_box = box
+
+        def answered(button: int) -> None:
+            self.restart_box = None
+            if button == QtWidgets.QMessageBox.StandardButton.Yes and race.timer.lap_running:
+                race.restart_next = True
+                self.reset()
+
+        box.finished.connect(answered)
+        box.open()
 
     def release_keys(self) -> None:
         """After a reset the keys start from nothing held: a key still down acts again only
@@ -479,7 +509,7 @@ class MainWindow(QtWidgets.QMainWindow):
         elif key == QtCore.Qt.Key.Key_P:
             self.toggle_pause()
         elif key == QtCore.Qt.Key.Key_Backspace:
-            self.reset()
+            self.request_reset()
         else:
             super().keyPressEvent(event)
 

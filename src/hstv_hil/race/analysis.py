@@ -21,7 +21,8 @@ The fallback order, each step saying why it ran:
 3. otherwise nothing: "too few data".
 
 DNF laps are not lap times: they are left out of the lap-time measure and counted per law as
-their own measure (``completion``), named in the report. Ratings are compared the same way
+their own measure (``completion``), named in the report; a restart the driver confirmed
+(Backspace in a campaign) is left out of both and listed apart. Ratings are compared the same way
 (paired t on per-driver values: valid for 3-12 drivers, where a Wald z is not), with the rank
 test beside it (Wilcoxon signed-rank per pair; Friedman across the laws).
 
@@ -46,6 +47,7 @@ import numpy.typing as npt
 from scipy import stats
 
 from hstv_hil.race.campaign import CRITERIA, Campaign
+from hstv_hil.race.timing import LapResult
 
 #: the automatic driver's laps per law below which its differences get no verdict words
 MIN_LAPS_AUTOMATIC = 5
@@ -228,28 +230,34 @@ def campaign_cells(campaign: Campaign, automatic: bool) -> tuple[Cells, dict[str
 
 @dataclass(frozen=True)
 class Completion:
-    """DNFs as their own measure: a law's laps, how many were finished, and which were not."""
+    """DNFs as their own measure: a law's laps, how many were finished, which were not; a
+    restart the driver confirmed is none of these (listed apart, left out)."""
 
     law: str
-    laps: int
+    laps: int  # restarts not counted
     finished: int
     dnfs: tuple[tuple[str, int], ...]  # (driver, lap)
+    restarts: tuple[tuple[str, int], ...] = ()
 
 
 def completion(campaign: Campaign, automatic: bool) -> list[Completion]:
-    by_law: dict[str, list[tuple[str, int, bool]]] = {letter: [] for letter in campaign.laws}
+    by_law: dict[str, list[tuple[str, LapResult]]] = {letter: [] for letter in campaign.laws}
     for st in campaign.stints():
         if campaign.is_automatic(st.driver) == automatic and st.letter in by_law:
-            by_law[st.letter] += [(st.driver, lap.lap, lap.finished) for lap in st.laps]
-    return [
-        Completion(
-            law,
-            len(laps),
-            sum(ok for *_, ok in laps),
-            tuple((d, n) for d, n, ok in laps if not ok),
+            by_law[st.letter] += [(st.driver, lap) for lap in st.laps]
+    out = []
+    for law, laps in sorted(by_law.items()):
+        counted = [(d, lap) for d, lap in laps if not lap.restarted]
+        out.append(
+            Completion(
+                law,
+                len(counted),
+                sum(lap.finished for _, lap in counted),
+                tuple((d, lap.lap) for d, lap in counted if not lap.finished),
+                tuple((d, lap.lap) for d, lap in laps if lap.restarted),
+            )
         )
-        for law, laps in sorted(by_law.items())
-    ]
+    return out
 
 
 def study(

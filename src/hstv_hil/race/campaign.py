@@ -53,7 +53,8 @@ CREATE TABLE IF NOT EXISTS laps (
     path_deviation_rms_m REAL NOT NULL, path_deviation_max_m REAL NOT NULL,
     steering_reversals_per_min REAL NOT NULL, steering_rate_rms_deg_s REAL NOT NULL,
     lateral_accel_peak_m_s2 REAL NOT NULL, mean_speed_kmh REAL NOT NULL,
-    path TEXT NOT NULL, recorded TEXT NOT NULL, PRIMARY KEY (stint, lap));
+    path TEXT NOT NULL, recorded TEXT NOT NULL, restarted INTEGER NOT NULL DEFAULT 0,
+    PRIMARY KEY (stint, lap));
 CREATE TABLE IF NOT EXISTS ratings (
     stint INTEGER PRIMARY KEY REFERENCES stints(id),
     controllability INTEGER NOT NULL CHECK (controllability BETWEEN 1 AND 10),
@@ -141,6 +142,9 @@ class Campaign:
     def _configure(db: sqlite3.Connection) -> None:
         db.execute("PRAGMA synchronous = FULL")  # a commit is on the disk when it returns
         db.execute("PRAGMA foreign_keys = ON")
+        columns = {row[1] for row in db.execute("PRAGMA table_info(laps)")}
+        if columns and "restarted" not in columns:  # a file made before restarts were kept
+            db.execute("ALTER TABLE laps ADD COLUMN restarted INTEGER NOT NULL DEFAULT 0")
 
     @classmethod
     def open(cls, path: Path) -> Campaign:
@@ -337,8 +341,9 @@ class Campaign:
         return self.laws[letter]
 
     def next_stint(self, driver: str) -> tuple[str, int] | None:
-        """(letter, first lap to drive) of the driver's next unfinished stint, or None when
-        all are done. A stint is done with all its laps and, for a human, a rating."""
+        """(letter, the next lap's number) of the driver's next unfinished stint, or None when
+        all are done. A stint is done with all its laps (a confirmed restart is not one) and,
+        for a human, a rating."""
         done = {s.letter: s for s in self.stints(driver, practice=True)}
         practice = self.settings.practice and not self.is_automatic(driver)
         if practice:
@@ -349,10 +354,10 @@ class Campaign:
             stint = done.get(letter)
             if stint is None:
                 return letter, 1
-            if len(stint.laps) < self.settings.laps:
-                return letter, len(stint.laps) + 1
+            if sum(not lap.restarted for lap in stint.laps) < self.settings.laps:
+                return letter, len(stint.laps) + 1  # a restart does not count as a lap
             if stint.rating is None and not self.is_automatic(driver):
-                return letter, self.settings.laps + 1  # laps done, rating missing
+                return letter, len(stint.laps) + 1  # laps done, rating missing
         return None
 
     def stint_id(self, driver: str, letter: str) -> int:
@@ -414,7 +419,7 @@ class Campaign:
         m = lap.measures
         with _transaction(self._db):
             self._db.execute(
-                "INSERT INTO laps VALUES (" + ", ".join("?" * 19) + ")",
+                "INSERT INTO laps VALUES (" + ", ".join("?" * 20) + ")",
                 (
                     stint,
                     lap.lap,
@@ -430,6 +435,7 @@ class Campaign:
                     *(getattr(m, name) for name in MEASURES),
                     json.dumps([lap.path_x_m, lap.path_y_m]),
                     _now(),
+                    int(lap.restarted),
                 ),
             )
 
@@ -450,13 +456,13 @@ class Campaign:
     def _laps(self, stint: int) -> tuple[LapResult, ...]:
         rows = self._db.execute(
             "SELECT lap, finished, lap_time_s, splits_s, cones_hit, gates_missed, missed, "
-            "off_course_s, penalty_s, " + ", ".join(MEASURES) + ", path "
+            "off_course_s, penalty_s, " + ", ".join(MEASURES) + ", path, restarted "
             "FROM laps WHERE stint = ? ORDER BY lap",
             (stint,),
         ).fetchall()
         out = []
         for r in rows:
-            path_x, path_y = json.loads(r[-1])
+            path_x, path_y = json.loads(r[-2])
             out.append(
                 LapResult(
                     lap=r[0],
@@ -471,6 +477,7 @@ class Campaign:
                     measures=HandlingMeasures(*r[9 : 9 + len(MEASURES)]),
                     path_x_m=tuple(path_x),
                     path_y_m=tuple(path_y),
+                    restarted=bool(r[-1]),
                 )
             )
         return tuple(out)

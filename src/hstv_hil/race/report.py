@@ -396,14 +396,20 @@ def _completion_table(rows: list[Completion], names: dict[str, str], who: dict[s
         f"<tr><td class=l>{c.law} ({html.escape(names.get(c.law, ''))})</td><td>{c.laps}</td>"
         f"<td>{c.finished}</td><td>{100.0 * c.finished / c.laps if c.laps else 0.0:.0f} %</td>"
         f"<td class=l>{html.escape(', '.join(f'{who[d]} lap {n}' for d, n in c.dnfs)) or '-'}</td>"
+        f"<td class=l>{html.escape(', '.join(f'{who[d]} lap {n}' for d, n in c.restarts))}</td>"
         "</tr>"
         for c in rows
     )
     return (
         "<h4>Completion (DNF laps are not in the lap times above)</h4><table><tr>"
         "<th class=l>law</th><th>laps</th><th>finished</th><th>completion</th>"
-        f"<th class=l>DNF</th></tr>{body}</table>"
+        "<th class=l>DNF</th><th class=l>restarted (confirmed; left out)</th></tr>"
+        f"{body}</table>"
     )
+
+
+def _unfinished(lap: LapResult) -> str:
+    return "" if lap.finished else (" restarted" if lap.restarted else " DNF")
 
 
 def _practice(campaign: Campaign, driver: str) -> str:
@@ -431,7 +437,7 @@ def _laps_table(campaign: Campaign, who: dict[str, str]) -> str:
             cells = (
                 f"<td class=l>{html.escape(who[st.driver])}</td><td class=l>{st.letter}</td>"
                 f"<td>{st.position}</td><td>{lap.lap}</td>"
-                f"<td>{lap.lap_time_s:.2f}{'' if lap.finished else ' DNF'}</td>"
+                f"<td>{lap.lap_time_s:.2f}{_unfinished(lap)}</td>"
                 f"<td>{lap.penalty_s:.1f}</td><td>{lap.total_s:.2f}</td><td>{lap.cones_hit}</td>"
                 f"<td>{lap.gates_missed}</td><td>{lap.off_course_s:.2f}</td>"
                 f"<td>{m.path_deviation_rms_m:.2f}</td><td>{m.steering_reversals_per_min:.1f}</td>"

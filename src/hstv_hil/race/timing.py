@@ -55,6 +55,7 @@ class LapResult:
     measures: HandlingMeasures
     path_x_m: tuple[float, ...]  # every PATH_DECIMATION ticks
     path_y_m: tuple[float, ...]
+    restarted: bool = False  # not finished because the driver chose to restart (confirmed)
 
     @property
     def total_s(self) -> float:
