@@ -460,3 +460,57 @@ def test_backspace_in_a_campaign_asks_and_a_confirmed_restart_is_kept_apart(
     assert score == {} and done.laps == 0 and done.restarts == (("anna", 1),)
     window.close()
     campaign.close()
+
+
+def test_a_second_window_for_the_same_driver_is_refused_at_start(
+    qtbot: object, vehicle: VehicleParams, tmp_path: Path
+) -> None:
+    """Another live process holds anna in this campaign (as a second window would): refused
+    in one line before anything is written; once that process is gone its lock is taken
+    over, and closing the window releases it."""
+    import socket
+    import sqlite3
+    import subprocess
+    import sys
+
+    from hstv_hil.config import ConfigError
+
+    _, campaign, path = campaign_window_for(
+        qtbot, vehicle, tmp_path, course_text=STRAIGHT, laps=1, driver="ben",
+        realtime=False, own_process=False,
+    )  # fmt: skip
+    course, config, cal = campaign.course(), *load_controller("paper")
+
+    def window_for_anna() -> MainWindow:
+        settings = QtCore.QSettings(str(tmp_path / "gui.ini"), QtCore.QSettings.Format.IniFormat)
+        w = MainWindow(vehicle, config, cal, race=RaceSetup(course, campaign, "anna"),
+                       initial=course_start(course), settings=settings, realtime=False,
+                       own_process=False)  # fmt: skip
+        qtbot.addWidget(w)  # type: ignore[attr-defined]
+        return w
+
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        db = sqlite3.connect(path)
+        db.execute(
+            "INSERT INTO locks VALUES ('anna', ?, ?, '2026-12-20T07:00:00+00:00')",
+            (other.pid, socket.gethostname()),
+        )
+        db.commit()
+        db.close()
+        with pytest.raises(ConfigError, match=rf"anna is already driving this campaign in "
+                           rf"another window \(process {other.pid}, since"):  # fmt: skip
+            window_for_anna()
+    finally:
+        other.kill()
+        other.wait()
+    with Campaign.open(path) as c:  # the refused window wrote no stint
+        assert c.stints("anna") == []
+    w = window_for_anna()  # its process is gone: the lock is taken over
+    with Campaign.open(path) as c:
+        assert c.stints("anna") != []
+    w.close()
+    db = sqlite3.connect(path)
+    assert db.execute("SELECT count(*) FROM locks WHERE driver = 'anna'").fetchone() == (0,)
+    db.close()
+    campaign.close()

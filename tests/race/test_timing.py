@@ -137,3 +137,18 @@ def test_reversals_need_the_gap() -> None:
     assert steering_reversals(0.4 * np.sin(np.pi * t)) == 0  # below the 1 deg gap
     assert steering_reversals(np.zeros(5)) == 0
     assert steering_reversals(np.array([0.0, 2.0, 0.0, 2.0])) == 2
+
+
+def test_the_best_lap_is_the_best_score_with_its_penalties() -> None:
+    """20 s with 5 s of penalties (25) against a clean 22 s: the clean lap is the best, as
+    the study scores it, whichever was faster to the line."""
+    import dataclasses
+
+    from hstv_hil.race.deltas import LapDeltas
+    from tests.race.test_campaign import lap
+
+    d = LapDeltas()
+    d.lap_done(dataclasses.replace(lap(1, 20.0), penalty_s=5.0))
+    d.lap_done(dataclasses.replace(lap(2, 22.0), penalty_s=0.0))
+    assert d.best is not None and d.best.total_s == 22.0 and d.best.lap_time_s == 22.0
+    assert d.last is d.best

@@ -73,6 +73,11 @@ def _race(args: argparse.Namespace) -> RaceSetup | None:
                 campaign.close()
                 raise ConfigError("--campaign: no driver's name given")
             driver = name.strip()
+        try:  # before the window and its loop's process exist
+            campaign.lock_driver(campaign.add_driver(driver))
+        except ConfigError:
+            campaign.close()
+            raise
         return RaceSetup(campaign.course(), campaign, driver)
     if args.course is not None:
         return RaceSetup(load_course(args.course))

@@ -10,7 +10,9 @@ laps one after another. A reset (Backspace) in the middle of a lap records it as
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import sqlite3
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -184,6 +186,14 @@ class RaceDirector(QtCore.QObject):
         self.restart_next = False  # the next reset is a restart the driver confirmed
         window.show_course(course)
 
+    def release(self) -> None:
+        """The window closes: its driver may drive in another one."""
+        if self.campaign is not None and self.driver is not None:
+            # a campaign closed before its window holds nothing to release: the lock names
+            # this process, and a dead process's lock is taken over
+            with contextlib.suppress(sqlite3.ProgrammingError):
+                self.campaign.unlock_driver(self.driver)
+
     def _new_timer(self) -> LapTimer:
         return LapTimer(self.course, self._footprint)
 
@@ -197,6 +207,7 @@ class RaceDirector(QtCore.QObject):
         if self.driver is None:
             raise ValueError("a campaign needs the driver's name")
         self.driver = self.campaign.add_driver(self.driver)  # "anna " is "Anna"
+        self.campaign.lock_driver(self.driver)  # a second window for them is refused
         todo = self.campaign.next_stint(self.driver)
         if todo is None:
             self._done()
@@ -355,9 +366,11 @@ class RaceDirector(QtCore.QObject):
             )
             self._splits.append(text)
         elif event.kind == "lap" and event.lap is not None:
-            lap_s = event.lap.lap_time_s
-            best = f"  {signed(lap_s - d.best.lap_time_s)} to best" if d.best else ""
-            text = f"lap {lap_clock(lap_s)}{best}"
+            lap, added = event.lap, event.lap.penalty_s
+            # "to best" on the study's score, lap time + penalties, as the best is chosen
+            best = f"  {signed(lap.total_s - d.best.total_s)} to best" if d.best else ""
+            penalty = f" +{added:.1f} s" if added else ""
+            text = f"lap {lap_clock(lap.lap_time_s)}{penalty}{best}"
         if text is not None:
             self._notices = [*self._notices[-20:], Notice(event.t_s, event.kind, text)]
 

@@ -706,4 +706,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.session.stop()
         if self.link is not None:
             self.link.close()
+        if self.race is not None:
+            self.race.release()
         super().closeEvent(event)

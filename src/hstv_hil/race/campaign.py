@@ -15,7 +15,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import random
+import socket
 import sqlite3
 import string
 from collections.abc import Iterator, Sequence
@@ -62,11 +64,25 @@ CREATE TABLE IF NOT EXISTS ratings (
     effort INTEGER NOT NULL CHECK (effort BETWEEN 1 AND 10),
     comment TEXT NOT NULL, rated TEXT NOT NULL);
 """
+#: which window drives for whom: one per driver (a second one would race the first for the
+#: stint's rows, and lose a lap to an IntegrityError)
+LOCKS = """CREATE TABLE IF NOT EXISTS locks (
+    driver TEXT PRIMARY KEY, pid INTEGER NOT NULL, host TEXT NOT NULL, since TEXT NOT NULL)"""
 MEASURES = tuple(f.name for f in dataclasses.fields(HandlingMeasures))
 #: The practice stint's letter: the controller's own law, before a person's first rated
 #: stint; unrated, never in the analysis (``Campaign.laws`` does not hold it).
 PRACTICE = "P"
 CRITERIA = ("controllability", "predictability", "effort")  # 10 = best (effort: effortless)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's: alive
+        return True
+    return True
 
 
 def _now() -> str:
@@ -142,6 +158,7 @@ class Campaign:
     def _configure(db: sqlite3.Connection) -> None:
         db.execute("PRAGMA synchronous = FULL")  # a commit is on the disk when it returns
         db.execute("PRAGMA foreign_keys = ON")
+        db.execute(LOCKS)  # files made before the windows' locks get the table too
         columns = {row[1] for row in db.execute("PRAGMA table_info(laps)")}
         if columns and "restarted" not in columns:  # a file made before restarts were kept
             db.execute("ALTER TABLE laps ADD COLUMN restarted INTEGER NOT NULL DEFAULT 0")
@@ -287,6 +304,31 @@ class Campaign:
     def is_automatic(self, driver: str) -> bool:
         known = self._known(driver)
         return known is not None and known[1]
+
+    def lock_driver(self, driver: str) -> None:
+        """This process drives for ``driver`` (a window at start): refused while a live
+        process on this host holds the driver (its pid and since when said); a lock left by
+        a process that died is taken over."""
+        me, host = os.getpid(), socket.gethostname()
+        with _transaction(self._db):
+            row = self._db.execute(
+                "SELECT pid, host, since FROM locks WHERE driver = ?", (driver,)
+            ).fetchone()
+            if row is not None and row[0] != me and (row[1] != host or _alive(row[0])):
+                where = f"process {row[0]}" + ("" if row[1] == host else f" on {row[1]}")
+                raise ConfigError(
+                    f"{driver} is already driving this campaign in another window ({where}, "
+                    f"since {row[2]}): close that window first"
+                )
+            self._db.execute(
+                "INSERT OR REPLACE INTO locks VALUES (?, ?, ?, ?)", (driver, me, host, _now())
+            )
+
+    def unlock_driver(self, driver: str) -> None:
+        with _transaction(self._db):
+            self._db.execute(
+                "DELETE FROM locks WHERE driver = ? AND pid = ?", (driver, os.getpid())
+            )
 
     def balance(self) -> str | None:
         """None when the people fill the design's rows evenly, else the warning to show

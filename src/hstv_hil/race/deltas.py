@@ -13,6 +13,7 @@ from hstv_hil.race.timing import LapResult
 @dataclass(frozen=True)
 class ReferenceLap:
     lap_time_s: float
+    total_s: float  # lap time + penalties: the study's score, which decides the best
     splits_s: tuple[float, ...]
     distance_m: np.ndarray | None  # elapsed time against distance (laps driven here only)
     elapsed_s: np.ndarray | None
@@ -27,7 +28,7 @@ class ReferenceLap:
 
 class LapDeltas:
     def __init__(self) -> None:
-        self.best: ReferenceLap | None = None  # the fastest finished lap (lap time)
+        self.best: ReferenceLap | None = None  # the best finished lap (lap time + penalties)
         self.last: ReferenceLap | None = None
         self._d: list[float] = []
         self._t: list[float] = []
@@ -53,8 +54,8 @@ class LapDeltas:
         """A lap ended (or was read back from the campaign: no profile); DNFs set nothing."""
         if lap.finished:
             profile = (np.array(self._d), np.array(self._t)) if driven_here else (None, None)
-            ref = ReferenceLap(lap.lap_time_s, lap.splits_s, *profile)
+            ref = ReferenceLap(lap.lap_time_s, lap.total_s, lap.splits_s, *profile)
             self.last = ref
-            if self.best is None or ref.lap_time_s < self.best.lap_time_s:
+            if self.best is None or ref.total_s < self.best.total_s:
                 self.best = ref
         self.start_lap()
