@@ -181,3 +181,49 @@ def test_after_a_reset_the_old_notices_do_not_come_back(race_window: MainWindow)
     w._append(first.lap[:50])
     w._append(again.lap[:10])  # the tick goes back: the trail starts again
     assert w._n == 10 and w._buf[0, COLUMN["tick"]] == 0.0
+
+
+@pytest.mark.parametrize("size", [(1024, 700), (1920, 1080)])
+def test_no_two_hud_boxes_overlap(race_window: MainWindow, size: tuple[int, int]) -> None:
+    """A lap with penalties and fresh notices, the drive box and the biggest banner, painted
+    at both window sizes: every box the HUD drew, pairwise apart."""
+    w = race_window
+    w.resize(*size)
+    lap = Feeder(w, lap_rows(8.0, swerve=True))
+    lap.to(131.0)  # off course, g1 missed, the cone: every kind of penalty fresh
+    assert w.race is not None
+    w.race.countdown = "F5 to start"
+    w.race.feed(lap.lap[lap.done : lap.done + 1])
+    w.hud.grab()  # paints
+    boxes = w.hud.boxes
+    assert {"lap", "penalties", "drive", "banner F5 to start"} <= set(boxes), boxes
+    names = sorted(boxes)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            assert not boxes[a].intersects(boxes[b]), (size, a, boxes[a], b, boxes[b])
+
+
+def test_the_drive_box_cues_a_shift() -> None:
+    from hstv_hil.gui.hud import HudState
+
+    near_rated = HudState(speed_kmh=41.6, gear="2", engine_rpm=2500.0, rpm_full=2600.0)
+    assert near_rated.drive() == ["42 km/h", "gear 2", "2500 rpm"]  # the cue is the director's
+    cued = HudState(speed_kmh=41.6, gear="2", engine_rpm=2500.0, rpm_full=2600.0, shift="UP")
+    assert cued.drive()[-1] == "shift up" and "shift up" in cued.texts()
+
+
+def test_the_director_cues_a_shift_from_the_engine_speed(race_window: MainWindow) -> None:
+    """hstv-18t: rated 2600 rpm, the clutch fully engaged from 1300 rpm, 4 forward gears."""
+    from hstv_hil.model.params import RPM
+
+    w = race_window
+    assert w.race is not None
+    for gear, rpm, cue in ((2, 2500.0, "UP"), (4, 2500.0, ""), (3, 1200.0, "DOWN"),
+                           (1, 1200.0, ""), (2, 1800.0, "")):  # fmt: skip
+        row = np.zeros((1, len(COLUMN)))
+        row[0, COLUMN["gear"]], row[0, COLUMN["engine_rad_s"]] = gear, rpm * RPM
+        row[0, COLUMN["speed_m_s"]] = 10.0
+        w.race.feed(row)
+        state = w.race.hud_state()
+        assert (state.shift, state.gear, round(state.engine_rpm)) == (cue, str(gear), rpm)
+        assert state.speed_kmh == pytest.approx(36.0)

@@ -20,6 +20,7 @@ from hstv_hil.scenarios.course import Course
 NOTICE_S = 4.0  # a penalty stays in the HUD this long (simulated time)
 MINIMAP_PX = 170
 BOX_W, PENALTY_W = 250, 210  # the lap box's and the penalty box's widths
+DRIVE_W, DRIVE_H = 220, 88  # the drive box (speed, gear, rpm)
 _GOOD, _BAD, _INK = QtGui.QColor("#27ae60"), QtGui.QColor("#e74c3c"), QtGui.QColor("white")
 _PENALTY, _PROGRESS = QtGui.QColor(192, 57, 43, 215), QtGui.QColor(39, 120, 70, 215)
 _FLASH = QtGui.QColor(211, 84, 0, 235)  # a refused gear change and the like
@@ -47,6 +48,23 @@ class HudState:
     countdown: str | None = None
     notices: list[Notice] = field(default_factory=list)
     t_s: float = 0.0
+    speed_kmh: float | None = None  # the drive box: None before any telemetry
+    gear: str = ""
+    engine_rpm: float = 0.0
+    rpm_full: float = 1.0  # the rpm bar's full scale (rated speed)
+    shift: str = ""  # "UP" / "DOWN": the shift cue, "" none
+
+    def drive(self) -> list[str]:
+        """The drive box's lines: speed, gear and engine speed, the shift cue."""
+        if self.speed_kmh is None:
+            return []
+        cue = [f"shift {self.shift.lower()}"] if self.shift else []
+        speed, gear, rpm = (
+            f"{self.speed_kmh:.0f} km/h",
+            f"gear {self.gear}",
+            f"{self.engine_rpm:.0f} rpm",
+        )
+        return [speed, gear, rpm, *cue]
 
     def recent(self) -> list[Notice]:
         return [n for n in self.notices if 0.0 <= self.t_s - n.t_s < NOTICE_S][-5:]
@@ -81,7 +99,7 @@ class HudState:
             out.append("TRACK LIMITS")
         if self.countdown:
             out.append(self.countdown)
-        return out
+        return out + self.drive()
 
 
 class Hud(QtWidgets.QWidget):
@@ -95,6 +113,7 @@ class Hud(QtWidgets.QWidget):
         self._map_path: QtGui.QPainterPath | None = None
         self._map_fit: tuple[float, float, float] = (0.0, 0.0, 1.0)  # x0, y0, px per m
         self.pose = (0.0, 0.0, 0.0)
+        self.boxes: dict[str, QtCore.QRectF] = {}  # what the last paint drew where (tests)
 
     def show_course(self, course: Course) -> None:
         xy = course.xy
@@ -116,22 +135,51 @@ class Hud(QtWidgets.QWidget):
         self.update()
 
     def paintEvent(self, event: QtGui.QPaintEvent) -> None:
+        """The corners: lap (top left), minimap and the lap's penalties (top right), the
+        drive box (bottom right), notices under the lap box; a banner in the free middle
+        (below the top right column, above the drive box), never over another box."""
         p = QtGui.QPainter(self)
         p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing)
         s = self.state
+        self.boxes = {}
         self._penalties(p, s, self._timing(p, s))
         if self.minimap and self._map_path is not None:
             self._paint_minimap(p)
+        self._drive(p, s)
         if s.off_course_now:
-            self._banner(p, "TRACK LIMITS", _BAD, self.height() - 90, 20)
+            self._banner(p, "TRACK LIMITS", _BAD, 20)
         if s.countdown:
-            self._banner(p, s.countdown, QtGui.QColor(20, 20, 20, 170), self.height() // 2 - 60, 64)
+            self._banner(p, s.countdown, QtGui.QColor(20, 20, 20, 170), 64)
         p.end()
 
-    def _box(self, p: QtGui.QPainter, rect: QtCore.QRectF) -> None:
+    def _box(self, p: QtGui.QPainter, rect: QtCore.QRectF, name: str = "") -> None:
         p.setPen(QtCore.Qt.PenStyle.NoPen)
         p.setBrush(QtGui.QColor(20, 24, 28, 165))
         p.drawRoundedRect(rect, 6, 6)
+        if name:
+            self.boxes[name] = rect
+
+    def _drive(self, p: QtGui.QPainter, s: HudState) -> None:
+        """Speed (large), gear and engine speed with its bar at the bottom right; the bar
+        and the cue turn red for a shift up, amber for a shift down."""
+        lines = s.drive()
+        if not lines:
+            return
+        rect = QtCore.QRectF(self.width() - DRIVE_W - 10, self.height() - DRIVE_H - 10, DRIVE_W,
+                             DRIVE_H)  # fmt: skip
+        self._box(p, rect, "drive")
+        x, y = rect.left() + 12, rect.top()
+        self._text(p, x, y + 36, lines[0], 30)
+        self._text(p, x, y + 60, f"{lines[1]}   {lines[2]}", 15)
+        cue = {"UP": _BAD, "DOWN": _FLASH}.get(s.shift, _GOOD)
+        fill = min(max(s.engine_rpm / s.rpm_full, 0.0), 1.0) if s.rpm_full > 0 else 0.0
+        bar = QtCore.QRectF(x, y + 70, DRIVE_W - 24, 8)
+        p.setBrush(QtGui.QColor(255, 255, 255, 50))
+        p.drawRect(bar)
+        p.setBrush(cue)
+        p.drawRect(QtCore.QRectF(bar.left(), bar.top(), bar.width() * fill, bar.height()))
+        if s.shift:
+            self._text(p, rect.right() - 92, y + 36, lines[3].upper(), 14, cue)
 
     def _text(
         self,
@@ -155,7 +203,7 @@ class Hud(QtWidgets.QWidget):
             return 0.0
         deltas, splits = s.deltas(), s.splits[-3:]
         height = 66 + 24 * len(deltas) + 22 * len(splits)
-        self._box(p, QtCore.QRectF(10, 10, BOX_W, height))
+        self._box(p, QtCore.QRectF(10, 10, BOX_W, height), "lap")
         self._text(p, 22, 34, s.lap, 15)
         y = 64.0
         self._text(p, 22, y, lap_clock(s.lap_time_s) if s.lap_time_s is not None else "-", 28)
@@ -176,7 +224,8 @@ class Hud(QtWidgets.QWidget):
         if right - PENALTY_W < BOX_W + 20:
             right, top = self.width() - 10, (MINIMAP_PX + 20 if mini else 10)
         if rows:
-            self._box(p, QtCore.QRectF(right - PENALTY_W, top, PENALTY_W, 12 + 24 * len(rows)))
+            box = QtCore.QRectF(right - PENALTY_W, top, PENALTY_W, 12 + 24 * len(rows))
+            self._box(p, box, "penalties")
         for i, (text, incurred) in enumerate(rows):
             self._text(
                 p, right - PENALTY_W + 12, top + 22 + 24 * i, text, 14, _BAD if incurred else _INK
@@ -186,22 +235,30 @@ class Hud(QtWidgets.QWidget):
         for notice in reversed(s.recent()):  # then the newest first
             penalty = notice.kind in ("cone", "gate-missed", "off-course", "dnf")
             lines.append((notice.text, _PENALTY if penalty else _PROGRESS))
-        for text, colour in lines:
+        for i, (text, colour) in enumerate(lines):
             width = 14 + 9 * len(text)
             p.setPen(QtCore.Qt.PenStyle.NoPen)
             p.setBrush(colour)
-            p.drawRoundedRect(QtCore.QRectF(10, y - 20, width, 28), 5, 5)
+            rect = QtCore.QRectF(10, y - 20, width, 28)
+            p.drawRoundedRect(rect, 5, 5)
+            self.boxes[f"notice {i}"] = rect
             self._text(p, 18, y, text, 15)
             y += 34
 
-    def _banner(
-        self, p: QtGui.QPainter, text: str, colour: QtGui.QColor, y: int, size: int
-    ) -> None:
+    def _banner(self, p: QtGui.QPainter, text: str, colour: QtGui.QColor, size: int) -> None:
+        """Centred in the band free of the other boxes (smaller where the band is narrow)."""
+        top = max((r.bottom() for r in self.boxes.values() if r.top() < self.height() / 2),
+                  default=0.0) + 10  # fmt: skip
+        drive = self.boxes.get("drive")
+        bottom = (drive.top() if drive is not None else self.height()) - 10
+        size = max(14, min(size, int((bottom - top) / 1.6)))
         font = p.font()
         font.setPixelSize(size)
         font.setBold(True)
         width = QtGui.QFontMetrics(font).horizontalAdvance(text) + 40
+        y = max(top, min(self.height() / 2 - 0.8 * size, bottom - 1.6 * size))
         rect = QtCore.QRectF((self.width() - width) / 2, y, width, size * 1.6)
+        self.boxes[f"banner {text}"] = rect
         p.setPen(QtCore.Qt.PenStyle.NoPen)
         p.setBrush(colour)
         p.drawRoundedRect(rect, 8, 8)
@@ -214,6 +271,8 @@ class Hud(QtWidgets.QWidget):
         p.save()
         p.translate(self.width() - MINIMAP_PX - 10, 10)
         self._box(p, QtCore.QRectF(0, 0, MINIMAP_PX, MINIMAP_PX))
+        self.boxes["minimap"] = QtCore.QRectF(self.width() - MINIMAP_PX - 10, 10, MINIMAP_PX,
+                                              MINIMAP_PX)  # fmt: skip
         p.setBrush(QtCore.Qt.BrushStyle.NoBrush)
         p.setPen(QtGui.QPen(QtGui.QColor("#d9d2c0"), 4))
         p.drawPath(self._map_path)

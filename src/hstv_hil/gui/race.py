@@ -22,6 +22,7 @@ from PySide6 import QtCore, QtWidgets
 
 from hstv_hil.gui.hud import HudState, Notice
 from hstv_hil.gui.text import lap_clock, signed
+from hstv_hil.model.params import RPM
 from hstv_hil.race.campaign import PRACTICE, Campaign, Rating
 from hstv_hil.race.deltas import LapDeltas
 from hstv_hil.race.runner import course_start
@@ -39,6 +40,7 @@ CRITERIA_TEXT = (
     ("effort", "Effort", "1 = exhausting", "10 = effortless"),
 )
 _C = COLUMN
+SHIFT_UP_FRACTION = 0.95  # of rated engine speed: the cue to shift up
 
 
 @dataclass(frozen=True)
@@ -178,6 +180,7 @@ class RaceDirector(QtCore.QObject):
         self._skip_until_reset = False
         self._marked: set[int] = set()
         self._t_s = 0.0  # simulated time of the last row
+        self._last_row: npt.NDArray[np.float64] | None = None  # for the drive box
         self.deltas = LapDeltas()  # against this stint's best and last lap
         self._notices: list[Notice] = []
         self._splits: list[str] = []  # this lap's, as the HUD shows them
@@ -320,6 +323,7 @@ class RaceDirector(QtCore.QObject):
                 self.deltas.sample(self.timer.lap_distance_m, self.timer.lap_time(t_s))
         if rows.shape[0]:
             self._t_s = float(rows[-1][_C["t_s"]])
+            self._last_row = rows[-1].copy()
         self._show_live()
 
     def _reset_seen(self, t_s: float) -> None:
@@ -425,6 +429,28 @@ class RaceDirector(QtCore.QObject):
             self._marked = hit
         self.window.hud.set_state(self.hud_state())
 
+    def _drive(self, state: HudState) -> None:
+        """Speed, gear, engine speed and the shift cue: up near rated speed below the top
+        gear, down when the engine lugs below the clutch's full engagement above 1st."""
+        row = self._last_row
+        if row is None:
+            return
+        v = self.window.vehicle
+        gear = int(row[_C["gear"]])
+        rpm = float(row[_C["engine_rad_s"]]) / RPM
+        rated = v.engine.rated_rpm
+        top = len(v.forward_gears)
+        state.speed_kmh, state.engine_rpm, state.rpm_full = (
+            3.6 * float(row[_C["speed_m_s"]]),
+            rpm,
+            rated,
+        )
+        state.gear = {-1: "R", 0: "N"}.get(gear, str(gear))
+        if 1 <= gear < top and rpm >= SHIFT_UP_FRACTION * rated:
+            state.shift = "UP"
+        elif gear > 1 and rpm < v.transmission.clutch_engage_full_rpm:
+            state.shift = "DOWN"
+
     def hud_state(self) -> HudState:
         t, timer, d = self._t_s, self.timer, self.deltas
         lap = self._lap_text()
@@ -437,6 +463,7 @@ class RaceDirector(QtCore.QObject):
             notices=self._notices,
             t_s=t,
         )
+        self._drive(state)
         if not timer.lap_running:
             return state
         elapsed, distance = timer.lap_time(t), timer.lap_distance_m
