@@ -161,6 +161,21 @@ def test_plots_keep_a_minimum_span(qtbot: object) -> None:
     assert lo <= big.min() and hi >= big.max()
 
 
+def test_plots_scroll_with_the_last_30_s_and_restart_on_a_reset(qtbot: object) -> None:
+    plots = ScrollingPlots()
+    qtbot.addWidget(plots)  # type: ignore[attr-defined]
+    t = np.arange(0, 75, 0.01)  # 75 s: once stopped at 30 s, blank after 60 s
+    plots.plot_window(t, {name: np.sin(t) for name, _, _ in ScrollingPlots.SIGNALS})
+    for name, _, _ in ScrollingPlots.SIGNALS:
+        assert plots.plots[name].viewRange()[0] == pytest.approx([44.99, 74.99])  # the last tick
+        x, _ = plots.curves[name].getData()
+        assert x.min() >= 44.99 - 1e-9 and x.max() == pytest.approx(74.99)
+    after = np.concatenate([t, np.arange(0, 3, 0.01)])  # a reset: time starts again
+    plots.plot_window(after, {name: np.cos(after) for name, _, _ in ScrollingPlots.SIGNALS})
+    x, _ = plots.curves["vx_m_s"].getData()
+    assert x.max() < 3.0 and plots.plots["vx_m_s"].viewRange()[0] == pytest.approx([0.0, 30.0])
+
+
 def test_cameras_switch_views_and_the_minimap(window: MainWindow) -> None:
     for camera, view, minimap in (
         ("heading-up", window.driver_view, True),

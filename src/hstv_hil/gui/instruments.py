@@ -125,7 +125,6 @@ class ScrollingPlots(pg.GraphicsLayoutWidget):
         super().__init__()
         self.setBackground("#fbfbf8")
         self.curves = {}
-        first = None
         self.plots: dict[str, pg.PlotItem] = {}
         for i, (name, title, span) in enumerate(self.SIGNALS):
             plot = self.addPlot(row=i, col=0)
@@ -138,17 +137,23 @@ class ScrollingPlots(pg.GraphicsLayoutWidget):
             plot.setMouseEnabled(x=False, y=False)
             if i < len(self.SIGNALS) - 1:
                 plot.hideAxis("bottom")  # one time axis for the three (axes are costly to draw)
-            if first is None:
-                first = plot
-            else:
-                plot.setXLink(first)
+            # each given the same range (plot_window), not linked: a link matches them in
+            # pixels, and the plots' widths differ by their axes
             self.curves[name] = plot.plot(pen=pg.mkPen("#2c3e50", width=2))
         self.ci.layout.setSpacing(10)  # room between the stacked plots' tick labels
 
     def plot_window(
         self, t: npt.NDArray[np.float64], columns: dict[str, npt.NDArray[np.float64]]
     ) -> None:
+        """The last PLOT_WINDOW_S of simulated time, the axis scrolling with it; from the
+        last reset on only (time going back), so two runs are never drawn over each other."""
+        back = np.flatnonzero(np.diff(t) < 0)
+        first = int(back[-1]) + 1 if back.size else 0
+        t, columns = t[first:], {k: v[first:] for k, v in columns.items()}
         keep = t >= t[-1] - PLOT_WINDOW_S if t.size else np.zeros(0, dtype=bool)
+        start = max(0.0, float(t[-1]) - PLOT_WINDOW_S) if t.size else 0.0
+        for plot in self.plots.values():
+            plot.setXRange(start, start + PLOT_WINDOW_S, padding=0)
         for name, _, span in self.SIGNALS:
             values = columns[name][keep]
             self.curves[name].setData(t[keep], values)

@@ -250,6 +250,7 @@ class RaceDirector(QtCore.QObject):
         if self.window.standing_start and self.campaign is None:  # a campaign's laps compare
             start = dataclasses.replace(start, speed_m_s=0.0)  # only from the course's start
         self.window.session.reset(start)
+        self.window.forget_trail()
         self.window.show_still(start)
         self.window.set_gear(self.course.config.gear)
         self.window.accel.setValue(50)

@@ -129,6 +129,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._countdown_end: float | None = None
         self._countdown_went = False  # the countdown reached 0 and started (or resumed) the loop
         self.restart_box: QtWidgets.QMessageBox | None = None  # asking to restart a timed lap
+        self._before_reset = False  # rows from before a reset may still arrive: not drawn
+        self._last_tick = -1.0
         self._build()
         self._restore()
         self.show_still(initial)
@@ -298,9 +300,17 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def reset(self) -> None:
         self.session.reset()
-        self._n = 0
+        self.forget_trail()
         self.wheel.set_angle(0.0)
         self.release_keys()
+
+    def forget_trail(self) -> None:
+        """The trail and the plots start again (a reset; the race's next lap or stint); rows
+        from before the reset still on their way are dropped until the tick goes back."""
+        self._n = 0
+        self._before_reset = self.session.seq > 0
+        empty = np.zeros(0)
+        self.plots.plot_window(empty, {n: empty for n, _, _ in ScrollingPlots.SIGNALS})
 
     def request_reset(self) -> None:
         """Backspace / Reset: at once, except in a campaign's timed lap, where it asks first
@@ -588,10 +598,14 @@ class MainWindow(QtWidgets.QMainWindow):
         """Onto the trail; from a reset on (the tick goes back) the trail starts again, so it
         never joins the position before the reset to the start."""
         if rows.shape[0]:
-            before = self._buf[self._n - 1, COLUMN["tick"]] if self._n else -1.0
-            back = np.flatnonzero(np.diff(np.concatenate(([before], rows[:, COLUMN["tick"]]))) < 0)
+            before = self._buf[self._n - 1, COLUMN["tick"]] if self._n else self._last_tick
+            ticks = np.concatenate(([before], rows[:, COLUMN["tick"]]))
+            self._last_tick = float(ticks[-1])
+            back = np.flatnonzero(np.diff(ticks) < 0)
             if back.size:
-                rows, self._n = rows[back[-1] :], 0
+                rows, self._n, self._before_reset = rows[back[-1] :], 0, False
+            elif self._before_reset:
+                return
         n = rows.shape[0]
         if self._n + n > self._buf.shape[0]:
             keep = TRAIL_TICKS - n
