@@ -202,3 +202,21 @@ def test_a_controller_config_named_wins_over_the_saved_law(lockstep_window: Wind
     asked.close()
     saved = lockstep_window({"law": "progressive"})
     assert saved.law_box.currentText() == "progressive"
+
+
+def test_a_dead_loop_is_said_in_the_view_and_f5_restarts_it(
+    window: MainWindow, qtbot: QtBot
+) -> None:
+    """The loop's process killed (as a crash would): the view says so at its next frames,
+    with the way back; F5 starts a new loop, which drives again."""
+    import os
+    import signal
+
+    start(window, qtbot)
+    os.kill(window.session._proc.pid, signal.SIGKILL)  # type: ignore[union-attr]
+    qtbot.waitUntil(lambda: "died" in window.hud.alert, timeout=10_000)
+    assert window.hud.alert.endswith("F5 restarts it") and not window.session.running
+    assert "exit code -9" in window.hud.alert
+    qtbot.keyClick(window, Key.Key_F5)
+    qtbot.waitUntil(lambda: window.session.seq > 20, timeout=20_000)
+    assert window.hud.alert == "" and window.session.running

@@ -109,6 +109,7 @@ class Hud(QtWidgets.QWidget):
         self.setAttribute(QtCore.Qt.WidgetAttribute.WA_NoSystemBackground)
         self.state = HudState()
         self.flash = ""  # the window's message of the moment (a refused gear change)
+        self.alert = ""  # a standing one: the loop is gone (the window's _watch_loop)
         self.minimap = True
         self._map_path: QtGui.QPainterPath | None = None
         self._map_fit: tuple[float, float, float] = (0.0, 0.0, 1.0)  # x0, y0, px per m
@@ -148,7 +149,9 @@ class Hud(QtWidgets.QWidget):
         self._drive(p, s)
         if s.off_course_now:
             self._banner(p, "TRACK LIMITS", _BAD, 20)
-        if s.countdown:
+        if self.alert:
+            self._banner(p, self.alert, _BAD, 22)
+        elif s.countdown:
             self._banner(p, s.countdown, QtGui.QColor(20, 20, 20, 170), 64)
         p.end()
 

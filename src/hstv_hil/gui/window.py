@@ -16,6 +16,7 @@ from __future__ import annotations
 import datetime
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,7 @@ from hstv_hil.realtime import LINKS
 from hstv_hil.realtime.links import Link, open_link
 from hstv_hil.realtime.metadata import run_metadata
 from hstv_hil.realtime.process import ProcessSession, SessionSpec
-from hstv_hil.realtime.session import Session
+from hstv_hil.realtime.session import Session, SessionEvent
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.course import Course
 from hstv_hil.scenarios.timetable import DriverTimeline
@@ -99,19 +100,18 @@ class MainWindow(QtWidgets.QMainWindow):
             spec = SessionSpec(
                 vehicle, config, calibration, link_kind, bus, realtime, initial, script
             )
-            self.session = ProcessSession(spec)
+            self._new_session: Callable[[], Session | ProcessSession] = lambda: ProcessSession(spec)
         else:
             self.link = open_link(link_kind, Controller(config, calibration), bus=bus)
-            self.session = Session(
-                vehicle, self.link.source, realtime=realtime, initial=initial, script=script
+            self._new_session = lambda: Session(
+                vehicle, self._link().source, realtime=realtime, initial=initial, script=script
             )
+        self.session = self._new_session()
         self.link_kind = link_kind
         self.joystick = joystick
         self._scripted = script is not None
         self._events: list[str] = []
-        self.session.add_listener(
-            lambda e: self._events.append(f"{e.t_s:.2f} s {e.kind}: {e.message}")
-        )
+        self.session.add_listener(self._on_event)
         self._seq = 0
         # telemetry kept for drawing: a buffer twice the trail, compacted when full (amortised
         # O(1) per row; copying the whole history every frame would hold the GIL for ms)
@@ -251,6 +251,32 @@ class MainWindow(QtWidgets.QMainWindow):
         bar.addWidget(box)
         return box
 
+    def _on_event(self, e: SessionEvent) -> None:
+        self._events.append(f"{e.t_s:.2f} s {e.kind}: {e.message}")
+
+    def _watch_loop(self) -> None:
+        """The loop gone without being stopped (its process killed, an error): said in the
+        view at the next frame, with the way back (F5)."""
+        died = self.session.died
+        if died and not self.hud.alert:
+            self.hud.alert = f"{died}: F5 restarts it"
+            self.statusBar().showMessage(self.hud.alert)
+
+    def _restart_loop(self) -> None:
+        """A new loop (a new process) where the last one died: the vehicle from its initial
+        state; a race's lap in progress is a DNF, as at a reset."""
+        self.session.stop()
+        self.session = self._new_session()
+        self.session.add_listener(self._on_event)
+        self._seq, self.hud.alert = 0, ""
+        self.forget_trail()
+        self._before_reset = False
+        self._relink(self.link_kind, self.law)  # the link and the law driven when it died
+
+    def _link(self) -> Link:
+        assert self.link is not None  # an in-process loop always has its link
+        return self.link
+
     # ---- actions ----
     def start(self) -> None:
         """Run; a timed lap driven by hand first counts down (``countdown_s``, QSettings).
@@ -261,8 +287,11 @@ class MainWindow(QtWidgets.QMainWindow):
         if self.session.running and not next_stint:
             return
         if not self.session.running and self.session.wait_finished(0):  # a loop runs once
-            self.notify("this run has ended: close the window and start another")
-            return
+            if self.session.died and not self.scripted:
+                self._restart_loop()
+            else:
+                self.notify("this run has ended: close the window and start another")
+                return
         if self.race is not None and not self.scripted and self.countdown_s > 0:
             self._countdown_end, self._countdown_went = self.clock() + self.countdown_s, False
             self._count_down()
@@ -584,6 +613,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._wheel_was_connected = wheel_connected
         if not wheel_connected:
             self.drive_by_keys()
+        self._watch_loop()
         batch = self.session.read_since(self._seq)
         self._seq = batch.last_seq
         self._count_down()

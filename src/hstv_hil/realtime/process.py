@@ -146,6 +146,7 @@ class ProcessSession:
         self._finished = threading.Event()
         self._ready = threading.Event()  # the child has built its Session and reports
         self.final_stats: LoopStats | None = None  # the whole run's, once stopped
+        self._death: str | None = None  # why the child went, if it died
         self._receiver = threading.Thread(target=self._receive, name="hstv-rx", daemon=True)
         self._receiver.start()
 
@@ -159,7 +160,8 @@ class ProcessSession:
         while True:
             try:
                 kind, payload = self._conn.recv()
-            except (EOFError, OSError):
+            except (EOFError, OSError):  # the child died without closing: say so
+                self._died()
                 return
             if kind == "closed":  # the child's loop is over: nothing runs any more
                 self.final_stats = payload
@@ -176,11 +178,29 @@ class ProcessSession:
                 link_stats,
             )
             for e in events:
+                if e.kind == "error":
+                    self._death = e.message
                 if e.kind in ("finished", "error"):
                     self._finished.set()
                 self._events.append(e)
                 for listener in self._listeners:
                     listener(e)
+
+    def _died(self) -> None:
+        self._proc.join(1)
+        if self.final_stats is None and not self._finished.is_set():
+            self._death = f"the loop's process died (exit code {self._proc.exitcode})"
+            event = SessionEvent("error", float("nan"), self._death)
+            self._events.append(event)
+            for listener in self._listeners:
+                listener(event)
+        self._flags = (False, False, False)
+        self._finished.set()
+
+    @property
+    def died(self) -> str | None:
+        """Why the loop is gone, when it went without being stopped or ending its script."""
+        return self._death
 
     # ---- the Session's API ----
     def start(self) -> None:

@@ -132,6 +132,7 @@ class Session:
         self._stop = threading.Event()
         self._paused = threading.Event()
         self._finished = threading.Event()
+        self._death: str | None = None  # why the loop stopped, if an error stopped it
         self._reset_request: list[InitialState] = []
         self._switch_request: list[CommandSource] = []
         self._thread: threading.Thread | None = None
@@ -171,6 +172,11 @@ class Session:
         self.stop_recording()
         if self._thread is not None:
             sys.setswitchinterval(self._saved_switch)
+
+    @property
+    def died(self) -> str | None:
+        """Why the loop stopped, when an error stopped it."""
+        return self._death
 
     def pause(self) -> None:
         self._paused.set()
@@ -304,7 +310,8 @@ class Session:
                 self._sched = self._slack = "off (lock-step)"
             self._loop_body()
         except Exception as exc:  # reported, never silent: the loop must not die unseen
-            self.emit("error", f"loop stopped: {type(exc).__name__}: {exc}")
+            self._death = f"loop stopped: {type(exc).__name__}: {exc}"
+            self.emit("error", self._death)
         finally:
             self._finished.set()
 
