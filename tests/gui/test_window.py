@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6 import QtCore
+from PySide6 import QtCore, QtWidgets
 from pytestqt.qtbot import QtBot
 
 from hstv_hil.cli import main
@@ -220,3 +220,23 @@ def test_a_dead_loop_is_said_in_the_view_and_f5_restarts_it(
     qtbot.keyClick(window, Key.Key_F5)
     qtbot.waitUntil(lambda: window.session.seq > 20, timeout=20_000)
     assert window.hud.alert == "" and window.session.running
+
+
+def test_the_window_fits_700_px_and_its_side_column_scrolls(
+    lockstep_window: WindowFactory,
+) -> None:
+    """At 1024 x 700 (it was at least 766 px high), a race panel in: the side column
+    scrolls instead of pushing the window taller, and is wide enough for what it holds."""
+    from hstv_hil.gui.race import RaceSetup
+    from hstv_hil.race.runner import course_start
+    from hstv_hil.scenarios.course import load_course
+
+    course = load_course("slalom")
+    w = lockstep_window(race=RaceSetup(course), initial=course_start(course))
+    w.resize(1024, 700)
+    QtWidgets.QApplication.processEvents()
+    assert w.height() <= 700 and w.minimumSizeHint().height() <= 700
+    scroll = w._side_scroll
+    inner = scroll.widget()
+    assert inner is not None and scroll.width() >= inner.minimumSizeHint().width()
+    assert scroll.verticalScrollBar().maximum() > 0  # the rest is a scroll away

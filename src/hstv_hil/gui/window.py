@@ -207,8 +207,15 @@ class MainWindow(QtWidgets.QMainWindow):
         row.addWidget(left, 3)
         panel = QtWidgets.QWidget()
         panel.setLayout(side)
-        panel.setMaximumWidth(430)
-        row.addWidget(panel, 1)
+        # the side column scrolls where the screen is short: the window fits 700 px
+        scroll = QtWidgets.QScrollArea()
+        scroll.setWidget(panel)
+        scroll.setWidgetResizable(True)
+        scroll.setFrameShape(QtWidgets.QFrame.Shape.NoFrame)
+        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setMaximumWidth(450 + scroll.verticalScrollBar().sizeHint().width())
+        self._side_scroll = scroll
+        row.addWidget(scroll, 1)
         self.setCentralWidget(central)
         self._toolbar()
         self.status = QtWidgets.QLabel("stopped")
@@ -739,6 +746,14 @@ class MainWindow(QtWidgets.QMainWindow):
         if camera in CAMERAS:
             self.camera_box.setCurrentText(camera)
         self.set_camera(self.camera_box.currentText())
+
+    def showEvent(self, event: QtGui.QShowEvent) -> None:
+        """The side column as wide as what it holds by now (a race's panel is added after
+        the layout is built), plus its scroll bar: it scrolls, never clips."""
+        scroll, inner_widget = self._side_scroll, self._side_scroll.widget()
+        inner = inner_widget.minimumSizeHint().width() if inner_widget is not None else 0
+        scroll.setMinimumWidth(inner + scroll.verticalScrollBar().sizeHint().width())
+        super().showEvent(event)
 
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
         self.settings.setValue("geometry", self.saveGeometry())
