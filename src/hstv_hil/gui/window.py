@@ -706,6 +706,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.hud.update()
 
     def _status(self) -> None:
+        self._fit_side()
         s = self.session
         if not s.running:
             ended = "ended (the script is done)" if self.scripted else "ended"
@@ -748,12 +749,18 @@ class MainWindow(QtWidgets.QMainWindow):
         self.set_camera(self.camera_box.currentText())
 
     def showEvent(self, event: QtGui.QShowEvent) -> None:
-        """The side column as wide as what it holds by now (a race's panel is added after
-        the layout is built), plus its scroll bar: it scrolls, never clips."""
+        self._fit_side()
+        super().showEvent(event)
+
+    def _fit_side(self) -> None:
+        """The side column as wide as what it holds now (a race's panel is added after the
+        layout is built, the instruments' values widen once driving), plus its scroll bar:
+        it scrolls, never clips; it only grows, so it does not jitter."""
         scroll, inner_widget = self._side_scroll, self._side_scroll.widget()
         inner = inner_widget.minimumSizeHint().width() if inner_widget is not None else 0
-        scroll.setMinimumWidth(inner + scroll.verticalScrollBar().sizeHint().width())
-        super().showEvent(event)
+        wanted = inner + scroll.verticalScrollBar().sizeHint().width()
+        if wanted > scroll.minimumWidth():
+            scroll.setMinimumWidth(wanted)
 
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
         self.settings.setValue("geometry", self.saveGeometry())
