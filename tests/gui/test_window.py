@@ -240,3 +240,18 @@ def test_the_window_fits_700_px_and_its_side_column_scrolls(
     inner = scroll.widget()
     assert inner is not None and scroll.width() >= inner.minimumSizeHint().width()
     assert scroll.verticalScrollBar().maximum() > 0  # the rest is a scroll away
+
+
+def test_a_fixed_camera_restored_from_the_settings_frames_the_course(
+    lockstep_window: WindowFactory,
+) -> None:
+    from hstv_hil.gui.race import RaceSetup
+    from hstv_hil.race.runner import course_start
+    from hstv_hil.scenarios.course import load_course
+
+    course = load_course("slalom")
+    w = lockstep_window({"camera": "fixed"}, race=RaceSetup(course), initial=course_start(course))
+    assert w.camera == "fixed"
+    (x0, x1), (y0, y1) = w.view.viewRange()
+    lo, hi = course.xy.min(axis=0), course.xy.max(axis=0)
+    assert x0 <= lo[0] and x1 >= hi[0] and y0 <= lo[1] and y1 >= hi[1]  # all of it in view

@@ -475,6 +475,8 @@ class MainWindow(QtWidgets.QMainWindow):
     def show_course(self, course: Course) -> None:
         for view in (self.view, self.driver_view, self.hud):
             view.show_course(course)
+        if self.camera == "fixed":  # restored from the settings before the course was known
+            self.view.frame_course()
 
     def mark_cones(self, hit: set[int]) -> None:
         self.view.mark_cones(hit)
