@@ -193,10 +193,11 @@ def test_no_two_hud_boxes_overlap(race_window: MainWindow, size: tuple[int, int]
     lap.to(131.0)  # off course, g1 missed, the cone: every kind of penalty fresh
     assert w.race is not None
     w.race.countdown = "F5 to start"
+    w.notify("4 refused at 30 km/h: the engine would over-rev")  # the gear-refusal bar too
     w.race.feed(lap.lap[lap.done : lap.done + 1])
     w.hud.grab()  # paints
     boxes = w.hud.boxes
-    assert {"lap", "penalties", "drive", "banner F5 to start"} <= set(boxes), boxes
+    assert {"lap", "penalties", "drive", "banner F5 to start", "notice 0"} <= set(boxes), boxes
     names = sorted(boxes)
     for i, a in enumerate(names):
         for b in names[i + 1 :]:

@@ -394,9 +394,11 @@ def test_the_next_stint_waits_paused_for_f5_and_its_countdown(
     now = [100.0]
     w.start()
     qtbot.waitUntil(lambda: race.dialog is not None, timeout=60_000)  # type: ignore[attr-defined]
+    assert race.hud_state().notices  # the first stint's lap notices
     rate(w, (6, 6, 6), "")
     assert race.awaiting_start and w.session.paused and race.dialog is None
     assert race.hud_state().countdown == "F5 to start" and not race.timer.lap_running
+    assert race.hud_state().notices == []  # a blind stint change: nothing of the last shows
     seq = w.session.seq
     qtbot.wait(300)  # type: ignore[attr-defined]
     assert w.session.seq == seq and w.session.paused  # not rolling on by itself

@@ -143,9 +143,10 @@ class Hud(QtWidgets.QWidget):
         p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing)
         s = self.state
         self.boxes = {}
-        self._penalties(p, s, self._timing(p, s))
+        below = self._timing(p, s)
         if self.minimap and self._map_path is not None:
             self._paint_minimap(p)
+        self._penalties(p, s, below)
         self._drive(p, s)
         if s.off_course_now:
             self._banner(p, "TRACK LIMITS", _BAD, 20)
@@ -240,9 +241,14 @@ class Hud(QtWidgets.QWidget):
             lines.append((notice.text, _PENALTY if penalty else _PROGRESS))
         for i, (text, colour) in enumerate(lines):
             width = 14 + 9 * len(text)
+            rect = QtCore.QRectF(10, y - 20, width, 28)
+            for name in ("penalties", "minimap"):  # a long line passes under those
+                other = self.boxes.get(name)
+                if other is not None and rect.intersects(other):
+                    y = other.bottom() + 30
+                    rect = QtCore.QRectF(10, y - 20, width, 28)
             p.setPen(QtCore.Qt.PenStyle.NoPen)
             p.setBrush(colour)
-            rect = QtCore.QRectF(10, y - 20, width, 28)
             p.drawRoundedRect(rect, 5, 5)
             self.boxes[f"notice {i}"] = rect
             self._text(p, 18, y, text, 15)
