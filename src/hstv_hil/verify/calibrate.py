@@ -9,9 +9,11 @@ their median. The spread over gears and curvatures is reported: one constant can
 ``--fit-slip`` fits the slip map as well: per gear that drives (forward and R) a table of the
 correction c over speed x required curvature (the law commands c k_req), from steady turns of
 the paper's law at every point of the envelope (``verify.envelope``: each gear's speeds from
-the clutch engaged to the governed speed, curvatures up to 0.8 mu_y g / v^2 and the HSSM's
-reach), no gyro. A cell of the table beyond what its speed allows is not driven: it holds the
-value of its speed's largest allowed curvature. The correction a point needs depends on the
+the clutch engaged to the governed speed, curvatures up to LATERAL_FRACTION (0.6, or
+``--lateral-fraction``) x mu_y g / v^2 and the HSSM's reach), no gyro. A cell of the table
+beyond what its speed allows is not driven: the edge cells are solved from points on the
+envelope's boundary, the rest continue their row (``_slip_map``). The correction a point needs
+depends on the
 slip at the curvature actually driven, so the map is found by repetition: start from c = 1
 (Eq. 13 alone), run every point with the map so far, correct each point's c (k_req / k_actual
 the first time, then the secant through the last two runs), until every point is within
@@ -347,8 +349,9 @@ def calibration_toml(fit: SlipFit) -> str:
             "",
             "# The slip map (`hstv-hil calibrate --fit-slip`): per gear (forward and R) the",
             "# correction c the law applies to k_req (k_cmd = c k_req), over |speed| (m/s) x",
-            "# |k_req| (1/m), one row of `correction` per speed; bilinear between the points,",
-            "# held at the edges. Fitted over each gear's envelope: the clutch engaged to the",
+            "# |k_req| (1/m), one row of `correction` per speed; bilinear between the points;",
+            "# beyond the speeds read at the same lateral acceleration, beyond the curvatures",
+            "# held (docs/control.md). Fitted over each gear's envelope: the clutch engaged to the",
             f"# governed speed, k_req up to {c.fit.lateral_fraction if c.fit else ''} mu_y g / v^2 "
             "and the HSSM's reach; cells beyond it continue their row.",
             f"# Fitted to {FIT_TOLERANCE} at the points in {len(fit.passes)} runs (grid max "

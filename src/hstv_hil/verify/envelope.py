@@ -17,9 +17,10 @@ Per gear that drives (every forward gear and R):
   envelope when k <= k_limit(v); a table cell beyond the boundary whose value shapes the map
   inside it (``GearEnvelope.edges``) is fitted from a point on the boundary.
 
-Beyond the box: the map holds its edge values (docs/control.md, "Beyond the map"); a speed
-10 % below the lowest and one just above the governed speed are checked by ``verify
-curvature`` (region "beyond_speed").
+Beyond the box (docs/control.md, "Beyond the map"): past its speeds the map is read at the
+nearest speed and the same lateral acceleration, past its curvatures held; a speed 10 % below
+the lowest and one just above the governed speed are checked by ``verify curvature`` (region
+"beyond_speed").
 """
 
 from __future__ import annotations
