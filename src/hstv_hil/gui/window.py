@@ -47,6 +47,7 @@ from hstv_hil.scenarios.timetable import DriverTimeline
 
 REDRAW_HZ = 60
 PLOT_EVERY = 3  # frames: the scrolling plots at 20 Hz
+SIDE_FIT_EVERY = 30  # frames: the side column's width checked twice a second
 CAMERAS = DRIVER_CAMERAS + MAP_CAMERAS  # the first: a driver's window opens with it
 NOTICE_MS = 4000  # a refused gear change stays in the view this long
 CONTROL_KEYS = {
@@ -708,7 +709,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.hud.update()
 
     def _status(self) -> None:
-        self._fit_side()
+        if self.frames % SIDE_FIT_EVERY == 0:  # a layout query: not at every frame
+            self._fit_side()
         s = self.session
         if not s.running:
             ended = "ended (the script is done)" if self.scripted else "ended"
