@@ -21,6 +21,7 @@ import numpy.typing as npt
 from PySide6 import QtCore, QtWidgets
 
 from hstv_hil.gui.hud import HudState, Notice
+from hstv_hil.gui.instruments import GEARS
 from hstv_hil.gui.text import lap_clock, signed
 from hstv_hil.model.params import RPM
 from hstv_hil.race.campaign import PRACTICE, Campaign, Rating
@@ -446,7 +447,7 @@ class RaceDirector(QtCore.QObject):
             rpm,
             rated,
         )
-        state.gear = {-1: "R", 0: "N"}.get(gear, str(gear))
+        state.gear = GEARS.get(gear, str(gear))
         if 1 <= gear < top and rpm >= SHIFT_UP_FRACTION * rated:
             state.shift = "UP"
         elif gear > 1 and rpm < v.transmission.clutch_engage_full_rpm:

@@ -131,7 +131,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._countdown_went = False  # the countdown reached 0 and started (or resumed) the loop
         self.restart_box: QtWidgets.QMessageBox | None = None  # asking to restart a timed lap
         self._before_reset = False  # rows from before a reset may still arrive: not drawn
-        self._last_tick = -1.0
+        self._last_tick = -1.0  # of the last row seen (drawn or dropped)
         self._build()
         self._restore()
         self.show_still(initial)
@@ -260,7 +260,8 @@ class MainWindow(QtWidgets.QMainWindow):
         return box
 
     def _on_event(self, e: SessionEvent) -> None:
-        self._events.append(f"{e.t_s:.2f} s {e.kind}: {e.message}")
+        at = "" if math.isnan(e.t_s) else f"{e.t_s:.2f} s "  # a dead process says no time
+        self._events.append(f"{at}{e.kind}: {e.message}")
 
     def _watch_loop(self) -> None:
         """The loop gone without being stopped (its process killed, an error): said in the
@@ -277,8 +278,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.session = self._new_session()
         self.session.add_listener(self._on_event)
         self._seq, self.hud.alert = 0, ""
-        self.forget_trail()
-        self._before_reset = False
+        self.forget_trail()  # a new loop has no rows yet: nothing from before to drop
         self._relink(self.link_kind, self.law)  # the link and the law driven when it died
 
     def _link(self) -> Link:
@@ -638,8 +638,7 @@ class MainWindow(QtWidgets.QMainWindow):
         """Onto the trail; from a reset on (the tick goes back) the trail starts again, so it
         never joins the position before the reset to the start."""
         if rows.shape[0]:
-            before = self._buf[self._n - 1, COLUMN["tick"]] if self._n else self._last_tick
-            ticks = np.concatenate(([before], rows[:, COLUMN["tick"]]))
+            ticks = np.concatenate(([self._last_tick], rows[:, COLUMN["tick"]]))
             self._last_tick = float(ticks[-1])
             back = np.flatnonzero(np.diff(ticks) < 0)
             if back.size:

@@ -10,7 +10,7 @@ drivers who drove both: the paired t interval of the per-driver differences, df 
 1. The interaction is in the differences' spread, so the interval carries it; without one the
 interval is still exact for normal data. (Treating laps as independent, or a model without a
 driver x law term, gave 22-49 % false positives per pair with a driver x law SD of 0.3-0.8 s;
-a normal (Wald z) interval with 4-6 drivers 9-10 %.)
+a normal (Wald z) interval with 4-6 drivers 9-10 %: issue 27's figures.)
 
 The fallback order, each step saying why it ran:
 
