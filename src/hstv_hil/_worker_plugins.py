@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import signal
 import threading
 
@@ -16,3 +17,11 @@ class IgnoreSigint(WorkerPlugin):
     def setup(self, worker: object) -> None:
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # our LocalCluster's scheduler lives in the client's process: a heartbeat to it fails
+        # only while the client is closing it (a Ctrl-C), and then the traceback is noise
+        logging.getLogger("distributed.worker").addFilter(_SchedulerGoneFilter())
+
+
+class _SchedulerGoneFilter(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("Failed to communicate with scheduler")
