@@ -25,6 +25,9 @@ DRIVER, WHEELS, GYRO, COMMAND = "SIM_DriverInput", "SIM_WheelEngine", "SIM_Gyro"
 SENSOR_MESSAGES = (DRIVER, WHEELS, GYRO)
 TICK_S = 0.01  # every message's cycle
 COUNTER_BIT = 52  # the alive counter: bits 52..55 (byte 6, high nibble) of every message
+#: XCP on CAN (hstv_xcp.h): master -> ECU, ECU -> master; 11-bit, below the J1939 frames
+XCP_CMD_ID, XCP_RES_ID = 0x7F0, 0x7F1
+XCP_IDS = (XCP_CMD_ID, XCP_RES_ID)
 FRAME_BITS = 128  # an extended 8-byte frame with stuffing, for the bus-load estimate
 
 
@@ -72,6 +75,7 @@ class RxCounters:
     wrong_checksum: int = 0
     counter_jump: int = 0  # frames lost in between (accepted)
     counter_repeat: int = 0  # the same counter again: a frozen sender (rejected)
+    xcp: int = 0  # XCP's frames (XCP_IDS): another protocol on the bus, not an error
     last_counter: dict[int, int] = field(default_factory=dict)
 
     def errors(self) -> int:
@@ -233,6 +237,9 @@ class Codec:
     def check(self, frame: can.Message, rx: RxCounters) -> tuple[str, dict[str, float]] | None:
         """The message name and its signals, or None (and a counter) if the frame is bad."""
         packer = self._packers.get(frame.arbitration_id) if frame.is_extended_id else None
+        if packer is None and not frame.is_extended_id and frame.arbitration_id in XCP_IDS:
+            rx.xcp += 1
+            return None
         if packer is None:
             rx.unknown_id += 1
             return None

@@ -351,6 +351,21 @@ def _unchanged(sent: Sequence[can.Message], frames: Sequence[can.Message]) -> bo
     )
 
 
+def standard_frame_bits(data_bytes: int) -> int:
+    """An 11-bit frame's bits on the wire, worst-case stuffing (XCP's frames)."""
+    return 47 + 8 * data_bytes + (34 + 8 * data_bytes - 1) // 4
+
+
+@dataclass
+class XcpTraffic:
+    frames: int = 0
+    bits: int = 0
+
+    def count(self, frame: can.Message) -> None:
+        self.frames += 1
+        self.bits += standard_frame_bits(len(frame.data))
+
+
 @dataclass
 class EcuStats:
     sets: int = 0  # complete sensor sets answered
@@ -358,6 +373,7 @@ class EcuStats:
     received: int = 0
     safe_mode_entries: int = 0
     rx: RxCounters = field(default_factory=RxCounters)
+    xcp: XcpTraffic = field(default_factory=XcpTraffic)  # XCP's frames, both ways
 
     def summary(self, bitrate: int) -> dict[str, float | int | None]:
         return {
@@ -367,15 +383,20 @@ class EcuStats:
             "safe_mode_entries": self.safe_mode_entries,
             **self.rx.summary(),
             "bus_load_pct": round(bus_load_pct(self.sent + self.received, self.sets, bitrate), 2),
+            "xcp_frames": self.xcp.frames,
+            "xcp_bus_load_pct": round(
+                100.0 * self.xcp.bits / (bitrate * max(self.sets, 1) * TICK_S), 2
+            ),
         }
 
 
-def transmit(bus: can.BusABC, frame: can.Message, stats: EcuStats) -> None:
+def transmit(bus: can.BusABC, frame: can.Message, stats: EcuStats | None) -> None:
     """Send an ECU's frame; a full queue or a bus-off is left to the simulator to count as a
     missing answer."""
     try:
         bus.send(frame)
-        stats.sent += 1
+        if stats is not None:
+            stats.sent += 1
     except can.CanError:
         pass
 

@@ -33,7 +33,17 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "build": firmware.cmd_build,
             "export": firmware.cmd_export,
             "footprint": firmware.cmd_footprint,
+            "a2l": firmware.cmd_a2l,
         }[args.firmware_command]
+    if args.command == "xcp":
+        from hstv_hil.cli import xcp
+
+        return {
+            "connect": xcp.cmd_connect,
+            "get": xcp.cmd_get,
+            "set": xcp.cmd_set,
+            "measure": xcp.cmd_measure,
+        }[args.xcp_command]
     if args.command == "doctor":
         from hstv_hil.cli.doctor import cmd_doctor
 

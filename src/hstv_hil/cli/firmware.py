@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from hstv_hil.cli.batch import load_controller_checked
+from hstv_hil.control.controller import Controller
 from hstv_hil.model.params import load_vehicle
 
 
@@ -36,14 +37,28 @@ def cmd_footprint(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_export(args: argparse.Namespace) -> int:
-    from hstv_hil.firmware.generate import export
-
+def _controller(args: argparse.Namespace) -> tuple[Controller, str]:
     vehicle = load_vehicle(args.vehicle)
     controller = load_controller_checked(args, vehicle)
     source = f"controller {controller.config.name or args.controller_config}, calibration of " + (
         args.calibration or vehicle.name
     )
+    return controller, source
+
+
+def cmd_a2l(args: argparse.Namespace) -> int:
+    from hstv_hil.firmware import a2l
+
+    controller, source = _controller(args)
+    binary = a2l.write(args.out, controller.cal, source, args.elf)
+    print(f"wrote {args.out} (addresses of {binary})", file=sys.stderr)
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from hstv_hil.firmware.generate import export
+
+    controller, source = _controller(args)
     written = export(args.directory, controller.config, controller.cal, source)
     for path in written:
         print(f"  {path}")

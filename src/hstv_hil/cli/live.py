@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from hstv_hil.realtime.clock import PacingConfig
     from hstv_hil.realtime.links import Link
     from hstv_hil.realtime.session import Session, SessionEvent
+    from hstv_hil.realtime.xcprun import XcpRun
 
 
 def bus_from_args(args: argparse.Namespace) -> BusConfig:
@@ -162,6 +163,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
         gyro=str(not args.no_gyro),
         inject="; ".join(args.inject),
     )
+    xcp = _xcp_run(args, link_kind)
     link = open_link(
         link_kind,
         controller,
@@ -172,6 +174,9 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
         policy=policy,
     )
     try:
+        if xcp is not None:
+            xcp.bus = link.bus or bus
+            xcp.start()
         script = scenario.driver_timeline(vehicle)
         session = Session(
             vehicle,
@@ -186,12 +191,35 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
         )
         if link.can_link is not None:
             link.can_link.on_event = session.emit
+        if xcp is not None:
+            xcp.emit = session.emit
+            xcp.follow(lambda: session.seq * 0.01)
         stopped_by = _drive(session, quiet=args.json)
+        xcp_summary = xcp.finish(args.record) if xcp is not None else None
     finally:
         link.close()
     ticks = int(script.t_s.shape[0])
-    report = RunReport(scenario.name, session, link, realtime, pacing, ticks, limits)
+    report = RunReport(scenario.name, session, link, realtime, pacing, ticks, limits, xcp_summary)
     return report.finish(args, stopped_by)
+
+
+def _xcp_run(args: argparse.Namespace, link_kind: str) -> XcpRun | None:
+    from hstv_hil.realtime.xcprun import XcpRun, parse_write
+
+    wanted = args.xcp_measure or args.xcp_set
+    if args.xcp_a2l is None:
+        if wanted:
+            raise ConfigError("--xcp-measure / --xcp-set: give the ECU's A2L with --xcp-a2l F")
+        return None
+    if link_kind not in ("sil", "can"):
+        raise ConfigError(
+            f"XCP needs an ECU that answers it: --controller sil or hil (not {link_kind})"
+        )
+    names = [n.strip() for n in (args.xcp_measure or "").split(",") if n.strip()]
+    if not names:
+        raise ConfigError("--xcp-a2l: name the measurements with --xcp-measure a,b,...")
+    writes = [parse_write(text) for text in args.xcp_set]
+    return XcpRun(args.xcp_a2l, bus_from_args(args), names, writes)
 
 
 def _drive(session: Session, quiet: bool = False) -> str | None:
@@ -233,6 +261,7 @@ class RunReport:
     pacing: PacingConfig
     ticks_expected: int
     limits: LinkLimits
+    xcp: dict[str, object] | None = None
 
     def finish(self, args: argparse.Namespace, stopped_by: str | None) -> int:
         events = self.session.drain_events()
@@ -280,6 +309,8 @@ class RunReport:
         out.update(link.get("simulator", {}))
         if "software_ecu" in link:
             out["software_ecu"] = link["software_ecu"]
+        if self.xcp is not None:
+            out["xcp"] = self.xcp
         out["events"] = [
             {"t_s": round(e.t_s, 2), "kind": e.kind, "message": e.message} for e in events
         ]
@@ -309,8 +340,14 @@ class RunReport:
         for side, numbers in self.link.stats().items():
             print(f"  CAN {side:12s} " + ", ".join(f"{k} {v}" for k, v in numbers.items()))
         for e in events:
-            if e.kind in ("link", "fault"):
+            if e.kind in ("link", "fault", "xcp"):
                 print(f"  event at {e.t_s:7.2f} s: {e.kind}: {e.message}")
+        if self.xcp is not None:
+            x = self.xcp
+            print(
+                f"  XCP DAQ {x['samples']} samples of {len(x['signals'])} measurements "  # type: ignore[arg-type]
+                f"(lost {x['lost']}, duplicated {x['duplicated']}), {len(x['writes'])} writes"  # type: ignore[arg-type]
+            )
         for path in args.record:
             lost = st.recording_lost_ticks
             print(f"  recorded {path}" + (f" (lost {lost} ticks)" if lost else ""))

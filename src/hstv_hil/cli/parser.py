@@ -248,6 +248,22 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--vehicle", default="hstv-18t", help="whose calibration (hstv-18t)")
     controller_options(exp)
 
+    a2l = fw_sub.add_parser(
+        "a2l",
+        help="write the ECU image's A2L (ASAP2 1.7, XCP on CAN): addresses from the SIL "
+        "library, or from --elf",
+    )
+    a2l.add_argument("out", type=Path, help="the .a2l to write")
+    a2l.add_argument(
+        "--elf", type=Path, help="the ECU's linked binary (its hstv_ecu symbol); default: SIL"
+    )
+    a2l.add_argument("--vehicle", default="hstv-18t", help="whose calibration (hstv-18t)")
+    controller_options(a2l)
+
+    from hstv_hil.cli import xcp
+
+    xcp.add_parser(sub)
+
     bus = sub.add_parser("bus", help="a CAN bus shared by several processes")
     bus_sub = bus.add_subparsers(dest="bus_command", required=True, metavar="WHAT")
     serve = bus_sub.add_parser(
@@ -669,6 +685,20 @@ def link_options(p: argparse.ArgumentParser) -> None:
 def session_options(p: argparse.ArgumentParser) -> None:
     controller_options(p)
     bus_options(p)
+    g = p.add_argument_group("XCP", "measure and calibrate an ECU with XCP (sil, hil): docs/xcp.md")
+    g.add_argument("--xcp-a2l", type=Path, metavar="F", help="the ECU's A2L (hstv.a2l)")
+    g.add_argument(
+        "--xcp-measure",
+        metavar="NAMES",
+        help="DAQ these measurements (comma-separated) on the step event into each --record .mf4",
+    )
+    g.add_argument(
+        "--xcp-set",
+        action="append",
+        default=[],
+        metavar="NAME=V@T",
+        help="write a characteristic at simulated time T s (repeatable; each is an event)",
+    )
     p.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
     p.add_argument(
         "--record",

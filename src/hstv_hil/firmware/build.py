@@ -20,13 +20,13 @@ from typing import Any
 
 from hstv_hil.config import ConfigError
 
-CORE_SOURCES = ("hstv_controller.c", "hstv_task.c")
-CORE_HEADERS = ("hstv_controller.h", "hstv_task.h")
+CORE_SOURCES = ("hstv_controller.c", "hstv_task.c", "hstv_xcp.c")
+CORE_HEADERS = ("hstv_controller.h", "hstv_task.h", "hstv_xcp.h")
 HOST_SOURCE, HOST_HEADER = "hstv_host.c", "hstv_host.h"  # the SIL build's own, not the ECU's
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 MODULE = "_hstv_firmware"
 
-_INT_DEFINE = re.compile(r"#define \w+ \d+\s*(/\*.*\*/)?$")
+_INT_DEFINE = re.compile(r"#define \w+ (0x[0-9A-F]+|\d+)\s*(/\*.*\*/)?$")
 
 
 def cdef() -> str:
@@ -117,7 +117,7 @@ def _build(out_dir: Path) -> Path:
     ffi.cdef(cdef())
     ffi.set_source(
         MODULE,
-        f'#include "hstv_task.h"\n#include "{HOST_HEADER}"\n'
+        f'#include "hstv_xcp.h"\n#include "{HOST_HEADER}"\n'
         + (source_dir() / HOST_SOURCE).read_text(),
         include_dirs=[str(source_dir())],
         extra_objects=[str(o) for o in objects],

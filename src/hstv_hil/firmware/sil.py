@@ -10,11 +10,11 @@ from typing import Any
 
 import can
 
-from hstv_hil.canbus.codec import COMMAND, TICK_S, Codec, gear_number
+from hstv_hil.canbus.codec import TICK_S, gear_number
 from hstv_hil.canbus.nodes import EcuStats, transmit
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import ControllerConfig
-from hstv_hil.firmware import build
+from hstv_hil.firmware import a2l, build
 from hstv_hil.firmware.cconfig import calibration_fields, config_fields
 from hstv_hil.signals import Command, Fault, Measurements, Mode
 
@@ -99,10 +99,12 @@ class SilController(_Compiled):
 
 
 class SilEcuNode(_Compiled):
-    """The C ECU task (hstv_task.c: the C codec, the checks, the safe mode, the core) behind a
-    python-can bus: Python only moves bytes between the bus and the library. The same
-    ``run`` / ``poll`` / ``stop`` / ``stats`` / ``clock_tick`` as ``EcuNode`` (the 10 ms task
-    runs on the wall clock, or once per ``clock_tick()`` with ``simulated_clock``)."""
+    """The C ECU image (hstv_xcp.c: the ECU task with its C codec, checks, safe mode and core,
+    and the XCP slave) behind a python-can bus: Python only moves bytes between the bus and
+    the library. The same ``run`` / ``poll`` / ``stop`` / ``stats`` / ``clock_tick`` as
+    ``EcuNode`` (the 10 ms task runs on the wall clock, or once per ``clock_tick()`` with
+    ``simulated_clock``). XCP answers at the addresses of the library's hstv.a2l
+    (``firmware.a2l``): every node maps that image onto its own."""
 
     def __init__(
         self,
@@ -118,20 +120,20 @@ class SilEcuNode(_Compiled):
         self.timeout = timeout
         self.simulated_clock = simulated_clock
         self._lock = threading.Lock()  # poll (the ECU's thread) against clock_tick (the loop's)
-        self._command_id = Codec().frame_id(COMMAND)
-        self._task = self.ffi.new("hstv_task_t *")
-        self._out = self.ffi.new("hstv_frame_t *")
+        self._ecu = self.ffi.new("hstv_ecu_t *")
+        self._out = self.ffi.new(f"hstv_can_frame_t[{self.lib.HSTV_ECU_MAX_OUT}]")
+        self._base = a2l.image_base(a2l.sil_library(), self.ffi.sizeof("hstv_ecu_t"))
         self._stop = threading.Event()
         self.stats = EcuStats()
         self.reset()
 
     def reset(self) -> None:
-        self.lib.hstv_task_init(self._task, self.c_calibration, self.c_config)
+        self.lib.hstv_ecu_init(self._ecu, self.c_calibration, self.c_config, self._base)
         self._next_period = time.monotonic() + TICK_S
 
     @property
     def safe_mode(self) -> bool:
-        return bool(self._task.safe_mode)
+        return bool(self._ecu.task.safe_mode)
 
     def run(self) -> None:
         while not self._stop.is_set():
@@ -144,20 +146,24 @@ class SilEcuNode(_Compiled):
         frame = self.bus.recv(timeout)
         with self._lock:
             if frame is not None:
-                self.stats.received += 1
+                xcp = frame.arbitration_id == self.lib.HSTV_XCP_CMD_ID and not frame.is_extended_id
+                if xcp:
+                    self.stats.xcp.count(frame)
+                else:
+                    self.stats.received += 1
                 data = bytes(frame.data)
-                if self.lib.hstv_task_rx(
-                    self._task, frame.arbitration_id, data, len(data), self._out
-                ):
+                n = self.lib.hstv_ecu_rx(
+                    self._ecu, frame.arbitration_id, data, len(data), self._out
+                )
+                if self._send(n) and not xcp:
                     self.stats.sets += 1
-                    self._send()
             now = time.monotonic()
             if not self.simulated_clock and now >= self._next_period:  # the ECU's own period
                 self._next_period = max(self._next_period + TICK_S, now)
                 self._period()
 
     def handled(self) -> int:
-        """Frames received and dealt with, their answers sent (read under the poll's lock)."""
+        """Sensor frames received and dealt with, their answers sent (under the poll's lock)."""
         with self._lock:
             return self.stats.received
 
@@ -167,12 +173,24 @@ class SilEcuNode(_Compiled):
             self._period()
 
     def _period(self) -> None:
-        was_safe = self.safe_mode
-        if self.timeout and self.lib.hstv_task_10ms(self._task, self._out):
+        if self.timeout:
+            was_safe = self.safe_mode
+            sent = self.lib.hstv_ecu_10ms(self._ecu, self._out)
             self.stats.safe_mode_entries += self.safe_mode and not was_safe
-            self._send()
+            self._send(sent)
 
-    def _send(self) -> None:
-        data = bytes(self.ffi.buffer(self._out.data))
-        frame = can.Message(arbitration_id=self._command_id, data=data, is_extended_id=True)
-        transmit(self.bus, frame, self.stats)
+    def _send(self, n: int) -> int:
+        """Send the library's n frames; how many were commands."""
+        commands = 0
+        for i in range(n):
+            f = self._out[i]
+            data = bytes(self.ffi.buffer(f.data, f.len))
+            xcp = f.id == self.lib.HSTV_XCP_RES_ID
+            frame = can.Message(arbitration_id=f.id, data=data, is_extended_id=not xcp)
+            if xcp:
+                self.stats.xcp.count(frame)
+                transmit(self.bus, frame, None)
+            else:
+                transmit(self.bus, frame, self.stats)
+                commands += 1
+        return commands

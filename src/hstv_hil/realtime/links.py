@@ -35,6 +35,7 @@ class Link:
     can_link: CanLink | None = None
     ecu: EcuLike | None = None
     bitrate: int = 500_000
+    bus: BusConfig | None = None  # the bus the ECU is on (a software ECU's virtual channel)
     _closers: list[Callable[[], None]] = field(default_factory=list)
 
     def close(self) -> None:
@@ -122,5 +123,6 @@ def open_link(
         can_link=link,
         ecu=ecu,
         bitrate=(bus or BusConfig()).bitrate,
+        bus=bus or BusConfig(),
         _closers=closers,
     )

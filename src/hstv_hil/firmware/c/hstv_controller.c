@@ -291,6 +291,7 @@ static void pi_step(hstv_controller_t *c, double error_rad_s, double h_ff, doubl
         double i = c->integral_rad_s + HSTV_TASK_PERIOD_S * p->integral_gain_1_s * error_rad_s;
         c->integral_rad_s = py_min(py_max(i, -limit), limit);
     }
+    c->p_term_rad_s = p->proportional_gain * error_rad_s;
     limit_h(c, h_ff + (p->proportional_gain * error_rad_s + c->integral_rad_s) / gain, auth);
 }
 
@@ -346,6 +347,9 @@ void hstv_controller_reset(hstv_controller_t *c)
     c->factor = c->correction;
     c->dw_req_rad_s = 0.0;
     c->dw_meas_rad_s = 0.0;
+    c->k_req_1_m = 0.0;
+    c->k_cmd_1_m = 0.0;
+    c->p_term_rad_s = 0.0;
 }
 
 /* Controller.step */
@@ -362,7 +366,7 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
     int mode = next_mode(c->mode, turned, pivot, fault != HSTV_FAULT_NONE, recovered);
     double dw_meas = m->wheel_right_rad_s - m->wheel_left_rad_s;
     double auth = authority(cfg, m->engine_rad_s);
-    double h_ff, dw_req = 0.0, k_req = 0.0;
+    double h_ff, dw_req = 0.0, k_req = 0.0, k_cmd = 0.0;
     int closed = 0, k_est_known;
     double k_est = 0.0, factor = c->correction; /* k_cmd / k_req; other modes: as held */
     hstv_command_t out;
@@ -391,7 +395,6 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
     } else if (cfg->law == HSTV_LAW_HARD_LINK) {
         h_ff = deflection(cfg, m->steering_angle_deg) * cfg->hard_link_h_at_lock;
     } else { /* Controller._curvature */
-        double k_cmd;
         k_req = required_curvature(cfg, m->steering_angle_deg, fabs(speed));
         factor = slip_factor(cal, m->gear, speed, k_req) * c->correction;
         k_cmd = k_req * factor;
@@ -407,9 +410,12 @@ hstv_command_t hstv_controller_step(hstv_controller_t *c, const hstv_measurement
         pi_step(c, dw_req - dw_meas, h_ff, m->engine_rad_s, auth);
     } else {
         c->integral_rad_s = 0.0;
+        c->p_term_rad_s = 0.0;
         limit_h(c, h_ff, auth);
     }
     c->factor = factor;
+    c->k_req_1_m = k_req;
+    c->k_cmd_1_m = k_cmd;
     c->dw_req_rad_s = dw_req;
     c->dw_meas_rad_s = dw_meas;
     out.pump_h = c->h;

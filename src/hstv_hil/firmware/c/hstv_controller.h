@@ -108,8 +108,10 @@ typedef struct {
     int mode, fault;
     double h, integral_rad_s, correction, pivot_correction;
     /* the last step's internals (Controller.diagnostics): k_cmd / k_req (the slip map's x
-     * the feedback's correction), the required and measured drive-wheel speed difference */
+     * the feedback's correction), the required and measured drive-wheel speed difference;
+     * for XCP also the curvatures and the PI loop's proportional term */
     double factor, dw_req_rad_s, dw_meas_rad_s;
+    double k_req_1_m, k_cmd_1_m, p_term_rad_s;
 } hstv_controller_t;
 
 void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,

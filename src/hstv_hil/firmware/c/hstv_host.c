@@ -1,3 +1,5 @@
+hstv_ecu_t hstv_ecu; /* see hstv_host.h */
+
 /* hstv_host.h: the flat entry point (integers travel as doubles: exact below 2^53) */
 void hstv_controller_step_flat(hstv_controller_t *c, const double *in, double *out)
 {

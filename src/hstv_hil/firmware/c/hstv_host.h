@@ -9,3 +9,7 @@
 #define HSTV_FLAT_IN 9
 #define HSTV_FLAT_OUT 8
 void hstv_controller_step_flat(hstv_controller_t *c, const double *in, double *out);
+
+/* The ECU image's link address for the A2L (hstv_hil.firmware.a2l reads this symbol from the
+ * library): each SIL node's own image answers XCP at these addresses. */
+extern hstv_ecu_t hstv_ecu;
