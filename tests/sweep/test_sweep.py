@@ -207,19 +207,21 @@ def test_a_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path: Path) -> Non
 
 def test_a_case_past_its_timeout_is_stopped_and_recorded_failed(tmp_path: Path) -> None:
     """timeout_s stops a running case (checked every simulated second), on the C core's
-    compiled loop and on the Python controller alike; a resume with more time retries it."""
+    compiled loop and on the Python controller alike; a resume with more time retries it.
+    1 us of wall time is past at the first check whatever the machine's speed (0.05 s was a
+    race: a fast day ran the C core's 60 s in less)."""
     text = SMALL.replace('values = ["1", "2"]', 'values = ["1"]').replace("steps = 2", "steps = 1")
     text = text.replace("duration_s = 5.0", 'duration_s = 60.0\ncore = "auto"')
     fast = text.replace("values = [0.5, 0.7]", "values = [0.7]")
-    spec = load_spec(str(spec_file(tmp_path, "timeout_s = 0.05\n" + fast)))
-    assert spec.timeout_s == 0.05 and len(spec.cases()) == 2
+    spec = load_spec(str(spec_file(tmp_path, "timeout_s = 1e-6\n" + fast)))
+    assert spec.timeout_s == 1e-6 and len(spec.cases()) == 2
     run = run_sweep(spec, tmp_path / "out", workers=1)
     assert (run.ok, run.failed) == (0, 2)
     rows = rows_by_index(tmp_path / "out").values()
-    assert all(r["error"].startswith("TimeoutError: timeout_s = 0.05: stopped after") for r in rows)
+    assert all(r["error"].startswith("TimeoutError: timeout_s = 1e-06: stopped after") for r in rows)
     python = fast.replace('core = "auto"', 'core = "python"')
     run = run_sweep(
-        load_spec(str(spec_file(tmp_path, "timeout_s = 0.05\n" + python, "py"))),
+        load_spec(str(spec_file(tmp_path, "timeout_s = 1e-6\n" + python, "py"))),
         tmp_path / "py",
         workers=1,
     )
