@@ -218,7 +218,9 @@ def test_a_case_past_its_timeout_is_stopped_and_recorded_failed(tmp_path: Path) 
     run = run_sweep(spec, tmp_path / "out", workers=1)
     assert (run.ok, run.failed) == (0, 2)
     rows = rows_by_index(tmp_path / "out").values()
-    assert all(r["error"].startswith("TimeoutError: timeout_s = 1e-06: stopped after") for r in rows)
+    assert all(
+        r["error"].startswith("TimeoutError: timeout_s = 1e-06: stopped after") for r in rows
+    )
     python = fast.replace('core = "auto"', 'core = "python"')
     run = run_sweep(
         load_spec(str(spec_file(tmp_path, "timeout_s = 1e-6\n" + python, "py"))),
