@@ -65,12 +65,15 @@ def test_every_case_passes_on_every_link_with_the_same_verdicts(
             f"{r.name}: {r.verdict} {r.message}" for r in res if r.verdict not in ("pass", "skip")
         ]
         assert not bad, (link, bad)
-    ecu_links = [k for k in results if k != "in-process"]
-    for link in ecu_links:
-        assert [r.verdict for r in results[link]] == ["pass"] * len(SUITE.case), link
-    # in-process: the same verdicts, the frame cases skipped (there are no frames)
-    for case, r in zip(SUITE.case, results["in-process"], strict=True):
-        assert r.verdict == ("skip" if case.needs == "frames" else "pass"), case.name
+    # the same verdicts everywhere; skipped only where the link lacks what a case needs:
+    # frames (in-process has none) or XCP (only the C ECU answers it)
+    for link, res in results.items():
+        for case, r in zip(SUITE.case, res, strict=True):
+            missing = (case.needs == "frames" and link == "in-process") or (
+                case.needs_xcp and link != "sil"
+            )
+            assert r.verdict == ("skip" if missing else "pass"), (link, case.name)
+    assert sum(c.needs_xcp for c in SUITE.case) >= 3
 
 
 @pytest.mark.skipif(NO_CC is not None, reason=NO_CC or "")
@@ -79,7 +82,9 @@ def test_the_c_ecu_records_what_the_python_ecu_records(
 ) -> None:
     """Every case (sensor faults, lost, late, corrupted and garbage frames): the two ECUs'
     records equal in every channel but the wall-clock ones."""
-    for py, c in zip(results["virtual-ecu"], results["sil"], strict=True):
+    for case, py, c in zip(SUITE.case, results["virtual-ecu"], results["sil"], strict=True):
+        if case.needs_xcp:
+            continue  # the Python ECU has no XCP: skipped there
         assert py.record is not None and c.record is not None
         for name, column in py.record.items():
             if name not in WALL_CLOCK_CHANNELS:

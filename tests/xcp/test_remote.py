@@ -122,3 +122,37 @@ def test_hil_xcp_measure_puts_daq_and_the_write_into_its_mf4(
     assert np.allclose(k_req.samples[after] / u[after], 0.05, rtol=1e-5)
     # the simulator's own record shows it too: the ECU's curvature request halves
     assert np.allclose(plant_k.samples[after], k_req.samples[after], atol=1e-4)
+
+
+def test_the_xcp_cases_on_the_can_link_and_the_ecu_left_as_found(
+    bus_url: str,  # noqa: F811
+    a2l_file: Path,
+) -> None:
+    """`test --controller can --xcp-a2l`: the XCP cases pass against the C ECU in another
+    process, and the gain they wrote is back to its value afterwards (the ECU outlives
+    them); without the A2L they are skipped, not passed."""
+    ecu = start_ecu(bus_url, "--sil", "--no-timeout")
+    base = [main_exe(), "test", "ecu-acceptance", "--controller", "can", "--json"]
+    base += ["--interface", "remote", "--channel", bus_url, "--case", "xcp-*"]
+    try:
+        done = subprocess.run([*base, "--xcp-a2l", str(a2l_file)], capture_output=True,
+                              timeout=300)  # fmt: skip
+        skipped = subprocess.run(base, capture_output=True, timeout=300)
+        after = subprocess.run(
+            [main_exe(), "xcp", "get", "cfg.k_max_1_m", "--a2l", str(a2l_file), "--json",
+             "--interface", "remote", "--channel", bus_url],
+            capture_output=True, timeout=60,
+        )  # fmt: skip
+    finally:
+        stop(ecu)
+    assert done.returncode == 0, done.stdout.decode()[-3000:] + done.stderr.decode()[-2000:]
+    verdicts = {c["name"]: c["verdict"] for c in json.loads(done.stdout)["results"]}
+    assert verdicts and set(verdicts.values()) == {"pass"}
+    assert {c["verdict"] for c in json.loads(skipped.stdout)["results"]} == {"skip"}
+    assert json.loads(after.stdout) == {"cfg.k_max_1_m": [0.1]}
+
+
+def main_exe() -> str:
+    from tests.canbus.test_remote import EXE
+
+    return EXE

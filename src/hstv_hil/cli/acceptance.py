@@ -33,10 +33,13 @@ def cmd_test(args: argparse.Namespace) -> int:
     timeout = args.answer_timeout  # None: the policy's, from the ECU's clock
     if timeout is not None and not 0.0 < timeout <= 10.0:
         raise ConfigError(f"--answer-timeout {timeout:g}: must be > 0 and <= 10 s")
+    if args.xcp_a2l is not None and args.controller != "can":
+        raise ConfigError("--xcp-a2l: for --controller can (sil uses its library's A2L)")
     link = LinkSetup(
         args.controller,
         bus_from_args(args) if args.controller == "can" else None,
         LinkPolicy(answer_timeout_s=timeout),
+        args.xcp_a2l,
     )
     out = sys.stderr if args.json else sys.stdout
     print(

@@ -180,7 +180,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
         script = scenario.driver_timeline(vehicle)
         session = Session(
             vehicle,
-            link.source,
+            link.source if xcp is None else xcp.wrap(link.source),
             realtime=realtime,
             pacing=pacing,
             initial=scenario.initial_state(vehicle),
@@ -193,7 +193,7 @@ def _run_session(args: argparse.Namespace, link_kind: str, realtime: bool, locks
             link.can_link.on_event = session.emit
         if xcp is not None:
             xcp.emit = session.emit
-            xcp.follow(lambda: session.seq * 0.01)
+            xcp.follow()
         stopped_by = _drive(session, quiet=args.json)
         xcp_summary = xcp.finish(args.record) if xcp is not None else None
     finally:

@@ -413,6 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
     tst.add_argument(
         "--case", action="append", default=[], metavar="PATTERN", help="only these (fnmatch)"
     )
+    tst.add_argument(
+        "--xcp-a2l",
+        type=Path,
+        metavar="F",
+        help="can: the ECU's A2L, for the cases that calibrate or measure over XCP (sil: the "
+        "library's; without XCP those cases are skipped)",
+    )
     tst.add_argument("--junit", type=Path, help="write JUnit XML here (one testcase per case)")
     tst.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 

@@ -1,6 +1,6 @@
 """XCP beside a run (``run`` / ``hil ... --xcp-a2l F --xcp-measure NAMES [--xcp-set
 NAME=V@T]``): DAQ on the ECU's step event from before the first sensor set to the end, the
-writes at their simulated times (each an event of the run), and both into the run's MF4 on
+writes just before the tick of their simulated time (each an event of the run), and both into the run's MF4 on
 its time base: a sample's time is that of the simulator's tick whose set the ECU stepped on
 (the echoed 4-bit set counter, ``xcp.record.ticks_from_counter``)."""
 
@@ -10,12 +10,32 @@ import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from hstv_hil.canbus.bus import BusConfig, open_bus
 from hstv_hil.config import ConfigError
+from hstv_hil.signals import Command, CommandSource, Measurements
 from hstv_hil.xcp.a2l import read
 from hstv_hil.xcp.master import DaqSamples, XcpMaster
 from hstv_hil.xcp.record import TICK_S, Write, samples_times, write_mf4
+
+
+class _WritingSource:
+    """A command source with the run's writes before the ticks they are due at; anything
+    else (its link state, diagnostics) is the wrapped source's."""
+
+    def __init__(self, source: CommandSource, run: XcpRun) -> None:
+        self._source, self._run = source, run
+
+    def reset(self) -> None:
+        self._source.reset()
+
+    def step(self, m: Measurements, t: float) -> Command:
+        self._run.due(t)
+        return self._source.step(m, t)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._source, name)
 
 
 def parse_write(text: str) -> Write:
@@ -39,43 +59,55 @@ class XcpRun:
     names: Sequence[str]
     writes: Sequence[Write] = ()
     emit: Callable[[str, str], None] = lambda kind, message: None
+    restore: bool = False  # write the values back at the end (an ECU that outlives the run)
     samples: DaqSamples = field(init=False)
     done_writes: list[Write] = field(default_factory=list)
 
     def start(self) -> None:
-        """Connect and start DAQ (a refused connect is the caller's one-line error)."""
+        """Connect, do the writes due at 0 s, start DAQ (a refused connect is the caller's
+        one-line error)."""
         self.description = read(self.a2l)
         for w in self.writes:
             self.description.find(w.name)  # a misspelt name fails before the run
         self.master = XcpMaster(self.description, open_bus(self.bus))
+        self._pending = sorted(self.writes, key=lambda w: w.t_s)
         try:
             self.master.connect()
+            self._originals = {w.name: self.master.read(w.name) for w in self.writes}
+            while self._pending and self._pending[0].t_s <= 0.0:
+                self._write(self._pending.pop(0), 0.0)
             sampled = self.master.start_daq(self.names)
         except ConfigError:
             self.master.close()
             raise
         self.samples = DaqSamples(sampled)
         self._stop = threading.Event()
-        self._pending = sorted(self.writes, key=lambda w: w.t_s)
 
-    def follow(self, simulated_s: Callable[[], float]) -> None:
-        """On a thread: the writes when simulated time reaches them, the samples drained."""
-        self._thread = threading.Thread(target=self._loop, args=(simulated_s,), daemon=True)
+    def _write(self, w: Write, now: float) -> None:
+        self.master.write(w.name, w.values)
+        done = Write(now, w.name, w.values)
+        self.done_writes.append(done)
+        self.emit("xcp", f"wrote {done.text()} at t = {now:.2f} s")
+
+    def wrap(self, source: CommandSource) -> CommandSource:
+        """The run's command source, doing each write just before the set of the first tick
+        at or past its time (exact in simulated time, lock-step or real-time)."""
+        return _WritingSource(source, self)
+
+    def due(self, t_s: float) -> None:
+        while self._pending and self._pending[0].t_s <= t_s + 1e-9:
+            try:
+                self._write(self._pending.pop(0), t_s)
+            except ConfigError as exc:
+                self.emit("error", str(exc))
+
+    def follow(self) -> None:
+        """On a thread: the samples drained as they come (a long run's memory stays small)."""
+        self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
 
-    def _loop(self, simulated_s: Callable[[], float]) -> None:
-        while not self._stop.wait(0.002 if self._pending else 0.2):
-            now = simulated_s()
-            while self._pending and now >= self._pending[0].t_s:
-                w = self._pending.pop(0)
-                try:
-                    self.master.write(w.name, w.values)
-                except ConfigError as exc:
-                    self.emit("error", str(exc))
-                    continue
-                done = Write(now, w.name, w.values)
-                self.done_writes.append(done)
-                self.emit("xcp", f"wrote {done.text()} at t = {now:.2f} s")
+    def _loop(self) -> None:
+        while not self._stop.wait(0.2):
             self._drain()
 
     def _drain(self) -> None:
@@ -96,6 +128,9 @@ class XcpRun:
         except ConfigError as exc:
             self.emit("error", str(exc))
         self._drain()
+        if self.restore:
+            for name, values in self._originals.items():
+                self.master.write(name, values)
         self.master.close()
         s = self.samples
         t_s = samples_times(s, by_counter=True)

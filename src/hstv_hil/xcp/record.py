@@ -57,6 +57,15 @@ def samples_times(samples: DaqSamples, *, by_counter: bool) -> npt.NDArray[np.fl
     return np.asarray((events - (events[0] if len(events) else 0)) * TICK_S, dtype=np.float64)
 
 
+def on_ticks(
+    samples: DaqSamples, name: str, ticks: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """A measurement on the record's rows (their ``tick``), NaN where no sample came."""
+    sample_ticks = ticks_from_counter([int(v) for v in samples.column(COUNTER_SIGNAL)])
+    by_tick = dict(zip(sample_ticks.tolist(), samples.column(name), strict=True))
+    return np.array([by_tick.get(int(k), np.nan) for k in ticks], dtype=np.float64)
+
+
 def _on_record_rows(mdf: Any, t_s: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Each time replaced by the stamp of the record's row of that tick (group 0's ``tick``
     channel), bit for bit the plant's; times past the record keep their own."""

@@ -16,9 +16,11 @@ Each case's record (every telemetry channel) is judged against its expectations.
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -33,9 +35,11 @@ from hstv_hil.model.params import VehicleParams
 from hstv_hil.realtime.links import Link, open_link
 from hstv_hil.realtime.session import Session
 from hstv_hil.realtime.telemetry import CHANNELS
+from hstv_hil.realtime.xcprun import XcpRun
 from hstv_hil.signals import Command, CommandSource, Measurements
 from hstv_hil.verify.acceptance.expect import ALIASES, LABELS, Array, Check, Expectation, judge
-from hstv_hil.verify.acceptance.suite import Case
+from hstv_hil.verify.acceptance.suite import ECU_PREFIX, Case
+from hstv_hil.xcp.record import Write, on_ticks
 
 #: Named numbers an expectation may use besides the mode and fault names, from the vehicle,
 #: its calibration, and the steering law the suite specifies (its ``controller``'s, not the
@@ -59,7 +63,8 @@ LAW_SIGNALS = ("dw_law_rad_s",)
 
 def known_name(name: str) -> bool:
     return (
-        name in ALIASES
+        name.startswith(ECU_PREFIX)  # checked against the ECU's A2L when the case runs
+        or name in ALIASES
         or name in LABELS
         or name in _CHANNEL_NAMES
         or name in CONSTANTS
@@ -157,6 +162,20 @@ class LinkSetup:
     kind: str  # in-process | virtual-ecu | sil | can
     bus: BusConfig | None = None
     policy: LinkPolicy = field(default_factory=LinkPolicy)
+    a2l: Path | None = None  # can: the ECU's A2L, for the XCP cases (sil: the library's)
+
+
+def _a2l_for(link: LinkSetup, cal: Calibration, where: Path) -> Path | None:
+    """The A2L the XCP cases use on this link, or None (they are skipped)."""
+    if link.kind == "can":
+        return link.a2l
+    if link.kind != "sil":
+        return None
+    from hstv_hil.firmware import a2l
+
+    path = where / "hstv.a2l"
+    a2l.write(path, cal, "the acceptance suite's SIL ECU")
+    return path
 
 
 def run_case(
@@ -173,6 +192,25 @@ def run_case(
     t0 = time.perf_counter()
     if case.needs == "frames" and link.kind == "in-process":
         return CaseResult(case.name, "skip", "needs CAN frames (frame faults): not in-process")
+    with tempfile.TemporaryDirectory() as tmp:
+        a2l = _a2l_for(link, cal, Path(tmp)) if case.needs_xcp else None
+        if case.needs_xcp and a2l is None:
+            why = "needs XCP: --controller sil, or can with --xcp-a2l F"
+            return CaseResult(case.name, "skip", why)
+        return _run_case(case, vehicle, config, cal, link, keep, law, a2l, t0)
+
+
+def _run_case(
+    case: Case,
+    vehicle: VehicleParams,
+    config: ControllerConfig,
+    cal: Calibration,
+    link: LinkSetup,
+    keep: bool,
+    law: SteeringLaw | None,
+    a2l: Path | None,
+    t0: float,
+) -> CaseResult:
     checks = [Check(e.check, known_name) for e in case.expect]
     scenario = case.load_scenario()
     scenario.check_gears(vehicle)
@@ -193,18 +231,29 @@ def run_case(
             policy=link.policy,
         )
         source = opened.source
+    xcp: XcpRun | None = None
     try:
+        if a2l is not None:
+            writes = [Write(c.at_s, c.name, (c.value,)) for c in case.calibrate]
+            xcp = XcpRun(a2l, opened.bus or BusConfig(), case.ecu_measurements(), writes,
+                         restore=True)  # fmt: skip
+            xcp.start()
         session = Session(
             vehicle,
-            source,
+            source if xcp is None else xcp.wrap(source),
             realtime=link.kind == "can",  # an ECU on its own clock: sets 10 ms apart, as on a bench
             initial=scenario.initial_state(vehicle),
             script=scenario.driver_timeline(vehicle),
             gyro=case.gyro,
         )
+        if xcp is not None:
+            xcp.emit = session.emit
+            xcp.follow()
         session.start()
         session.wait_finished()
         session.stop()
+        if xcp is not None:
+            xcp.finish(())
     finally:
         opened.close()
     link_figures = link_figures_of(opened)
@@ -220,6 +269,9 @@ def run_case(
     spec_law = law or config.law
     values = signal_values(columns, constants(vehicle, cal, spec_law))
     values.update(law_signals(columns, cal, spec_law))
+    if xcp is not None:
+        for name in case.ecu_measurements():
+            values[ECU_PREFIX + name] = on_ticks(xcp.samples, name, columns["tick"])
     t = columns["t_s"]
     failures = [
         f"expect[{i}] {msg}"

@@ -4,6 +4,7 @@ inject, expectations over named signals. docs/ecu.md describes the format."""
 from __future__ import annotations
 
 import fnmatch
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +15,18 @@ from hstv_hil.verify.acceptance.expect import Expectation
 
 #: What a case may need of the link: ``frames`` (CAN frame faults: skipped in-process).
 NEEDS = ("", "frames")
+#: An expectation's name with this prefix is a measurement of the ECU's, sampled over XCP
+#: (``ecu_k_req_1_m``: the A2L's ``k_req_1_m``).
+ECU_PREFIX = "ecu_"
+
+
+@dataclass(frozen=True)
+class Calibrate:
+    """A characteristic written over XCP at a simulated time (restored after the case)."""
+
+    name: str = spec(doc="a characteristic of the ECU's A2L, e.g. cfg.k_max_1_m")
+    value: float = spec(doc="the value written")
+    at_s: float = spec("s", default=0.0, doc="when (0: before the first set)")
 
 
 @dataclass(frozen=True)
@@ -26,6 +39,7 @@ class Case:
     expect: tuple[Expectation, ...] = spec(default=())
     needs: str = spec(default="", doc="frames: CAN frame faults (skipped in-process)")
     gyro: bool = spec(default=True)
+    calibrate: tuple[Calibrate, ...] = spec(default=(), doc="XCP writes (sil, can + A2L)")
 
     def __post_init__(self) -> None:
         if bool(self.scenario) == (self.script is not None):
@@ -40,6 +54,18 @@ class Case:
                 f"case {self.name!r}: {frame_faults[0]} acts on CAN frames: set needs = "
                 "'frames' (the case is then skipped on the in-process link)"
             )
+
+    def ecu_measurements(self) -> list[str]:
+        """The A2L measurements the expectations name (``ecu_<name>``), in order."""
+        names: dict[str, None] = {}
+        for e in self.expect:
+            for word in re.findall(r"\b" + ECU_PREFIX + r"\w+", e.check):
+                names[word.removeprefix(ECU_PREFIX)] = None
+        return list(names)
+
+    @property
+    def needs_xcp(self) -> bool:
+        return bool(self.calibrate or self.ecu_measurements())
 
     def load_scenario(self) -> Scenario:
         return self.script if self.script is not None else load_scenario(self.scenario)
