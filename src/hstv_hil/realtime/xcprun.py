@@ -1,8 +1,8 @@
 """XCP beside a run (``run`` / ``hil ... --xcp-a2l F --xcp-measure NAMES [--xcp-set
-NAME=V@T]``): DAQ on the ECU's step event from before the first sensor set to the end, the
-writes just before the tick of their simulated time (each an event of the run), and both into the run's MF4 on
-its time base: a sample's time is that of the simulator's tick whose set the ECU stepped on
-(the echoed 4-bit set counter, ``xcp.record.ticks_from_counter``)."""
+NAME=V@T]``): DAQ on the ECU's step event from before the first sensor set to the end; each
+write just before the set of the tick at its simulated time (an event of the run); both into
+the run's MF4 on its time base: a sample's time is that of the simulator's tick whose set
+the ECU stepped on (the echoed 4-bit set counter, ``xcp.record.ticks_from_counter``)."""
 
 from __future__ import annotations
 
