@@ -325,6 +325,13 @@ def build_parser() -> argparse.ArgumentParser:
     controller_options(gui, default=None)
     bus_options(gui)
     gui.add_argument(
+        "--xcp-a2l",
+        type=Path,
+        metavar="F",
+        help="show the ECU panel: its measurements live and its parameters to edit over XCP "
+        "(--controller can, or sil with --screenshot)",
+    )
+    gui.add_argument(
         "--drive",
         help="drive this scenario's script instead of the keyboard; with --course: auto (the "
         "automatic driver's lap, replayed)",

@@ -104,6 +104,7 @@ def run_gui(args: argparse.Namespace, bus: BusConfig | None) -> int:
     settings = QtCore.QSettings("hstv-hil", "gui")
     kw: dict[str, object] = {"link_kind": args.controller, "bus": bus, "settings": settings}
     kw["restore_law"] = args.controller_config is None  # --controller-config wins
+    kw["xcp_a2l"] = args.xcp_a2l
     if race is not None:
         kw["race"] = race
         kw["initial"] = course_start(race.course)

@@ -23,11 +23,13 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hstv_hil.canbus.bus import BusConfig
+from hstv_hil.config import ConfigError
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig
 from hstv_hil.control.laws import LAW_NAMES, SteeringLaw
 from hstv_hil.gui.driver_view import DRIVER_CAMERAS, DriverView
 from hstv_hil.gui.driving import KeyboardControls, gear_refusal
+from hstv_hil.gui.ecu_panel import EcuPanel
 from hstv_hil.gui.hud import Stage
 from hstv_hil.gui.instruments import Instruments, ScrollingPlots
 from hstv_hil.gui.joystick import Joystick
@@ -44,6 +46,7 @@ from hstv_hil.realtime.session import Session, SessionEvent
 from hstv_hil.realtime.telemetry import COLUMN
 from hstv_hil.scenarios.course import Course
 from hstv_hil.scenarios.timetable import DriverTimeline
+from hstv_hil.xcp.a2l import read as read_a2l
 
 REDRAW_HZ = 60
 PLOT_EVERY = 3  # frames: the scrolling plots at 20 Hz
@@ -83,6 +86,7 @@ class MainWindow(QtWidgets.QMainWindow):
         joystick: Joystick | None = None,
         race: RaceSetup | None = None,
         restore_law: bool = True,
+        xcp_a2l: Path | None = None,
     ) -> None:
         """``restore_law``: take the law saved by the last session (False when the command
         line named a controller config: what was asked for wins)."""
@@ -133,6 +137,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._before_reset = False  # rows from before a reset may still arrive: not drawn
         self._last_tick = -1.0  # of the last row seen (drawn or dropped)
         self._build()
+        self.ecu_panel = self._ecu_panel(xcp_a2l) if xcp_a2l is not None else None
         self._restore()
         self.show_still(initial)
         self.race: RaceDirector | None = None
@@ -222,6 +227,25 @@ class MainWindow(QtWidgets.QMainWindow):
         self.status = QtWidgets.QLabel("stopped")
         self.statusBar().addPermanentWidget(self.status)
         self.set_gear(self.session.driver.gear)
+
+    def _ecu_panel(self, a2l: Path) -> EcuPanel:
+        """The ECU panel on the bus of the ECU the loop drives: the window's own SIL link, or
+        the bus an ECU elsewhere is on (a SIL ECU inside the loop's process is out of reach)."""
+        if self.link is None and not (self.link_kind == "can" and self.bus is not None):
+            raise ConfigError(
+                "the ECU panel (--xcp-a2l) needs an ECU this window can reach: --controller can "
+                "with its bus (e.g. `hstv-hil ecu --sil` on `hstv-hil bus serve`)"
+            )
+
+        def bus() -> BusConfig:
+            if self.link is not None and self.link.bus is not None:
+                return self.link.bus
+            assert self.bus is not None
+            return self.bus
+
+        panel = EcuPanel(read_a2l(a2l), bus, lambda: max(self._last_tick + 1, 0) * 0.01, self)
+        self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, panel)
+        return panel
 
     def _toolbar(self) -> None:
         bar = self.addToolBar("session")
@@ -772,6 +796,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.settings.setValue("steer_rate_deg_s", self.keys.steer_rate_deg_s)
         self.settings.setValue("centre_rate_deg_s", self.keys.centre_rate_deg_s)
         self._timer.stop()
+        if self.ecu_panel is not None:
+            self.ecu_panel.close_ecu()
         self.session.stop()
         if self.link is not None:
             self.link.close()
