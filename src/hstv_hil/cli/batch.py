@@ -505,13 +505,26 @@ def cmd_bench(args: argparse.Namespace) -> int:
         plant = bench_plant(vehicle, load_scenario("s-manoeuvre"), steps=args.steps)
         tick_us = plant["plant_tick_us_median"]
         assert isinstance(tick_us, float)
-        result = {**plant, **bench_race(vehicle), **bench_sweep(tick_us)}
+        result = {**plant, **bench_race(vehicle), **bench_sweep(tick_us), **_bench_xcp()}
     if args.json:
         print(json.dumps(result))
     else:
         for k, v in result.items():
             print(f"  {k:36s} {v}")
     return 0
+
+
+def _bench_xcp() -> Mapping[str, object]:
+    """XCP's figures, or why there are none (no C compiler: no SIL ECU to measure)."""
+    from hstv_hil.firmware.build import load
+
+    try:
+        load()
+    except ConfigError as exc:
+        return {"xcp_bench": f"skipped: {exc}"}
+    from hstv_hil.verify.xcp_bench import bench_xcp
+
+    return bench_xcp()
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:

@@ -4,8 +4,10 @@ out)."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import can
@@ -134,6 +136,13 @@ class SilEcuNode(_Compiled):
     @property
     def safe_mode(self) -> bool:
         return bool(self._ecu.task.safe_mode)
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[Any]:
+        """The ECU image (``hstv_ecu_t *``) to call directly while the node's thread waits
+        (benchmarks: the slave configured over the bus, then timed in C)."""
+        with self._lock:
+            yield self._ecu
 
     def run(self) -> None:
         while not self._stop.is_set():

@@ -13,3 +13,8 @@ void hstv_controller_step_flat(hstv_controller_t *c, const double *in, double *o
 /* The ECU image's link address for the A2L (hstv_hil.firmware.a2l reads this symbol from the
  * library): each SIL node's own image answers XCP at these addresses. */
 extern hstv_ecu_t hstv_ecu;
+
+/* Host-only benchmark: n sensor frames (8 bytes each) through the bare task (bare) or the
+ * ECU image with its XCP slave, timed in C (CLOCK_MONOTONIC); the nanoseconds taken. */
+long long hstv_bench_frames(hstv_ecu_t *e, const uint32_t *ids, const uint8_t *data, int n,
+                            int bare);
