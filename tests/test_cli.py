@@ -69,7 +69,9 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
     assert out["plant_tick_rhs_evals_max_stiff"] >= out["plant_tick_rhs_evals_p99_stiff"]
     # XCP: the figures are the reader's; their consistency is checked here
     assert out["xcp_daq_samples"] + out["xcp_daq_lost"] >= out["xcp_daq_seconds"] * 100
-    assert out["xcp_write_to_effect_steps"] >= 1 and isinstance(out["xcp_slave_step_us_median"], float)
+    assert out["xcp_write_to_effect_steps"] >= 1 and isinstance(
+        out["xcp_slave_step_us_median"], float
+    )
     assert 0 < out["xcp_bus_load_pct"] < 100 and out["xcp_daq_measurements"] == 12
 
 
