@@ -6,7 +6,16 @@ import dataclasses
 from typing import Any
 
 from hstv_hil.canbus.bus import BITRATES
-from hstv_hil.canbus.codec import COMMAND, DRIVER, GYRO, SENSOR_MESSAGES, WHEELS, load_database
+from hstv_hil.canbus.codec import (
+    COMMAND,
+    DRIVER,
+    GYRO,
+    SENSOR_MESSAGES,
+    WHEELS,
+    XCP_CMD_ID,
+    XCP_RES_ID,
+    load_database,
+)
 from hstv_hil.canbus.limits import LinkLimits, limit_flag
 from hstv_hil.canbus.linkstats import (
     ECU_TIMEOUT_CYCLES,
@@ -173,6 +182,19 @@ def interface_markdown() -> str:
         "",
         "All signals little-endian (Intel). Counter is bits 52-55 (byte 6, high nibble) and",
         "Checksum byte 7 in every message.",
+        "",
+        "## XCP on CAN",
+        "",
+        "The ECU image (`hstv_xcp.h`: `ecu --sil`, an exported ECU) also answers XCP on this bus",
+        "(docs/xcp.md; the DBC's own comment says the same). Its frames are not messages of the",
+        "DBC: their layout is XCP's, 1 to 8 bytes, standard 11-bit identifiers, lower in",
+        "priority than every frame above. The simulator and the software ECUs count them apart",
+        "(never as unknown identifiers).",
+        "",
+        "| direction | identifier | carries |",
+        "| --- | --- | --- |",
+        f"| master -> ECU | 0x{XCP_CMD_ID:03X} | commands (CMD) |",
+        f"| ECU -> master | 0x{XCP_RES_ID:03X} | responses, errors, DAQ samples (DTOs) |",
         "",
     ]
     return "\n".join(lines)
