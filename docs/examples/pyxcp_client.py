@@ -74,7 +74,8 @@ def main(a2l_path: str, url: str, out_path: str | None) -> None:
         x.connect()
         x.getCommModeInfo()  # master block mode and its size: push() needs them
         x.setMta(gain_address)
-        (gain,) = struct.unpack("<d", x.fetch(8))
+        (gain,) = struct.unpack("<d", x.fetch(8))  # a characteristic
+        (steps,) = struct.unpack("<I", x.shortUpload(4, address["steps"]))  # a measurement
         x.freeDaq()
         x.allocDaq(1)
         x.allocOdt(0, 2)
@@ -99,6 +100,7 @@ def main(a2l_path: str, url: str, out_path: str | None) -> None:
         x.disconnect()
     result = {
         "gain_before": gain,
+        "steps_at_connect": steps,
         "gain_after": gain_after,
         "written_after_sample": written_after,
         "samples": daq.samples,

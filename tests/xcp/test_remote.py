@@ -62,6 +62,7 @@ def test_pyxcp_alone_reads_runs_daq_and_writes_a_gain_the_samples_show(
     assert not result["hstv_hil_imported"]
     assert result["gain_before"] == load_controller("paper")[0].law.k_max_1_m
     assert result["gain_after"] == result["gain_before"] / 2
+    assert isinstance(result["steps_at_connect"], int)  # a measurement polled (UPLOAD)
     samples, split = result["samples"], result["written_after_sample"]
     events = [s["event"] for s in samples]
     assert np.all(np.diff(events) == 1)  # none lost, none repeated
