@@ -18,27 +18,12 @@ from hstv_hil.cli import main
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller, load_controller
 from hstv_hil.realtime.links import Link, open_link
-from hstv_hil.signals import Measurements
+from hstv_hil.verify.xcp_bench import TWELVE, turning
 from hstv_hil.xcp.a2l import Description, read
 from hstv_hil.xcp.master import XcpMaster
 
-TWELVE = [
-    "k_req_1_m", "k_cmd_1_m", "factor", "correction", "dw_req_rad_s", "dw_meas_rad_s",
-    "p_term_rad_s", "integral_rad_s", "pump_h", "steering_angle_deg", "mode", "fault",
-]  # fmt: skip
-
-
-def measurements(tick: int) -> Measurements:
-    """A turn that changes: the steering sweeps, so every internal moves."""
-    return Measurements(
-        steering_angle_deg=30.0 * np.sin(tick / 300.0),
-        gear="3",
-        accelerator=0.5,
-        wheel_left_rad_s=20.0,
-        wheel_right_rad_s=20.0 + 2.0 * np.sin(tick / 300.0),
-        engine_rad_s=200.0,
-        yaw_rate_rad_s=0.05,
-    )
+# the bench's DAQ list and drive: the suite checks what the bench measures
+measurements = turning
 
 
 @pytest.fixture(scope="module")
