@@ -57,6 +57,14 @@ class Fault(_Labelled):
         return cls(code) if code in cls._value2member_map_ else None
 
 
+def gear_code(gear: str) -> int:
+    """The gear's number as the ECU takes it (-1 R, 0 N, 1..n); a name the controller would
+    not know ('0', '9', 'x') is 99, which no calibration has either."""
+    if gear in ("R", "N"):
+        return -1 if gear == "R" else 0
+    return int(gear) if gear.isdigit() and gear[0] != "0" else 99
+
+
 class SensorOk(IntFlag):
     """Validity bits of the sensor signals (set = present and valid at the source)."""
 

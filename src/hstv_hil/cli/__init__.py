@@ -14,6 +14,7 @@ from hstv_hil import closedloop
 from hstv_hil.cli import batch, live
 from hstv_hil.cli.parser import build_parser
 from hstv_hil.config import ConfigError
+from hstv_hil.fmu.controller import link_kind
 from hstv_hil.model.params import VehicleParams
 
 __all__ = ["main"]
@@ -102,6 +103,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     before, closedloop.FIT_ON_FIRST_USE = closedloop.FIT_ON_FIRST_USE, _fit_on_first_use
     try:
+        if getattr(args, "fmu_map", None) is not None:  # one link kind from here on
+            args.controller = link_kind(args.controller, args.fmu_map)
         return _command(args)(args)
     except ConfigError as exc:
         print(f"hstv-hil: error: {exc}", file=sys.stderr)

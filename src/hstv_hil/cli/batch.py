@@ -20,6 +20,7 @@ from hstv_hil.config import ConfigError, shipped
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import Controller, ControllerConfig, load_controller
 from hstv_hil.control.fsm import mermaid
+from hstv_hil.fmu.controller import FmuController, parse_link
 from hstv_hil.model.params import RPM, VehicleParams, load_vehicle
 from hstv_hil.model.plant import REAL_TIME, IntegratorSettings, Trajectory
 from hstv_hil.model.state import A, S, T, U
@@ -223,24 +224,33 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sets = parse_sets(args.set)
     vehicle = load_vehicle(args.vehicle, sets["vehicle"])
     scenario = load_scenario(args.scenario, sets["scenario"])
-    if sets["controller"] and args.controller != "in-process":
+    if sets["controller"] and args.controller != "in-process":  # an FMU has its own
         raise ConfigError(
             "--set controller.*: the controller runs only with --controller in-process"
         )
     integrator = integrator_from(args)
     per_tick: dict[str, np.ndarray] | None = None
     t0 = time.perf_counter()
-    if args.controller == "in-process":
+    if args.controller != "none":
         if not scenario.needs_controller:
             raise ConfigError(
                 f"scenario {scenario.name!r} scripts the pump (pump_h): run it without "
                 "--controller, or give it a steering_deg channel"
             )
-        controller = load_controller_checked(args, vehicle, sets["controller"])
-        progress = percent_printer("closed loop") if scenario.duration_s >= 60.0 else None
-        run = run_scenario(
-            vehicle, controller, scenario, integrator, gyro=not args.no_gyro, progress=progress
+        fmu = parse_link(args.controller)
+        controller = (
+            load_controller_checked(args, vehicle, sets["controller"])
+            if fmu is None
+            else FmuController(*fmu)
         )
+        progress = percent_printer("closed loop") if scenario.duration_s >= 60.0 else None
+        try:
+            run = run_scenario(
+                vehicle, controller, scenario, integrator, gyro=not args.no_gyro, progress=progress
+            )
+        finally:
+            if isinstance(controller, FmuController):
+                controller.close()
         traj, per_tick = run.trajectory, run.channels
     else:
         if scenario.needs_controller:

@@ -40,11 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot", type=Path, help="write a PNG of path, inputs and curvature")
     sim.add_argument(
         "--controller",
-        choices=("none", "in-process"),
+        type=lambda text: link_choice(text, ("none", "in-process")),
         default="none",
         help="none: the scenario scripts the pump (open loop); in-process: the controller "
-        "turns the scenario's steering angle into the pump command (lock-step, 10 ms)",
+        "turns the scenario's steering angle into the pump command (lock-step, 10 ms); "
+        "fmu:PATH.fmu: an FMU does (docs/fmu.md)",
     )
+    fmu_map_option(sim)
     controller_options(sim)
     sim.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
     sim.add_argument(
@@ -169,12 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--controller",
-        choices=LINKS,
+        type=link_choice,
         default="in-process",
         help="in-process (a direct call), virtual-ecu (the software ECU behind python-can's "
         "virtual bus, frames only), sil (the same with the C ECU task), can (whatever ECU "
-        "answers on --interface/--channel)",
+        "answers on --interface/--channel), fmu:PATH.fmu (an FMI co-simulation FMU)",
     )
+    fmu_map_option(run)
     session_options(run)
 
     hil = sub.add_parser(
@@ -321,7 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     gui = sub.add_parser("gui", help="the driver's window (needs the gui extra)")
     gui.add_argument("--vehicle", default="hstv-18t")
-    gui.add_argument("--controller", choices=LINKS, default="in-process")
+    gui.add_argument("--controller", type=link_choice, default="in-process", help=FMU_HELP)
+    fmu_map_option(gui)
     controller_options(gui, default=None)
     bus_options(gui)
     gui.add_argument(
@@ -403,10 +407,11 @@ def build_parser() -> argparse.ArgumentParser:
     tst.add_argument("suite", help="suite name (configs/tests) or a .toml path")
     tst.add_argument(
         "--controller",
-        choices=LINKS,
+        type=link_choice,
         default="in-process",
-        help="the link the cases run on (in-process); every case is lock-step",
+        help="the link the cases run on (in-process), or fmu:PATH.fmu; every case is lock-step",
     )
+    fmu_map_option(tst)
     tst.add_argument("--vehicle", help="the vehicle (default: the suite's)")
     controller_options(tst, default=None)
     bus_options(tst)
@@ -483,6 +488,14 @@ def race_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     )
     run.add_argument("--seed", type=int, help="new campaign: seed of letters, order, noise")
     run.add_argument("--no-gyro", action="store_true", help="the vehicle has no yaw-rate gyro")
+    run.add_argument(
+        "--controller",
+        type=lambda text: link_choice(text, ("in-process",)),
+        default="in-process",
+        help="in-process (the laws of --laws), or fmu:PATH.fmu: the FMU's own law drives the "
+        "laps (no campaign, no --laws)",
+    )
+    fmu_map_option(run)
     run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     rep = race_sub.add_parser("report", help="write a campaign's HTML report with plots")
     rep.add_argument("campaign", type=Path, help="the campaign's .sqlite file")
@@ -640,6 +653,28 @@ def integrator_options(p: argparse.ArgumentParser) -> None:
         choices=range(1, 65),
         metavar="N",
         help="instead: N equal sub-steps a tick, no error control (for comparison)",
+    )
+
+
+FMU_HELP = "in-process, virtual-ecu, sil, can, or fmu:PATH.fmu (an FMI co-simulation FMU)"
+
+
+def link_choice(text: str, kinds: tuple[str, ...] = LINKS) -> str:
+    """A controller link's name, or fmu:PATH.fmu (docs/fmu.md)."""
+    if text in kinds or text.startswith("fmu:"):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"invalid choice: {text!r} (choose from {', '.join(kinds)}, or fmu:PATH.fmu)"
+    )
+
+
+def fmu_map_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--fmu-map",
+        type=Path,
+        metavar="MAP.toml",
+        help="--controller fmu:...: which FMU variables take and give which signals "
+        "(default: those named like ours; docs/fmu.md)",
     )
 
 

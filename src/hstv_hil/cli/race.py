@@ -12,8 +12,10 @@ from typing import Any
 
 from hstv_hil.closedloop import mismatch_line
 from hstv_hil.config import ConfigError
+from hstv_hil.control.controller import load_controller
+from hstv_hil.fmu.controller import FmuController, parse_link
 from hstv_hil.race.campaign import Campaign, law_label, open_or_create
-from hstv_hil.race.driver import load_driver
+from hstv_hil.race.driver import AutoDriverConfig, load_driver
 from hstv_hil.race.runner import drive_campaign
 from hstv_hil.race.timing import LapResult
 from hstv_hil.scenarios.course import load_course
@@ -33,6 +35,8 @@ def cmd_race_run(args: argparse.Namespace) -> int:
             "(--driver auto); people drive in the GUI: hstv-hil gui --campaign FILE"
         )
     driver = load_driver(args.driver_config)
+    if (fmu := parse_link(args.controller)) is not None:
+        return _race_fmu(args, driver, FmuController(*fmu))
     with tempfile.TemporaryDirectory() as tmp:
         path = args.campaign or Path(tmp) / "campaign.sqlite"
         campaign = open_or_create(
@@ -242,6 +246,49 @@ def cmd_race_status(args: argparse.Namespace) -> int:
                 print(f"    next: rate law {todo[0]}")
             else:
                 print(f"    next: law {todo[0]}, lap {counted.get(todo[0], 0) + 1}")
+    return 0
+
+
+def _race_fmu(args: argparse.Namespace, driver: AutoDriverConfig, fmu: FmuController) -> int:
+    """``race run --controller fmu:PATH``: the automatic driver's laps with the FMU steering
+    (its own law): no campaign, no laws to compare."""
+    from hstv_hil.model.params import load_vehicle
+    from hstv_hil.race.runner import run_stint
+
+    if args.campaign is not None or args.laws:
+        fmu.close()
+        raise ConfigError("race run --controller fmu:...: the FMU is the law; no --campaign/--laws")
+    if not args.course:
+        fmu.close()
+        raise ConfigError("race run --controller fmu:...: which course? (--course C)")
+    vehicle, course = load_vehicle(args.vehicle), load_course(args.course)
+    config, cal = load_controller(args.controller_config or "paper")
+    laps = args.laps or 2
+
+    def progress(lap: LapResult) -> None:
+        state = "" if lap.finished else "  DNF"
+        print(f"[{fmu.path.name}] lap {lap.lap}/{laps}: {lap.lap_time_s:.2f} s + "
+              f"{lap.penalty_s:.1f} s penalties ({lap.cones_hit} cones, {lap.gates_missed} "
+              f"gates missed){state}", file=sys.stderr)  # fmt: skip
+
+    try:
+        results = run_stint(vehicle, config, cal, config.law, course, laps, driver,
+                            gyro=not args.no_gyro, on_lap=progress, source=fmu)  # fmt: skip
+    finally:
+        fmu.close()
+    out = {
+        "course": course.name,
+        "controller": str(fmu.path),
+        "driver": driver.name,
+        "laps": [dataclasses.asdict(r) for r in results],
+        "finished": sum(r.finished for r in results),
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for r in results:
+            state = "finished" if r.finished else "DNF"
+            print(f"  lap {r.lap}: {r.lap_time_s:.2f} s + {r.penalty_s:.1f} s ({state})")
     return 0
 
 

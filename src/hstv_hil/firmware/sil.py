@@ -12,24 +12,16 @@ from typing import Any
 
 import can
 
-from hstv_hil.canbus.codec import TICK_S, gear_number
+from hstv_hil.canbus.codec import TICK_S
 from hstv_hil.canbus.nodes import EcuStats, transmit
 from hstv_hil.control.calibration import Calibration
 from hstv_hil.control.controller import ControllerConfig
 from hstv_hil.firmware import a2l, build
 from hstv_hil.firmware.cconfig import calibration_fields, config_fields
-from hstv_hil.signals import Command, Fault, Measurements, Mode
+from hstv_hil.signals import Command, Fault, Measurements, Mode, gear_code
 
 _MODES = {int(m): m for m in Mode}
 _FAULTS = {int(f): f for f in Fault}
-
-
-def _gear_code(gear: str) -> int:
-    """The DBC's gear number; a name the Python controller would not know (e.g. '0', '9',
-    'x') becomes 99, which the C core does not know either."""
-    if gear in ("R", "N") or (gear.isdigit() and gear[0] != "0"):
-        return gear_number(gear)
-    return 99
 
 
 def _fill(struct: Any, fields: dict[str, Any]) -> None:
@@ -77,13 +69,13 @@ class SilController(_Compiled):
 
     @staticmethod
     def gear_code(gear: str) -> int:
-        return _gear_code(gear)
+        return gear_code(gear)
 
     def step(self, m: Measurements, t: float) -> Command:
         c = self._m
         c.steering_angle_deg = m.steering_angle_deg
         c.turn_in_place = int(m.turn_in_place)
-        c.gear = _gear_code(m.gear)
+        c.gear = gear_code(m.gear)
         c.accelerator = m.accelerator
         c.wheel_left_rad_s = m.wheel_left_rad_s
         c.wheel_right_rad_s = m.wheel_right_rad_s

@@ -254,7 +254,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pause_action = bar.addAction("Pause (P)", self.toggle_pause)
         bar.addAction("Reset (Backspace)", self.request_reset)
         bar.addSeparator()
-        self.link_box = self._combo(bar, "link", LINKS, self.link_kind, self.switch_link)
+        links = LINKS if self.link_kind in LINKS else (*LINKS, self.link_kind)  # an FMU's too
+        self.link_box = self._combo(bar, "link", links, self.link_kind, self.switch_link)
         before = len(bar.actions())
         self.law_box = self._combo(bar, "law", LAW_NAMES, self.config.law.name, self.switch_law)
         self._law_actions = bar.actions()[before:]

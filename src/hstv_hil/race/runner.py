@@ -25,6 +25,7 @@ from hstv_hil.race.driver import AutoDriver, AutoDriverConfig
 from hstv_hil.race.timing import Footprint, LapResult, LapTimer
 from hstv_hil.scenarios.course import Course
 from hstv_hil.scenarios.timetable import CONTROL_TICK_S, DriverTimeline
+from hstv_hil.signals import CommandSource
 
 
 def course_start(course: Course) -> InitialState:
@@ -53,16 +54,19 @@ def run_stint(
     on_lap: Callable[[LapResult], None] | None = None,
     check: Callable[[float], None] | None = None,
     core: str = "python",
+    source: CommandSource | None = None,
 ) -> list[LapResult]:
     """Drive laps ``first_lap`` .. ``laps`` (a stint resumed after a crash starts further
     on); each finished (or DNF) lap goes to ``on_lap`` as it ends. The driver's imprecision
     is seeded by ``seed`` and the lap number, so a stint replays exactly. ``check(t)`` every
     CHECK_EVERY ticks may raise to stop the stint (a sweep's timeout). ``core``: which
-    controller (``closedloop.batch_controller``: the C core gives the same laps)."""
+    controller (``closedloop.batch_controller``: the C core gives the same laps); ``source``:
+    another controller instead (an FMU's: its own law, ``law`` unused)."""
     if course.config.gear not in vehicle.gear_names():
         raise ConfigError(f"course {course.name}: gear {course.config.gear!r} not in this vehicle")
-    config = controller.with_law(law)
-    loop = ClosedLoop(vehicle, batch_controller(config, calibration, core), gyro=gyro)
+    if source is None:
+        source = batch_controller(controller.with_law(law), calibration, core)
+    loop = ClosedLoop(vehicle, source, gyro=gyro)
     auto = AutoDriver(course, driver)
     footprint = Footprint.of(vehicle)
     results: list[LapResult] = []

@@ -20,6 +20,7 @@ from hstv_hil.canbus.linkstats import ECU_TIMEOUT_CYCLES, LinkPolicy
 from hstv_hil.canbus.nodes import CanLink, EcuLike, EcuNode, start_ecu_thread
 from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
+from hstv_hil.fmu.controller import FmuController, parse_link
 from hstv_hil.realtime import LINKS
 from hstv_hil.signals import CommandSource
 
@@ -67,6 +68,11 @@ def open_link(
         if inject:
             raise ConfigError("fault injection acts on CAN frames: use a CAN link")
         return Link(source=controller, kind=kind)
+    if (fmu := parse_link(kind)) is not None:  # an FMU in this process: no frames either
+        if inject:
+            raise ConfigError("fault injection acts on CAN frames: not with an FMU controller")
+        source = FmuController(*fmu)
+        return Link(source=source, kind=kind, _closers=[source.close])
     if kind not in LINKS:
         raise ConfigError(f"controller link {kind!r}: must be one of {', '.join(LINKS)}")
     closers: list[Callable[[], None]] = []

@@ -131,16 +131,17 @@ class CaseResult:
 
 
 class SensorFaults:
-    """In-process: the case's sensor faults applied to what the controller reads (over CAN
-    the link's injector does the same before encoding the frames)."""
+    """In-process (the Python controller or an FMU): the case's sensor faults applied to what
+    the controller reads (over CAN the link's injector does the same before encoding the
+    frames)."""
 
-    def __init__(self, controller: Controller, rules: tuple[InjectRule, ...]) -> None:
+    def __init__(self, controller: CommandSource, rules: tuple[InjectRule, ...]) -> None:
         self.controller = controller
         self.injector = Injector(rules, {})
 
     @property
     def diagnostics(self) -> object:
-        return self.controller.diagnostics
+        return getattr(self.controller, "diagnostics", None)
 
     def reset(self) -> None:
         self.controller.reset()
@@ -163,6 +164,11 @@ class LinkSetup:
     bus: BusConfig | None = None
     policy: LinkPolicy = field(default_factory=LinkPolicy)
     a2l: Path | None = None  # can: the ECU's A2L, for the XCP cases (sil: the library's)
+
+
+def has_frames(kind: str) -> bool:
+    """Whether the link carries CAN frames (the frame-fault cases need them)."""
+    return kind != "in-process" and not kind.startswith("fmu:")
 
 
 def _a2l_for(link: LinkSetup, cal: Calibration, where: Path) -> Path | None:
@@ -190,7 +196,7 @@ def run_case(
     """One case; ``law`` is the specified steering law its constants come from (default: the
     controller's own)."""
     t0 = time.perf_counter()
-    if case.needs == "frames" and link.kind == "in-process":
+    if case.needs == "frames" and not has_frames(link.kind):
         return CaseResult(case.name, "skip", "needs CAN frames (frame faults): not in-process")
     with tempfile.TemporaryDirectory() as tmp:
         a2l = _a2l_for(link, cal, Path(tmp)) if case.needs_xcp else None
@@ -216,9 +222,9 @@ def _run_case(
     scenario.check_gears(vehicle)
     controller = Controller(config, cal)
     source: CommandSource
-    if link.kind == "in-process":
-        source = SensorFaults(controller, case.faults)
-        opened = open_link("in-process", controller)
+    if not has_frames(link.kind):  # in-process, or an FMU in this process
+        opened = open_link(link.kind, controller)
+        source = SensorFaults(opened.source, case.faults)
     else:
         if link.kind == "can":
             time.sleep(ECU_RESET_SILENCE_S)  # a lower bound of silence, not a race
