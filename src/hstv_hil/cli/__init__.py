@@ -35,6 +35,7 @@ def _command(args: argparse.Namespace) -> Callable[[argparse.Namespace], int]:
             "export": firmware.cmd_export,
             "footprint": firmware.cmd_footprint,
             "a2l": firmware.cmd_a2l,
+            "fmu": firmware.cmd_fmu,
         }[args.firmware_command]
     if args.command == "xcp":
         from hstv_hil.cli import xcp

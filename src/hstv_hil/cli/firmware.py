@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from hstv_hil.cli.batch import load_controller_checked
+from hstv_hil.config import ConfigError
 from hstv_hil.control.controller import Controller
 from hstv_hil.model.params import load_vehicle
 
@@ -52,6 +53,17 @@ def cmd_a2l(args: argparse.Namespace) -> int:
     controller, source = _controller(args)
     binary = a2l.write(args.out, controller.cal, source, args.elf)
     print(f"wrote {args.out} (addresses of {binary})", file=sys.stderr)
+    return 0
+
+
+def cmd_fmu(args: argparse.Namespace) -> int:
+    from hstv_hil.firmware.fmu import write_fmu
+
+    if args.out.suffix.lower() != ".fmu":
+        raise ConfigError(f"{args.out}: an FMU's name ends in .fmu")
+    controller, source = _controller(args)
+    write_fmu(args.out, controller.config, controller.cal, source, args.fmi)
+    print(f"wrote {args.out} (FMI {args.fmi}.0 co-simulation, {source})", file=sys.stderr)
     return 0
 
 

@@ -263,6 +263,16 @@ def build_parser() -> argparse.ArgumentParser:
     a2l.add_argument("--vehicle", default="hstv-18t", help="whose calibration (hstv-18t)")
     controller_options(a2l)
 
+    fmu = fw_sub.add_parser(
+        "fmu",
+        help="write the C controller as an FMI co-simulation FMU (sources and a linux64 "
+        "binary; the calibration as parameters) for other tools",
+    )
+    fmu.add_argument("out", type=Path, help="the .fmu to write")
+    fmu.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (2)")
+    fmu.add_argument("--vehicle", default="hstv-18t", help="whose calibration (hstv-18t)")
+    controller_options(fmu)
+
     from hstv_hil.cli import xcp
 
     xcp.add_parser(sub)

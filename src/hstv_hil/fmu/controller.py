@@ -24,6 +24,14 @@ _TYPES = {  # FMI 2 and FMI 3 variable types -> how they are set and got
 }  # fmt: skip
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _MODES = {int(mode): mode for mode in Mode}
+#: hstv_fmi_tick's in and out (hstv_host.h: hstv_controller_step_flat's in, then the command)
+FLAT_IN = (
+    "steering_angle_deg", "turn_in_place", "gear", "accelerator", "wheel_left_rad_s",
+    "wheel_right_rad_s", "engine_rad_s", "yaw_rate_rad_s", "sensor_ok",
+)  # fmt: skip
+FLAT_OUT = ("pump_h", "gearbox_brake", "mode", "fault", "curvature_req_1_m")
+_CALLS = ("set real", "set integer", "set boolean", "doStep", "get real", "get integer",
+          "get boolean")  # fmt: skip
 
 
 class FmuError(ConfigError):
@@ -153,7 +161,7 @@ class FmuController:
             self._set_params()
             self._call("enterInitializationMode", fmu.enterInitializationMode, startTime=0.0)
             self._call("exitInitializationMode", fmu.exitInitializationMode)
-        self._prepare()
+        self._tick = self._compiled_tick()
         self.t = 0.0
 
     def _set_params(self) -> None:
@@ -167,58 +175,59 @@ class FmuController:
             setter = {"real": fmu.setReal, "int": fmu.setInteger, "bool": fmu.setBoolean}[kind]
         else:
             setter = {"real": fmu.setFloat64, "int": fmu.setInt32, "bool": fmu.setBoolean}[kind]
-        cast = {"real": float, "int": round, "bool": bool}[kind]
-        self._call(f"set {v.name}", setter, vr, [cast(value)])
+        typed: float | int | bool = (
+            value if kind == "real" else round(value) if kind == "int" else bool(value)
+        )
+        self._call(f"set {v.name}", setter, vr, [typed])
 
-    def _prepare(self) -> None:
-        """The tick's calls: per type, one set of the inputs and one get of the outputs,
-        straight into the FMU's library on ctypes buffers made once (fmpy's wrappers check
-        and convert every argument of every call: 30 x the C step; these: docs/fmu.md)."""
+    def _compiled_tick(self) -> Any:
+        """The tick in C (``hstv_fmi_tick`` of the host library): one call instead of seven
+        through ctypes, or None where the library cannot be built (then the ctypes calls)."""
         import ctypes
 
-        names = {
-            2: {"real": ("Real", ctypes.c_double), "int": ("Integer", ctypes.c_int),
-                "bool": ("Boolean", ctypes.c_int)},
-            3: {"real": ("Float64", ctypes.c_double), "int": ("Int32", ctypes.c_int32),
-                "bool": ("Boolean", ctypes.c_bool)},
-        }[self.version]  # fmt: skip
-        prefix = "fmi2" if self.version == 2 else "fmi3"
-        dll = self._fmu.dll
+        from hstv_hil.firmware import build
 
-        def raw(name: str) -> Any:
-            fn = dll[name]  # a function object of its own: no argument conversion
-            fn.restype = ctypes.c_int
-            return fn
+        kinds = ("real", "int", "bool")
+        groups = [
+            [(b, v) for b, v in pairs if _TYPES[v.type] == kind]
+            for pairs in (self._inputs, self._outputs)
+            for kind in kinds
+        ]
+        try:
+            module = build.load()
+        except ConfigError:
+            return None
+        ffi, lib = module.ffi, module.lib
+        if any(len(g) > lib.HSTV_FMI_GROUP_MAX for g in groups):
+            return None
+        k = ffi.new("hstv_fmi_tick_t *")
+        k.component = ffi.cast("void *", self._fmu.component)
+        k.fmi3 = int(self.version == 3)
+        v, prefix = self.version, "fmi2" if self.version == 2 else "fmi3"
+        suffixes = ("Real", "Integer", "Boolean") if v == 2 else ("Float64", "Int32", "Boolean")
 
-        self._c = ctypes.c_void_p(self._fmu.component)
-        self._sets: list[tuple[Any, tuple[Any, ...], Any, list[tuple[str, float, bool]]]] = []
-        self._gets: list[tuple[Any, tuple[Any, ...], Any, list[tuple[str, float]]]] = []
-        for direction, pairs in (("Set", self._inputs), ("Get", self._outputs)):
-            for kind, (suffix, ctype) in names.items():
-                group = [(b, v) for b, v in pairs if _TYPES[v.type] == kind]
-                if not group:
-                    continue
-                n = ctypes.c_size_t(len(group))
-                vrs = (ctypes.c_uint32 * len(group))(*(v.valueReference for _, v in group))
-                values = (ctype * len(group))()
-                args = (
-                    (self._c, vrs, n, values, n) if self.version == 3 else (self._c, vrs, n, values)
-                )
-                fn = raw(f"{prefix}{direction}{suffix}")
-                if direction == "Set":
-                    rows = [(b.ours, b.scale, kind == "real") for b, _ in group]
-                    self._sets.append((fn, args, values, rows))
-                else:
-                    self._gets.append((fn, args, values, [(b.ours, b.scale) for b, _ in group]))
-        self._do_step = raw(f"{prefix}DoStep")
-        self._h = ctypes.c_double(STEP_S)
-        if self.version == 3:
-            self._flags = [ctypes.c_bool() for _ in range(3)]
-            last = ctypes.c_double()
-            self._step_tail = (ctypes.c_bool(True), *(ctypes.byref(f) for f in self._flags),
-                               ctypes.byref(last))  # fmt: skip
-        else:
-            self._step_tail = (ctypes.c_int(1),)
+        def address(name: str) -> Any:
+            return ctypes.cast(self._fmu.dll[name], ctypes.c_void_p).value
+
+        io_type = f"hstv_fmi{v}_io_t"
+        for g in range(3):
+            for direction, group, n, vr, index, scale, fns in (
+                ("Set", groups[g], k.set_n, k.set_vr, k.set_src, k.set_scale, "set"),
+                ("Get", groups[3 + g], k.get_n, k.get_vr, k.get_dst, k.get_scale, "get"),
+            ):
+                n[g] = len(group)
+                for i, (b, var) in enumerate(group):
+                    vr[g][i] = var.valueReference
+                    index[g][i] = (FLAT_IN if direction == "Set" else FLAT_OUT).index(b.ours)
+                    scale[g][i] = b.scale
+                if group:
+                    fn = ffi.cast(io_type, address(f"{prefix}{direction}{suffixes[g]}"))
+                    getattr(k, f"{fns}{v}")[g] = fn
+        setattr(k, f"step{v}", ffi.cast(f"hstv_fmi{v}_step_t", address(f"{prefix}DoStep")))
+        self._ffi_keep = (module, k)
+        self._in, self._out = ffi.new("double[9]"), ffi.new("double[5]")
+        self._call_no, self._ended = ffi.new("int *"), ffi.new("int *")
+        return lib.hstv_fmi_tick, k
 
     def _failed(self, what: str, status: int) -> None:
         """A call that returned Discard, Error or Fatal (never Pending: never asked for)."""
@@ -226,37 +235,65 @@ class FmuController:
         raise FmuError(f"{self.path.name}: {what} at t = {self.t:.2f} s returned {name}")
 
     def step(self, m: Measurements, t: float) -> Command:
-        import ctypes
-
         if self._fmu is None:
             self.reset()
-        for fn, args, values, rows in self._sets:
-            raw = [gear_code(m.gear) if ours == "gear" else getattr(m, ours) for ours, _, _ in rows]
-            scaled = [v * scale for v, (_, scale, _) in zip(raw, rows, strict=True)]
-            values[:] = scaled if rows[0][2] else [round(v) for v in scaled]
-            if (status := fn(*args)) > 1:
-                self._failed(fn.__name__, status)
-        status = self._do_step(self._c, ctypes.c_double(self.t), self._h, *self._step_tail)
+        if self._tick is not None:
+            return self._step_compiled(m)
+        return self._step_fmpy(m)
+
+    def _step_compiled(self, m: Measurements) -> Command:
+        fn, k = self._tick
+        i, o = self._in, self._out
+        i[0] = m.steering_angle_deg
+        i[1] = m.turn_in_place
+        i[2] = gear_code(m.gear)
+        i[3] = m.accelerator
+        i[4] = m.wheel_left_rad_s
+        i[5] = m.wheel_right_rad_s
+        i[6] = m.engine_rad_s
+        i[7] = m.yaw_rate_rad_s
+        i[8] = int(m.sensor_ok)
+        o[0] = o[1] = o[2] = o[3] = o[4] = 0.0
+        status = fn(k, i, o, self.t, STEP_S, self._call_no, self._ended)
         if status > 1:
-            self._failed("doStep", status)
-        if self.version == 3 and self._flags[1].value:  # terminateSimulation
+            self._failed(_CALLS[self._call_no[0]], status)
+        if self._ended[0]:
             raise FmuError(f"{self.path.name}: the FMU ended the simulation at t = {self.t:.2f} s")
         self.t += STEP_S
-        out: dict[str, float] = {}
-        for fn, args, values, outs in self._gets:
-            if (status := fn(*args)) > 1:
-                self._failed(fn.__name__, status)
-            for (ours, scale), v in zip(outs, values[:], strict=True):
-                out[ours] = scale * v
-        mode = round(out.get("mode", 0))
-        if mode not in _MODES:
-            raise FmuError(f"{self.path.name}: mode = {mode} at t = {self.t:.2f} s: not a mode")
+        return self._command(o[0], o[1], o[2], o[3], o[4])
+
+    def _step_fmpy(self, m: Measurements) -> Command:
+        """Without the host library: each variable through fmpy's wrappers (slower)."""
+        for b, v in self._inputs:
+            self._set(v, b.scale * (gear_code(m.gear) if b.ours == "gear" else getattr(m, b.ours)))
+        result = self._call("doStep", self._fmu.doStep, self.t, STEP_S)
+        if self.version == 3 and result[1]:  # terminateSimulation
+            raise FmuError(f"{self.path.name}: the FMU ended the simulation at t = {self.t:.2f} s")
+        self.t += STEP_S
+        out = dict.fromkeys(FLAT_OUT, 0.0)
+        out.update({b.ours: b.scale * self._get(v) for b, v in self._outputs})
+        return self._command(*(out[name] for name in FLAT_OUT))
+
+    def _get(self, v: Any) -> float:
+        kind, fmu, vr = _TYPES[v.type], self._fmu, [v.valueReference]
+        if self.version == 2:
+            getter = {"real": fmu.getReal, "int": fmu.getInteger, "bool": fmu.getBoolean}[kind]
+        else:
+            getter = {"real": fmu.getFloat64, "int": fmu.getInt32, "bool": fmu.getBoolean}[kind]
+        return float(self._call(f"get {v.name}", getter, vr)[0])
+
+    def _command(
+        self, pump_h: float, brake: float, mode: float, fault: float, k_req: float
+    ) -> Command:
+        code = round(mode)
+        if code not in _MODES:
+            raise FmuError(f"{self.path.name}: mode = {code} at t = {self.t:.2f} s: not a mode")
         return Command(
-            pump_h=out["pump_h"],
-            gearbox_brake=bool(out.get("gearbox_brake", 0.0)),
-            mode=_MODES[mode],
-            fault=Fault.from_code(round(out.get("fault", 0))) or Fault.NONE,
-            curvature_req_1_m=out.get("curvature_req_1_m", 0.0),
+            pump_h=pump_h,
+            gearbox_brake=bool(brake),
+            mode=_MODES[code],
+            fault=Fault.from_code(round(fault)) or Fault.NONE,
+            curvature_req_1_m=k_req,
         )
 
     def close_instance(self) -> None:
