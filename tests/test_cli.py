@@ -51,6 +51,9 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
         "realtime_factor",
     ):
         assert out[key] > 0, key
+    assert out["fmu_over_c_step_ratio"] == pytest.approx(
+        out["fmu_controller_step_us_median"] / out["sil_controller_step_us_median"], rel=0.01
+    )
     assert out["sil_over_python_step_ratio"] == pytest.approx(
         out["sil_controller_step_us_median"] / out["controller_step_us_median"], rel=0.01
     )

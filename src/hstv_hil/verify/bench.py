@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import os
 import platform
+import tempfile
 import time
+from pathlib import Path
+from typing import Any
 
 import can
 import numpy as np
@@ -36,12 +39,15 @@ def _percentiles_us(samples_ns: np.ndarray) -> tuple[float, float]:
     return float(np.median(us)), float(np.percentile(us, 99))
 
 
-def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float, float | None]:
+def bench_controller(
+    params: VehicleParams, steps: int
+) -> tuple[float, float, float | None, float | None]:
     """Median and p99 of ``Controller.step`` (us), replaying the measurements of a closed-loop
     S-manoeuvre (turning, straight and transitions, the paper's law with curvature feedback);
-    and the median of the C core's step on the same measurements through its Python call
-    (``SilController.step``: struct in, Command out), in alternate steps of the same run
-    (None where no C compiler builds it)."""
+    and the medians of the C core's step on the same measurements through its Python call
+    (``SilController.step``: struct in, Command out) and of the same core exported as an FMU
+    (``FmuController.step``, fmpy), in alternate steps of the same run (None where no C
+    compiler builds them)."""
     config, cal = controller_on(params, "curvature-feedback")
     scenario = load_scenario("s-manoeuvre-steering")
     loop = ClosedLoop(params, Controller(config, cal))
@@ -50,26 +56,37 @@ def bench_controller(params: VehicleParams, steps: int) -> tuple[float, float, f
     recorded = [loop.tick(driver_at(timeline, i))[0] for i in range(timeline.t_s.shape[0])]
     controller = Controller(config, cal)
     sil = _sil_controller(config, cal)
-    samples = np.empty(steps, dtype=np.int64)
-    sil_samples = np.empty(steps, dtype=np.int64)
-    clock = time.perf_counter_ns
-    n = len(recorded)
-    for k in range(steps):
-        if k % n == 0:
-            controller.reset()
-            if sil is not None:
-                sil.reset()
-        m = recorded[k % n]
-        t = (k % n) * CONTROL_TICK_S
-        t0 = clock()
-        controller.step(m, t)
-        samples[k] = clock() - t0
-        if sil is not None:
-            t0 = clock()
-            sil.step(m, t)
-            sil_samples[k] = clock() - t0
-    med, p99 = _percentiles_us(samples)
-    return med, p99, (_percentiles_us(sil_samples)[0] if sil is not None else None)
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu = _fmu_controller(config, cal, Path(tmp)) if sil is not None else None
+        timed = [s for s in (controller, sil, fmu) if s is not None]
+        samples = np.empty((len(timed), steps), dtype=np.int64)
+        clock = time.perf_counter_ns
+        n = len(recorded)
+        try:
+            for k in range(steps):
+                m, t = recorded[k % n], (k % n) * CONTROL_TICK_S
+                for j, source in enumerate(timed):
+                    if k % n == 0:
+                        source.reset()
+                    t0 = clock()
+                    source.step(m, t)
+                    samples[j, k] = clock() - t0
+        finally:
+            if fmu is not None:
+                fmu.close()
+    med, p99 = _percentiles_us(samples[0])
+    others = [_percentiles_us(samples[j])[0] for j in range(1, len(timed))] + [None, None]
+    return med, p99, others[0], others[1]
+
+
+def _fmu_controller(config: ControllerConfig, cal: Calibration, tmp: Path) -> Any:
+    from hstv_hil.firmware.fmu import write_fmu
+    from hstv_hil.fmu.controller import FmuController
+
+    try:
+        return FmuController(write_fmu(tmp / "bench.fmu", config, cal, "bench"))
+    except ConfigError:
+        return None
 
 
 def _sil_controller(config: ControllerConfig, cal: Calibration) -> CommandSource | None:
@@ -225,7 +242,7 @@ def bench_plant(
     )
     random_evals = _random_drive_evals(RANDOM_DRIVES)
     rhs_us = bench_rhs(params)
-    ctrl_med, ctrl_p99, sil_med = bench_controller(params, steps)
+    ctrl_med, ctrl_p99, sil_med, fmu_med = bench_controller(params, steps)
     can_med, can_p99, can_raw = bench_can(max(steps // 4, 100))
     med, p99 = _percentiles_us(advance)
     med_out, p99_out = _percentiles_us(with_outputs)
@@ -250,6 +267,10 @@ def bench_plant(
         "controller_step_us_p99": round(ctrl_p99, 2),
         "sil_controller_step_us_median": None if sil_med is None else round(sil_med, 2),
         "sil_over_python_step_ratio": None if sil_med is None else round(sil_med / ctrl_med, 3),
+        "fmu_controller_step_us_median": None if fmu_med is None else round(fmu_med, 2),
+        "fmu_over_c_step_ratio": None
+        if fmu_med is None or sil_med is None
+        else round(fmu_med / sil_med, 3),
         "can_tick_us_median": round(can_med, 2),
         "can_tick_us_p99": round(can_p99, 2),
         "can_raw_roundtrip_us_median": round(can_raw, 2),
