@@ -520,9 +520,14 @@ def batch_controller(
 ) -> CommandSource:
     """The controller for a batch run: "c" the C core (for ``run_timeline``'s compiled loop),
     "python" the Python controller, "auto" the C core where a C compiler builds it. The two
-    give the same commands bit for bit (tests/firmware/test_back_to_back.py)."""
+    give the same commands bit for bit (tests/firmware/test_back_to_back.py). "fmu:PATH.fmu
+    [?map=MAP.toml]": an FMU (docs/fmu.md), whatever ``config`` says."""
+    from hstv_hil.fmu.controller import FmuController, parse_link
+
+    if (fmu := parse_link(core)) is not None:
+        return FmuController(*fmu)
     if core not in CORES:
-        raise ConfigError(f"core {core!r}: one of {', '.join(CORES)}")
+        raise ConfigError(f"core {core!r}: one of {', '.join(CORES)}, or fmu:PATH.fmu")
     if core != "python":
         from hstv_hil.firmware.sil import SilController
 

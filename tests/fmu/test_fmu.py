@@ -240,3 +240,41 @@ def test_an_fmu_that_fails_stops_the_run_in_one_line(
     assert main([*argv, "--fmu-map", str(broken)]) == 2  # it never starts: one line
     err = capsys.readouterr().err
     assert "exitInitializationMode at t = 0.00 s failed" in err and "Traceback" not in err
+
+
+SWEEP = """
+description = "two masses"
+metrics = ["yaw_rate_max_rad_s", "path_deviation_max_m"]
+[case]
+kind = "scenario"
+scenario = "s-manoeuvre-steering"
+vehicle = "hstv-18t"
+core = "CORE"
+[design]
+kind = "grid"
+[[vary]]
+name = "vehicle.body.mass_kg"
+values = [17000.0, 19000.0]
+"""
+
+
+def test_a_sweep_on_the_fmu_gives_the_c_cores_rows_and_names_the_fmu(
+    ours: dict[str, Path], tmp_path: Path
+) -> None:
+    from hstv_hil.sweep.dataset import read_results
+    from hstv_hil.sweep.provenance import inputs
+    from hstv_hil.sweep.run import run_sweep
+    from hstv_hil.sweep.spec import load_spec
+
+    rows = {}
+    for core in (f"fmu:{ours['hstv-18t']}", "c"):
+        spec_file = tmp_path / f"{core[:3]}.toml"
+        spec_file.write_text(SWEEP.replace("CORE", core))
+        spec = load_spec(str(spec_file))
+        assert run_sweep(spec, tmp_path / core[:3], workers=1).ok == 2
+        rows[core[:3]] = read_results(tmp_path / core[:3]).column("yaw_rate_max_rad_s").to_pylist()
+        if core != "c":
+            files = inputs(spec.cases())
+            (fmu,) = [v for k, v in files.items() if k.startswith("fmu:")]
+            assert fmu["path"] == str(ours["hstv-18t"]) and len(fmu["sha256"]) == 64
+    assert rows["fmu"] == rows["c"]

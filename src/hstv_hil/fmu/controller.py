@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import shutil
 import tempfile
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +86,8 @@ class FmuController:
         self.map = mapping or default_map(set(self.vars))
         self._check()
         self._dir = tempfile.mkdtemp(prefix="hstv-fmu-")
+        # the extracted FMU goes with the object, closed or not (a batch run never closes)
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._dir, True)
         self._fmu: Any = None
         self.t = 0.0
 
@@ -305,4 +308,4 @@ class FmuController:
 
     def close(self) -> None:
         self.close_instance()
-        shutil.rmtree(self._dir, ignore_errors=True)
+        self._cleanup()

@@ -17,6 +17,7 @@ from typing import Any
 
 from hstv_hil import __version__
 from hstv_hil.config import ConfigError, read_toml, resolve
+from hstv_hil.fmu.controller import parse_link
 from hstv_hil.sweep.cases import FIELDS
 
 PACKAGE = Path(__file__).resolve().parents[1]
@@ -44,6 +45,11 @@ def case_files(case: dict[str, Any]) -> dict[str, Path]:
     for role, kind in (("scenario", "scenarios"), ("course", "courses"), ("driver", "drivers")):
         if case.get("kind") in ("scenario", "lap") and role in case:
             files[role] = resolve(kind, str(case[role]))
+    fmu = parse_link(str(case.get("core", "")))
+    if fmu is not None:  # an FMU controller, and its map
+        files["fmu"] = fmu[0]
+        if fmu[1] is not None:
+            files["fmu_map"] = fmu[1]
     return files
 
 
@@ -58,7 +64,7 @@ def inputs(cases: Iterable[dict[str, Any]]) -> dict[str, dict[str, str]]:
                 out[key] = {
                     "path": str(path),
                     "sha256": _sha256(data),
-                    "text": data.decode("utf-8", "replace"),
+                    "text": "" if role == "fmu" else data.decode("utf-8", "replace"),  # a zip
                 }
     return out
 
