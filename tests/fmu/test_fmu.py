@@ -66,12 +66,16 @@ gain = 0.5
 
 @pytest.fixture(scope="module")
 def ours(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Our FMU for each vehicle (its calibration inside)."""
+    """Our FMU for each vehicle (its calibration inside): FMI 2.0, and FMI 3.0 as
+    ``<vehicle>-fmi3``."""
     out = {}
     for vehicle in ("hstv-18t", "hstv-32t"):
-        path = tmp_path_factory.mktemp("fmu") / f"{vehicle}.fmu"
-        assert main(["firmware", "fmu", str(path), "--vehicle", vehicle]) == 0
-        out[vehicle] = path
+        for fmi in ("2", "3"):
+            key = vehicle if fmi == "2" else f"{vehicle}-fmi3"
+            path = tmp_path_factory.mktemp("fmu") / f"{key}.fmu"
+            argv = ["firmware", "fmu", str(path), "--vehicle", vehicle, "--fmi", fmi]
+            assert main(argv) == 0
+            out[key] = path
     return out
 
 
@@ -86,11 +90,12 @@ def simple_law(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder / "SimpleLaw.fmu"
 
 
-def test_our_fmu_is_valid_and_fmpy_alone_simulates_the_law(ours: dict[str, Path]) -> None:
+@pytest.mark.parametrize("key", ["hstv-18t", "hstv-18t-fmi3"])
+def test_our_fmu_is_valid_and_fmpy_alone_simulates_the_law(ours: dict[str, Path], key: str) -> None:
     from fmpy import simulate_fmu
     from fmpy.validation import validate_fmu
 
-    path = ours["hstv-18t"]
+    path = ours[key]
     assert validate_fmu(str(path)) == []
     inputs = {"gear": 3, "accelerator": 0.5, "wheel_left_rad_s": 20.0, "wheel_right_rad_s": 20.0,
               "engine_rad_s": 200.0, "steering_angle_deg": 30.0}  # fmt: skip
@@ -106,14 +111,15 @@ def test_our_fmu_is_valid_and_fmpy_alone_simulates_the_law(ours: dict[str, Path]
     assert np.all(np.diff(h) <= config.speed_loop.h_rate_limit_per_s * 0.01 + 1e-12)
 
 
-@pytest.mark.parametrize("vehicle", ["hstv-18t", "hstv-32t"])
+@pytest.mark.parametrize(("vehicle", "fmi"), [("hstv-18t", 2), ("hstv-32t", 3)])
 def test_in_the_loop_it_is_bit_identical_to_sil_on_every_steerable_scenario(
-    vehicle: str, ours: dict[str, Path]
+    vehicle: str, fmi: int, ours: dict[str, Path]
 ) -> None:
     v = load_vehicle(vehicle)
     config, cal = controller_on(v, "paper")
+    path = ours[vehicle if fmi == 2 else f"{vehicle}-fmi3"]
     for scenario in steerable():
-        both = Both(FmuController(ours[vehicle]), SilController(config, cal))
+        both = Both(FmuController(path), SilController(config, cal))
         try:
             run_scenario(v, both, load_scenario(scenario))
         finally:

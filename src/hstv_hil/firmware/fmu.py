@@ -7,6 +7,7 @@ sources go in the FMU beside a linux64 binary built with the strict flags."""
 from __future__ import annotations
 
 import hashlib
+import re
 import shutil
 import subprocess
 import tempfile
@@ -24,9 +25,14 @@ from hstv_hil.firmware.a2l import unit_of
 from hstv_hil.firmware.cconfig import calibration_fields, calibration_header, config_fields
 
 MODEL_IDENTIFIER = "hstv_controller"
-FMI_SOURCES = ("hstv_fmi2.c", "hstv_controller.c")
-FMI_HEADERS = ("hstv_controller.h",)
+FMI_HEADERS = ("hstv_controller.h", "hstv_fmu_common.h")
+STUBS = "hstv_fmi_stubs.c"  # generated: the functions of the standard this FMU does not offer
 FIRST_PARAMETER = 100
+TIME_VR = FIRST_PARAMETER - 1  # FMI 3.0's independent variable (never set or got here)
+
+
+def fmi_sources(fmi: int) -> tuple[str, ...]:
+    return (f"hstv_fmi{fmi}.c", STUBS, "hstv_controller.c")
 
 
 @dataclass(frozen=True)
@@ -133,19 +139,40 @@ def _start(v: Var) -> str:
     return repr(float(v.start)) if v.kind == "Real" else str(int(v.start))
 
 
-def model_description(vs: list[Var], guid_text: str, source: str) -> str:
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+
+
+def _attributes(v: Var) -> tuple[str, str]:
+    """(variability, initial) of a variable, as both versions want them."""
+    if v.causality == "parameter":
+        return ("fixed" if v.kind == "Integer" else "tunable"), ' initial="exact"'
+    if v.causality == "output":
+        return "discrete", ' initial="exact"'
+    return ("continuous" if v.kind == "Real" else "discrete"), ""
+
+
+def model_description(vs: list[Var], token: str, source: str, fmi: int = 2) -> str:
+    description = quoteattr("hstv-hil curvilinear-motion controller: " + source)
+    identity = (
+        f'fmiVersion="2.0" modelName="{MODEL_IDENTIFIER}" guid="{token}" '
+        if fmi == 2
+        else f'fmiVersion="3.0" modelName="{MODEL_IDENTIFIER}" instantiationToken="{token}" '
+    )
     rows = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f'<fmiModelDescription fmiVersion="2.0" modelName="{MODEL_IDENTIFIER}" '
-        f'guid="{guid_text}" description={quoteattr("hstv-hil curvilinear-motion controller: " + source)} '  # noqa: E501
-        'generationTool="hstv-hil firmware fmu" variableNamingConvention="flat" '
-        'numberOfEventIndicators="0">',
+        f"<fmiModelDescription {identity}description={description} "
+        'generationTool="hstv-hil firmware fmu" variableNamingConvention="flat">',
         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" '
         'canHandleVariableCommunicationStepSize="true" '
         'canBeInstantiatedOnlyOncePerProcess="false">',
-        "    <SourceFiles>",
-        *(f'      <File name="{n}"/>' for n in FMI_SOURCES),
-        "    </SourceFiles>",
+    ]
+    if fmi == 2:
+        rows += [
+            "    <SourceFiles>",
+            *(f'      <File name="{n}"/>' for n in fmi_sources(2)),
+            "    </SourceFiles>",
+        ]
+    rows += [
         "  </CoSimulation>",
         "  <UnitDefinitions>",
         *(f'    <Unit name="{u}"/>' for u in sorted({v.unit for v in vs if v.unit != "-"})),
@@ -153,33 +180,94 @@ def model_description(vs: list[Var], guid_text: str, source: str) -> str:
         '  <DefaultExperiment startTime="0.0" stepSize="0.01"/>',
         "  <ModelVariables>",
     ]
+    if fmi == 3:  # FMI 3.0 wants its independent variable named
+        rows.append(
+            f'    <Float64 name="time" valueReference="{TIME_VR}" causality="independent" '
+            'variability="continuous"/>'
+        )
     for v in vs:
-        if v.causality == "parameter":
-            variability = "fixed" if v.kind == "Integer" else "tunable"
-            initial = ' initial="exact"'
-        elif v.causality == "output":
-            variability, initial = "discrete", ' initial="exact"'
-        else:
-            variability, initial = "continuous" if v.kind == "Real" else "discrete", ""
+        variability, initial = _attributes(v)
         unit = f' unit="{v.unit}"' if v.kind == "Real" and v.unit != "-" else ""
+        head = f'name="{v.name}" valueReference="{v.vr}" causality="{v.causality}" '
+        if fmi == 2:
+            rows += [
+                f'    <ScalarVariable {head}variability="{variability}"{initial}>',
+                f'      <{v.kind} start="{_start(v)}"{unit}/>',
+                "    </ScalarVariable>",
+            ]
+        else:
+            rows.append(
+                f'    <{_FMI3_TYPES[v.kind]} {head}variability="{variability}"{initial} '
+                f'start="{_start(v)}"{unit}/>'
+            )
+    rows += ["  </ModelVariables>", "  <ModelStructure>"]
+    if fmi == 2:
+        outputs = [i + 1 for i, v in enumerate(vs) if v.causality == "output"]
         rows += [
-            f'    <ScalarVariable name="{v.name}" valueReference="{v.vr}" '
-            f'causality="{v.causality}" variability="{variability}"{initial}>',
-            f'      <{v.kind} start="{_start(v)}"{unit}/>',
-            "    </ScalarVariable>",
+            "    <Outputs>",
+            *(f'      <Unknown index="{i}"/>' for i in outputs),
+            "    </Outputs>",
         ]
-    outputs = [i + 1 for i, v in enumerate(vs) if v.causality == "output"]
-    rows += [
-        "  </ModelVariables>",
-        "  <ModelStructure>",
-        "    <Outputs>",
-        *(f'      <Unknown index="{i}"/>' for i in outputs),
-        "    </Outputs>",
-        "  </ModelStructure>",
-        "</fmiModelDescription>",
+    else:
+        rows += [f'    <Output valueReference="{v.vr}"/>' for v in vs if v.causality == "output"]
+    rows += ["  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(rows)
+
+
+def build_description(sources: tuple[str, ...]) -> str:
+    """FMI 3.0's ``sources/buildDescription.xml``."""
+    return "\n".join([
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        '<fmiBuildDescription fmiVersion="3.0">',
+        f'  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}">',
+        '    <SourceFileSet language="C99">',
+        *(f'      <SourceFile name="{n}"/>' for n in sources),
+        "    </SourceFileSet>",
+        "  </BuildConfiguration>",
+        "</fmiBuildDescription>",
+        "",
+    ])  # fmt: skip
+
+
+_TYPEDEF = re.compile(r"typedef\s+([\w\s\*]+?)\s*\b(fmi[23]\w+)TYPE\s*\(([^;]*?)\)\s*;", re.S)
+_COMMENT = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
+
+
+def stubs(fmi: int, implemented: str) -> str:
+    """Every function of the standard's ``fmi{2,3}FunctionTypes.h`` that ``implemented`` (the
+    wrapper's source) does not define, answering Error (NULL for an instance, nothing for
+    void): an importer binds them all, and calls none of them here."""
+    header = (fmi_headers() / f"fmi{fmi}FunctionTypes.h").read_text()
+    status = f"fmi{fmi}Error"
+    out = [
+        "/* Generated by hstv-hil firmware fmu from the standard's header: do not edit. */",
+        f'#include "fmi{fmi}Functions.h"',
         "",
     ]
-    return "\n".join(rows)
+    for ret, name, params in _TYPEDEF.findall(_COMMENT.sub("", header)):
+        ret = " ".join(ret.split())
+        if re.search(rf"\b{name}\s*\(", implemented):
+            continue
+        plist = [_named(" ".join(p.split()), i) for i, p in enumerate(params.split(","))]
+        plist = [p for p in plist if p]
+        names = [re.findall(r"\w+", p.replace("[]", ""))[-1] for p in plist]
+        body = [f"    (void){n};" for n in names]
+        if ret.endswith("Status"):
+            body.append(f"    return {status};")
+        elif ret != "void":
+            body.append("    return NULL;")
+        out += [f"{ret} {name}({', '.join(plist) or 'void'})", "{", *body, "}", ""]
+    return "\n".join(out)
+
+
+def _named(param: str, i: int) -> str:
+    """A parameter with a name (the headers leave some out: ``fmi2Byte[]``); '' for void."""
+    if param in ("", "void"):
+        return ""
+    words = [w for w in re.findall(r"\w+", param) if w not in ("const", "struct", "unsigned")]
+    if len(words) >= 2:
+        return param
+    return param.replace("[]", f" p{i}[]") if param.endswith("[]") else f"{param} p{i}"
 
 
 def fmi_headers() -> Path:
@@ -194,28 +282,33 @@ def fmi_headers() -> Path:
 def write_fmu(
     out: Path, config: ControllerConfig, cal: Calibration, source: str, fmi: int = 2
 ) -> Path:
-    """Generate, build and zip the FMU; the path written."""
-    if fmi != 2:
-        raise ConfigError(f"--fmi {fmi}: this version exports FMI 2.0 only (docs/fmu.md)")
+    """Generate, build and zip the FMU (FMI ``fmi``.0); the path written."""
+    if fmi not in (2, 3):
+        raise ConfigError(f"--fmi {fmi}: 2 or 3")
     vs = variables(config, cal)
-    g = guid(vs)
+    token = guid(vs)
+    sources = fmi_sources(fmi)
+    platform = "linux64" if fmi == 2 else "x86_64-linux"
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         src = root / "sources"
-        binary = root / "binaries" / "linux64" / f"{MODEL_IDENTIFIER}.so"
+        binary = root / "binaries" / platform / f"{MODEL_IDENTIFIER}.so"
         src.mkdir()
         binary.parent.mkdir(parents=True)
-        for name in (*FMI_SOURCES, *FMI_HEADERS):
+        for name in (sources[0], sources[2], *FMI_HEADERS):
             shutil.copyfile(build.source_dir() / name, src / name)
-        (src / "hstv_fmu_vars.h").write_text(vars_header(vs, g))
+        (src / STUBS).write_text(stubs(fmi, (src / sources[0]).read_text()))
+        (src / "hstv_fmu_vars.h").write_text(vars_header(vs, token))
         (src / "hstv_calibration.h").write_text(calibration_header(config, cal, source))
+        if fmi == 3:
+            (src / "buildDescription.xml").write_text(build_description(sources))
         cmd = [build.compiler(), *build.STRICT_FLAGS, "-shared", "-I", str(src)]
-        cmd += ["-I", str(fmi_headers()), *(str(src / n) for n in FMI_SOURCES)]
+        cmd += ["-I", str(fmi_headers()), *(str(src / n) for n in sources)]
         done = subprocess.run([*cmd, "-o", str(binary), "-lm"], capture_output=True, text=True)
         if done.returncode != 0:
             first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
             raise ConfigError(f"the FMU's C build failed: {first}")
-        (root / "modelDescription.xml").write_text(model_description(vs, g, source))
+        (root / "modelDescription.xml").write_text(model_description(vs, token, source, fmi))
         out.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
             for path in sorted(root.rglob("*")):
