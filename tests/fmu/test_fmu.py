@@ -148,19 +148,26 @@ def test_the_acceptance_suite_gives_the_verdicts_of_sil_where_it_can_run(
     ours: dict[str, Path],
 ) -> None:
     """Every case sil passes, the FMU passes, but those that need CAN frames or XCP: an FMU
-    in this process has neither (skipped, as on in-process)."""
+    in this process has neither (skipped, as on in-process). Its commands are bit for bit
+    the in-process controller's on every case (sil's own go through the DBC's rounding)."""
     from hstv_hil.verify.acceptance.runner import LinkSetup, run_suite
     from hstv_hil.verify.acceptance.suite import load_suite
 
     suite, _ = load_suite("ecu-acceptance")
     v = load_vehicle("hstv-18t")
     config, cal = controller_on(v, "paper")
-    fmu = run_suite(suite.case, v, config, cal, LinkSetup(f"fmu:{ours['hstv-18t']}"))
+    fmu = run_suite(suite.case, v, config, cal, LinkSetup(f"fmu:{ours['hstv-18t']}"), keep=True)
     sil = run_suite(suite.case, v, config, cal, LinkSetup("sil"))
-    for case, a, b in zip(suite.case, fmu, sil, strict=True):
+    python = run_suite(suite.case, v, config, cal, LinkSetup("in-process"), keep=True)
+    commands = ("pump_h_cmd", "gearbox_brake_cmd", "mode", "fault", "curvature_req_1_m")
+    for case, a, b, p in zip(suite.case, fmu, sil, python, strict=True):
         cannot = case.needs == "frames" or case.needs_xcp
         assert b.verdict == "pass", case.name
         assert a.verdict == ("skip" if cannot else "pass"), (case.name, a.message)
+        if not cannot:
+            assert a.record is not None and p.record is not None
+            for name in commands:
+                np.testing.assert_array_equal(a.record[name], p.record[name], f"{case.name} {name}")
 
 
 def test_a_pythonfmu_law_drives_a_course_through_a_map(

@@ -47,7 +47,7 @@ class Var:
     in_cfg: bool = False
 
 
-#: (name, type) in value-reference order: hstv_fmi2.c's switch cases
+#: (name, type) in value-reference order: hstv_fmu_common.h's switch cases
 INPUTS = (
     ("steering_angle_deg", "Real"),
     ("accelerator", "Real"),
