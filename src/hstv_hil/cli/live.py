@@ -407,7 +407,8 @@ def cmd_ecu(args: argparse.Namespace) -> int:
         )
     bus = node.bus
     print(
-        f"software ECU ({config.name or args.controller_config}{', C' if args.sil else ''}) on "
+        f"software ECU ({config.name or args.controller_config}"
+        f"{', C, XCP on 0x7F0 / 0x7F1' if args.sil else ''}) on "
         f"{bus_config.interface} "
         f"{bus_config.channel}; Ctrl-C stops",
         file=sys.stderr,

@@ -117,6 +117,7 @@ class SilEcuNode(_Compiled):
         self._ecu = self.ffi.new("hstv_ecu_t *")
         self._out = self.ffi.new(f"hstv_can_frame_t[{self.lib.HSTV_ECU_MAX_OUT}]")
         self._base = a2l.image_base(a2l.sil_library(), self.ffi.sizeof("hstv_ecu_t"))
+        self._xcp_ids = (self.lib.HSTV_XCP_CMD_ID, self.lib.HSTV_XCP_RES_ID)  # not sensor frames
         self._stop = threading.Event()
         self.stats = EcuStats()
         self.reset()
@@ -147,7 +148,7 @@ class SilEcuNode(_Compiled):
         frame = self.bus.recv(timeout)
         with self._lock:
             if frame is not None:
-                xcp = frame.arbitration_id == self.lib.HSTV_XCP_CMD_ID and not frame.is_extended_id
+                xcp = not frame.is_extended_id and frame.arbitration_id in self._xcp_ids
                 if xcp:
                     self.stats.xcp.count(frame)
                 else:
