@@ -327,6 +327,20 @@ void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
     hstv_controller_reset(c);
 }
 
+int hstv_config_valid(const hstv_calibration_t *cal, const hstv_config_t *cfg)
+{
+    int g;
+    if (cal->forward_gears < 1 || cal->forward_gears > HSTV_MAX_FORWARD_GEARS) return 0;
+    if (cfg->law < HSTV_LAW_LINEAR || cfg->law > HSTV_LAW_HARD_LINK) return 0;
+    for (g = 0; g < HSTV_SLIP_MAPS; g++) {
+        int ns = cal->slip_speeds[g], nk = cal->slip_curvatures[g];
+        if (ns == 0 && nk == 0) continue;
+        if (ns < 2 || nk < 2 || ns > HSTV_SLIP_MAP_MAX_POINTS || nk > HSTV_SLIP_MAP_MAX_POINTS)
+            return 0;
+    }
+    return 1;
+}
+
 /* Controller.reset: the state as at start, with the calibration and config it holds */
 void hstv_controller_reset(hstv_controller_t *c)
 {

@@ -114,6 +114,10 @@ typedef struct {
     double k_req_1_m, k_cmd_1_m, p_term_rad_s;
 } hstv_controller_t;
 
+/* Whether the calibration and config describe a core that runs within its arrays (gear
+ * count, law, slip-map point counts): for what writes them at run time (XCP, an FMU's
+ * parameters); hstv_controller_init trusts its arguments. */
+int hstv_config_valid(const hstv_calibration_t *cal, const hstv_config_t *cfg);
 void hstv_controller_init(hstv_controller_t *c, const hstv_calibration_t *cal,
                           const hstv_config_t *cfg);
 void hstv_controller_reset(hstv_controller_t *c);

@@ -131,18 +131,10 @@ static void fmu_defaults(hstv_fmu_t *s)
     s->time = 0.0;
 }
 
-/* the core from the parameters; 0 when they leave it invalid (gear count, law, map points) */
+/* the core from the parameters; 0 when they leave it invalid (hstv_config_valid) */
 static int fmu_initialize(hstv_fmu_t *s)
 {
-    int g;
-    if (s->cal.forward_gears < 1 || s->cal.forward_gears > HSTV_MAX_FORWARD_GEARS) return 0;
-    if (s->cfg.law < HSTV_LAW_LINEAR || s->cfg.law > HSTV_LAW_HARD_LINK) return 0;
-    for (g = 0; g < HSTV_SLIP_MAPS; g++) {
-        int ns = s->cal.slip_speeds[g], nk = s->cal.slip_curvatures[g];
-        if (ns == 0 && nk == 0) continue;
-        if (ns < 2 || nk < 2 || ns > HSTV_SLIP_MAP_MAX_POINTS || nk > HSTV_SLIP_MAP_MAX_POINTS)
-            return 0;
-    }
+    if (!hstv_config_valid(&s->cal, &s->cfg)) return 0;
     hstv_controller_init(&s->core, &s->cal, &s->cfg);
     s->initialized = 1;
     return 1;

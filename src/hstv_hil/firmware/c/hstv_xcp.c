@@ -55,27 +55,13 @@ static uint8_t *reach(hstv_ecu_t *e, uint32_t address, unsigned n, int access)
     return NULL;
 }
 
-static int page_valid(const hstv_cal_page_t *p)
-{
-    int g;
-    if (p->cal.forward_gears < 1 || p->cal.forward_gears > HSTV_MAX_FORWARD_GEARS) return 0;
-    if (p->cfg.law < HSTV_LAW_LINEAR || p->cfg.law > HSTV_LAW_HARD_LINK) return 0;
-    for (g = 0; g < HSTV_SLIP_MAPS; g++) {
-        int ns = p->cal.slip_speeds[g], nk = p->cal.slip_curvatures[g];
-        if (ns == 0 && nk == 0) continue;
-        if (ns < 2 || nk < 2 || ns > HSTV_SLIP_MAP_MAX_POINTS || nk > HSTV_SLIP_MAP_MAX_POINTS)
-            return 0;
-    }
-    return 1;
-}
-
 /* the page to the core, between two steps */
 static void commit(hstv_ecu_t *e)
 {
     hstv_controller_t *c = &e->task.controller;
     if (!e->xcp.page_dirty || e->xcp.block_left) return;
     e->xcp.page_dirty = 0;
-    if (!page_valid(&e->page)) {
+    if (!hstv_config_valid(&e->page.cal, &e->page.cfg)) {
         e->page.cal = c->cal;
         e->page.cfg = c->cfg;
         e->signals.cal_rejected++;
