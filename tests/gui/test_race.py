@@ -230,12 +230,14 @@ def test_campaign_with_the_loop_in_its_own_process_in_real_time(
     race = w.race
     assert race is not None
     try:
+        # the waits are bounds for a busy machine (a child process starts, a lap is driven
+        # in real time), not the test's timing: it failed once beside a full suite at 30 s
         for n in range(2):
             w.start()  # each stint on F5 (countdown 0 here)
-            qtbot.waitUntil(lambda: race.dialog is not None, timeout=30_000)  # type: ignore[attr-defined]
+            qtbot.waitUntil(lambda: race.dialog is not None, timeout=120_000)  # type: ignore[attr-defined]
             rate(w, (5, 5 + n, 5), "")
-        qtbot.waitUntil(lambda: race.finished, timeout=10_000)  # type: ignore[attr-defined]
-        assert w.session.wait_finished(5)  # the loop's process stopped after the last stint
+        qtbot.waitUntil(lambda: race.finished, timeout=60_000)  # type: ignore[attr-defined]
+        assert w.session.wait_finished(30)  # the loop's process stopped after the last stint
     finally:
         w.close()
         campaign.close()

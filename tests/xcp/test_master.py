@@ -112,6 +112,10 @@ def test_an_ecu_without_xcp_is_refused_in_one_line(a2l_file: Path) -> None:
     try:
         with pytest.raises(ConfigError) as refused:
             master_on(link, read(a2l_file)).connect()
+        assert link.ecu is not None
+        stats = link.ecu.stats  # seen, apart from the sensor frames, never an unknown id
+        assert stats.received == 0 and stats.xcp.frames >= 1
+        assert stats.rx.xcp >= 1 and stats.rx.unknown_id == 0
     finally:
         link.close()
     assert "no answer" in str(refused.value) and "\n" not in str(refused.value)

@@ -34,6 +34,7 @@ from hstv_hil.canbus.codec import (
     GYRO,
     TICK_S,
     WHEELS,
+    XCP_IDS,
     Codec,
     RxCounters,
     bus_load_pct,
@@ -512,7 +513,11 @@ class EcuNode:
     def _handle(self, frame: can.Message | None) -> None:
         now = time.monotonic()
         if frame is not None:
-            self.stats.received += 1
+            xcp = not frame.is_extended_id and frame.arbitration_id in XCP_IDS
+            if xcp:  # not ours to answer; a lock-step link counts the sensor frames handled
+                self.stats.xcp.count(frame)
+            else:
+                self.stats.received += 1
             checked = self.codec.check(frame, self.stats.rx)
             if checked is not None and checked[0] in (DRIVER, WHEELS, GYRO):
                 counter = frame.data[6] >> 4
