@@ -89,7 +89,8 @@ def main(a2l_path: str, url: str, out_path: str | None) -> None:
         x.setDaqListMode(0x10, 0, 0, 1, 0)  # timestamps, event 0 (the step), every step
         x.startStopDaqList(2, 0)  # select
         x.startStopSynch(1)  # start the selected
-        # a steady turn: 50 samples at 20 deg, the gain halved, 50 more
+        print("DAQ running", flush=True)  # whoever drives the ECU may start now
+        # a steady turn: 50 samples at 20 deg or more, the gain halved, 50 more
         daq.wait(lambda s: sum(x["steering_angle_deg"] > 19.9 for x in s) >= 50)
         written_after = len(daq.samples)
         x.push(gain_address, 0, struct.pack("<d", gain / 2))

@@ -43,20 +43,25 @@ def test_pyxcp_alone_reads_runs_daq_and_writes_a_gain_the_samples_show(
 ) -> None:
     assert not re.search(r"^\s*(from|import) hstv_hil", CLIENT.read_text(), re.M)  # no project code
     ecu = start_ecu(bus_url, "--sil", "--no-timeout")
-    drive = subprocess.Popen(hil(bus_url, "s-manoeuvre-steering", *LOCKSTEP, "--json"),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
     out = tmp_path / "client.json"
+    client = subprocess.Popen(
+        [sys.executable, str(CLIENT), str(a2l_file), bus_url, str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+    )  # fmt: skip
+    drive = None
     try:
-        client = subprocess.run(
-            [sys.executable, str(CLIENT), str(a2l_file), bus_url, str(out)],
-            capture_output=True,
-            timeout=300,
-            cwd=tmp_path,
-        )
-        assert client.returncode == 0, client.stderr.decode()[-3000:]
+        assert client.stdout is not None
+        lines = iter(client.stdout.readline, b"")  # pya2ldb logs there too
+        ready = any(line.startswith(b"DAQ running") for line in lines)  # then the drive starts
+        assert ready, client.communicate()[1].decode()[-3000:]
+        drive = subprocess.Popen(hil(bus_url, "step-steer-wheel", *LOCKSTEP, "--json"),
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+        _, err = client.communicate(timeout=300)
+        assert client.returncode == 0, err.decode()[-3000:]
         stdout, _ = drive.communicate(timeout=300)
     finally:
         stop(drive)
+        stop(client)
         stop(ecu)
     result = json.loads(out.read_text())
     assert not result["hstv_hil_imported"]
@@ -84,9 +89,9 @@ def test_hil_xcp_measure_puts_daq_and_the_write_into_its_mf4(
     names = "k_req_1_m,k_cmd_1_m,factor,pump_h,dw_req_rad_s,dw_meas_rad_s,steering_angle_deg,mode"
     ecu = start_ecu(bus_url, "--sil", "--no-timeout")
     mf4 = tmp_path / "run.mf4"
-    argv = ["s-manoeuvre-steering", *LOCKSTEP, "--json", "--record", str(mf4)]
+    argv = ["step-steer-wheel", *LOCKSTEP, "--json", "--record", str(mf4)]
     argv += ["--xcp-a2l", str(a2l_file), "--xcp-measure", names]
-    argv += ["--xcp-set", "cfg.k_max_1_m=0.05@4.5"]
+    argv += ["--xcp-set", "cfg.k_max_1_m=0.05@2.5"]
     try:
         done = subprocess.run(hil(bus_url, *argv), capture_output=True, timeout=300)
     finally:
@@ -94,9 +99,9 @@ def test_hil_xcp_measure_puts_daq_and_the_write_into_its_mf4(
     assert done.returncode == 0, done.stderr.decode()[-3000:]
     out = json.loads(done.stdout)
     xcp = out["xcp"]
-    assert xcp["samples"] == out["ticks"] == 1600 and xcp["lost"] == xcp["duplicated"] == 0
+    assert xcp["samples"] == out["ticks"] == 400 and xcp["lost"] == xcp["duplicated"] == 0
     (write,) = xcp["writes"]
-    assert write["write"] == "cfg.k_max_1_m = 0.05" and 4.5 <= write["t_s"] < 4.6
+    assert write["write"] == "cfg.k_max_1_m = 0.05" and 2.5 <= write["t_s"] < 2.6
     assert any(e["kind"] == "xcp" for e in out["events"])
     with MDF(mf4) as mdf:
         comments = [g.channel_group.comment for g in mdf.groups]
