@@ -177,15 +177,18 @@ def test_an_ecu_that_does_not_echo_runs_free_running_paired_by_arrival(scripted:
 def test_the_verdict_names_each_figure_over_its_limit(scripted: Make) -> None:
     """Ten answers a set: 900 % excess fails; late answers fail the late limit; both lines
     put the figure over its limit first and give the limit."""
+    # the answer latency is the wall clock's: lifted, so that a busy machine's (11.96 ms
+    # once in CI) does not come between the figures this test is about
+    timeless = LinkLimits(latency_ms=1e6)
     link, ecu = scripted(lambda c: [c] * 10)
     run(link, ecu, 200)
-    ok, line = link.stats.verdict(LinkLimits(), own_clock=True)
+    ok, line = link.stats.verdict(timeless, own_clock=True)
     assert not ok and line.startswith("FAIL: excess commands 895.50 % (limit 1 %), link")
     late, ecu = scripted(lambda c: [(c - 1) & 0xF], stale_ticks=3, zero_after_ticks=3)
     run(late, ecu, 200)
-    ok, line = late.stats.verdict(LinkLimits(), own_clock=True)
+    ok, line = late.stats.verdict(timeless, own_clock=True)
     assert not ok and line.startswith("FAIL: late 99.00 % (limit 5 %), link down 1.00 %")
-    assert late.stats.verdict(LinkLimits(late_pct=99.0), own_clock=True)[0]
+    assert late.stats.verdict(LinkLimits(late_pct=99.0, latency_ms=1e6), own_clock=True)[0]
 
 
 def test_a_bad_policy_is_refused() -> None:
