@@ -57,9 +57,7 @@ def test_sixty_seconds_of_daq_lose_and_repeat_no_sample(sil: Link, a2l_file: Pat
         samples = x.samples()
         while len(samples.rows) < 6000:  # the last frames still on their way
             more = x.samples()
-            samples.rows += more.rows
-            samples.events += more.events
-            samples.lost += more.lost
+            samples.extend(more)
             if not more.rows:
                 break
     assert (len(samples.rows), samples.lost, samples.duplicated) == (6000, 0, 0)

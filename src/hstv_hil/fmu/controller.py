@@ -142,28 +142,22 @@ class FmuController:
         self.close_instance()
         if not any(Path(self._dir).iterdir()):
             extract(str(self.path), self._dir)
-        cs = self.md.coSimulation
-        if self.version == 2:
-            from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
 
-            fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
-                            modelIdentifier=cs.modelIdentifier, instanceName="hstv")  # fmt: skip
-            self._call("instantiate", fmu.instantiate)
-            self._fmu = fmu
-            self._set_params()
+        slave = FMU2Slave if self.version == 2 else FMU3Slave
+        identifier = self.md.coSimulation.modelIdentifier
+        fmu = slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=identifier,
+                    instanceName="hstv")  # fmt: skip
+        self._call("instantiate", fmu.instantiate)
+        self._fmu = fmu
+        self._set_params()
+        if self.version == 2:
             self._call("setupExperiment", fmu.setupExperiment, startTime=0.0)
             self._call("enterInitializationMode", fmu.enterInitializationMode)
-            self._call("exitInitializationMode", fmu.exitInitializationMode)
-        else:
-            from fmpy.fmi3 import FMU3Slave
-
-            fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self._dir,
-                            modelIdentifier=cs.modelIdentifier, instanceName="hstv")  # fmt: skip
-            self._call("instantiate", fmu.instantiate)
-            self._fmu = fmu
-            self._set_params()
+        else:  # FMI 3.0 takes the start time here
             self._call("enterInitializationMode", fmu.enterInitializationMode, startTime=0.0)
-            self._call("exitInitializationMode", fmu.exitInitializationMode)
+        self._call("exitInitializationMode", fmu.exitInitializationMode)
         self._tick = self._compiled_tick()
         self.t = 0.0
 

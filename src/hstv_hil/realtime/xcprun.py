@@ -111,12 +111,7 @@ class XcpRun:
             self._drain()
 
     def _drain(self) -> None:
-        more = self.master.samples()
-        s = self.samples
-        s.events += more.events
-        s.rows += more.rows
-        s.lost += more.lost
-        s.duplicated += more.duplicated
+        self.samples.extend(self.master.samples())
 
     def finish(self, records: Sequence[Path]) -> dict[str, object]:
         """Stop, close, and put DAQ and writes into each .mf4 of the run."""

@@ -115,10 +115,7 @@ def _daq_run(description: Description) -> dict[str, float | int]:
                 more = x.samples()
                 if not more.rows:
                     break
-                samples.rows += more.rows
-                samples.events += more.events
-                samples.lost += more.lost
-                samples.duplicated += more.duplicated
+                samples.extend(more)
         # the steps until the write shows: 1 = the very next step (tick ``write_at``); the
         # wheel is held from 5 ticks before, so only the write changes k_req there
         k_req, ticks = samples.column("k_req_1_m"), [e - 1 for e in samples.events]

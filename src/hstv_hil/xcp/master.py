@@ -36,6 +36,13 @@ class DaqSamples:
     lost: int = 0  # events with no sample (gaps in the count), or samples missing an ODT
     duplicated: int = 0
 
+    def extend(self, more: DaqSamples) -> None:
+        """The samples decoded after these."""
+        self.events += more.events
+        self.rows += more.rows
+        self.lost += more.lost
+        self.duplicated += more.duplicated
+
     def column(self, name: str) -> list[float | int]:
         i = self.names.index(name)
         return [r[i] for r in self.rows]
